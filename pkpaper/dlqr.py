@@ -1,0 +1,391 @@
+"""Differentiable discrete-time LQR: a batched DARE solver with an analytic backward pass.
+
+This module is the control layer of the paper (§III "Preliminary: Differentiable MPC" and
+§IV-C "Training"). It knows nothing of reinforcement learning: it maps matrices to matrices.
+
+* :func:`dare` solves the discrete algebraic Riccati equation (paper eq. 3)
+
+      P = Q + AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA
+
+  for its stabilising solution, batched over any leading dimensions.
+* :func:`lqr_gain` returns K = (R + BᵀPB)⁻¹BᵀPA (paper eq. 4 and eq. 17) together with P.
+* :class:`DareError` is raised, naming the batch element and the reason, whenever no
+  stabilising solution can be certified.
+
+Forward pass
+------------
+A structured doubling algorithm (SDA; Chu, Fan, Lin & Wang 2004) runs on the whole batch in
+float64. Every element is then validated: finite entries, a small relative DARE residual and a
+closed-loop spectral radius ρ(A − BK) < 1. Validation matters because doubling (like value
+iteration) converges *silently* to a non-stabilising P when an unstable mode carries no state
+cost (a non-detectable pair), and a mode that is uncontrollable and on the unit circle gives a
+tiny residual but an enormous P. Elements that fail are re-solved with
+:func:`scipy.linalg.solve_discrete_are` and validated again; if that fails too, :class:`DareError`
+is raised. A P whose closed loop is unstable is never returned.
+
+Backward pass
+-------------
+Differentiating the DARE at the optimal gain (the terms in dK vanish because K is optimal) gives
+the Stein equation dP = A_clᵀ dP A_cl + E with A_cl = A − BK and
+E = dQ + Kᵀ dR K + (dA − dB K)ᵀ P A_cl + A_clᵀ P (dA − dB K). For an upstream gradient
+G = ∂L/∂P (symmetrised), the adjoint S solves S = A_cl S A_clᵀ + G, and
+
+    ∂L/∂Q = S,   ∂L/∂R = K S Kᵀ,   ∂L/∂A = 2 P A_cl S,   ∂L/∂B = −2 P A_cl S Kᵀ.
+
+This costs O(n³) per element (Smith doubling for the Stein equation). ``backward="kronecker"``
+instead forms the Jacobians of the paper's Proposition 1 (East et al. 2020): ∂vecP/∂vecA =
+Z₁⁻¹Z₂ and ∂vecP/∂vecB = Z₁⁻¹Z₃, plus ∂vecP/∂vecQ = Z₁⁻¹ and ∂vecP/∂vecR = Z₁⁻¹(Aᵀ⊗Aᵀ)(PB⊗PB)(M₂⊗M₂).
+Both agree because the bracket in Z₁ factorises: with X = PBM₂Bᵀ,
+Z₁ = I − (Aᵀ(I − X)) ⊗ (Aᵀ(I − X)) = I − A_clᵀ ⊗ A_clᵀ, and Z₁ vec(dP) = vec(E) is the vectorised
+Stein equation above. The Kronecker form is kept as a test oracle: it costs O(n⁶) time and O(n⁴)
+memory, and forming M₂ = (R + BᵀPB)⁻¹ explicitly loses accuracy when R + BᵀPB is ill-conditioned.
+The paper prints Z₃ with its last term cut off; the full expression (East et al. 2020) is
+Z₃ = (Aᵀ⊗Aᵀ)[(PB⊗PB)(M₂⊗M₂)(I + V_mm)(I_m ⊗ BᵀP) − (I + V_nn)(PBM₂ ⊗ P)].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import torch
+
+__all__ = ["DareError", "dare", "lqr_gain", "solve_stein"]
+
+_SDA_MAX_ITERATIONS = 60
+_SDA_TOLERANCE = 1e-13
+_RESIDUAL_TOLERANCE = 1e-8
+_STABILITY_MARGIN = 1e-9
+_STEIN_MAX_ITERATIONS = 64
+
+
+class DareError(ValueError):
+    """No stabilising DARE solution could be certified for (at least) one batch element."""
+
+
+def _batch_index(flat_index: int, batch_shape: torch.Size) -> tuple[int, ...]:
+    return tuple(int(i) for i in np.unravel_index(flat_index, tuple(batch_shape))) if batch_shape else ()
+
+
+def _describe(flat_index: int, batch_shape: torch.Size) -> str:
+    return f"batch element {_batch_index(flat_index, batch_shape)}" if batch_shape else "the system"
+
+
+def _symmetric(M: torch.Tensor) -> torch.Tensor:
+    return 0.5 * (M + M.mT)
+
+
+def _sda(A: torch.Tensor, G: torch.Tensor, H: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Structured doubling for X = Q + AᵀX(I + GX)⁻¹A with G = BR⁻¹Bᵀ, H₀ = Q (batched).
+
+    Returns the limit of H_k and a boolean mask of the elements whose relative change fell
+    below tolerance. Converges quadratically for stabilisable and detectable systems.
+    """
+    n = A.shape[-1]
+    eye = torch.eye(n, dtype=A.dtype)
+    converged = torch.zeros(A.shape[:-2], dtype=torch.bool)
+    for _ in range(_SDA_MAX_ITERATIONS):
+        W = eye + G @ H
+        WinvA, WinvG = torch.linalg.solve(W, torch.cat([A, G], dim=-1)).split(n, dim=-1)
+        H_next = _symmetric(H + A.mT @ H @ WinvA)
+        G = _symmetric(G + A @ WinvG @ A.mT)
+        A = A @ WinvA
+        change = torch.linalg.matrix_norm(H_next - H) / torch.linalg.matrix_norm(H_next).clamp_min(1e-300)
+        H = H_next
+        converged = change < _SDA_TOLERANCE
+        if bool(converged.all()):
+            break
+    return H, converged & torch.isfinite(H).flatten(-2).all(-1)
+
+
+def _gain(A, B, R, P):
+    return torch.linalg.solve(R + B.mT @ P @ B, B.mT @ P @ A)
+
+
+def _certify(A, B, Q, R, P) -> tuple[torch.Tensor, list[str]]:
+    """Check each element of a batched candidate P; return the pass mask and failure reasons."""
+    finite = torch.isfinite(P).flatten(-2).all(-1)
+    P_safe = torch.where(finite[..., None, None], P, torch.zeros_like(P))
+    AtPB = A.mT @ P_safe @ B
+    M = R + B.mT @ P_safe @ B
+    residual = Q + A.mT @ P_safe @ A - AtPB @ torch.linalg.solve(M, AtPB.mT) - P_safe
+    scale = (
+        torch.linalg.matrix_norm(Q)
+        + torch.linalg.matrix_norm(A.mT @ P_safe @ A)
+        + torch.linalg.matrix_norm(P_safe)
+    ).clamp_min(1e-300)
+    relative_residual = torch.linalg.matrix_norm(residual) / scale
+    K = torch.linalg.solve(M, AtPB.mT)
+    radius = torch.linalg.eigvals(A - B @ K).abs().amax(-1)
+    ok = finite & (relative_residual < _RESIDUAL_TOLERANCE) & (radius < 1.0 - _STABILITY_MARGIN)
+    reasons = []
+    for f, res, rho in zip(finite.tolist(), relative_residual.tolist(), radius.tolist()):
+        if not f:
+            reasons.append("the solution has non-finite entries")
+        elif res >= _RESIDUAL_TOLERANCE:
+            reasons.append(f"relative DARE residual {res:.2e} exceeds {_RESIDUAL_TOLERANCE:.0e}")
+        elif rho >= 1.0 - _STABILITY_MARGIN:
+            reasons.append(
+                f"closed-loop spectral radius {rho:.6f} is not below 1 "
+                "(the system is not stabilisable, or has an uncontrollable mode on the unit circle)"
+            )
+        else:
+            reasons.append("")
+    return ok, reasons
+
+
+def _validate_inputs(A, B, Q, R, batch_shape) -> None:
+    for name, M in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        bad = ~torch.isfinite(M).flatten(-2).all(-1)
+        if bool(bad.any()):
+            index = int(bad.flatten().nonzero()[0])
+            raise DareError(f"{_describe(index, batch_shape)}: {name} has NaN or Inf entries")
+    r_ok = torch.linalg.cholesky_ex(R)[1] == 0
+    if not bool(r_ok.all()):
+        index = int((~r_ok).flatten().nonzero()[0])
+        raise DareError(f"{_describe(index, batch_shape)}: R is not symmetric positive definite")
+    q_min = torch.linalg.eigvalsh(Q)[..., 0]
+    q_bad = q_min < -1e-10 * torch.linalg.matrix_norm(Q).clamp_min(1.0)
+    if bool(q_bad.any()):
+        index = int(q_bad.flatten().nonzero()[0])
+        raise DareError(f"{_describe(index, batch_shape)}: Q is not positive semidefinite")
+
+
+def _solve_forward(A, B, Q, R, solver, batch_shape) -> torch.Tensor:
+    """Solve and certify a flattened batch (N, ...) in float64; re-solve failures with SciPy."""
+    _validate_inputs(A, B, Q, R, batch_shape)
+    if solver == "doubling":
+        G = _symmetric(B @ torch.linalg.solve(R, B.mT))
+        P, converged = _sda(A, G, Q)
+        ok, reasons = _certify(A, B, Q, R, P)
+        failed = (~(ok & converged)).nonzero().flatten().tolist()
+    else:
+        P = torch.full_like(Q, float("nan"))
+        reasons = [""] * len(Q)
+        failed = list(range(len(Q)))
+    if not failed:
+        return P
+    P = P.clone()
+    for i in failed:
+        try:
+            solution = scipy.linalg.solve_discrete_are(A[i].numpy(), B[i].numpy(), Q[i].numpy(), R[i].numpy())
+        except (np.linalg.LinAlgError, ValueError) as error:
+            doubling = reasons[i] or f"doubling did not converge in {_SDA_MAX_ITERATIONS} iterations"
+            context = f"{doubling}; " if solver == "doubling" else ""
+            raise DareError(_explain(A[i], B[i], i, batch_shape, f"{context}SciPy: {error}")) from error
+        P[i] = _symmetric(torch.from_numpy(solution))
+    index = torch.tensor(failed)
+    ok_retry, retry_reasons = _certify(A[index], B[index], Q[index], R[index], P[index])
+    for j, i in enumerate(failed):
+        if not bool(ok_retry[j]):
+            raise DareError(_explain(A[i], B[i], i, batch_shape, retry_reasons[j]))
+    return P
+
+
+def _explain(A, B, flat_index, batch_shape, reason: str) -> str:
+    """The error message for a failed element, naming uncontrollable unstable modes if any."""
+    where = _describe(flat_index, batch_shape)
+    uncontrollable = _unstable_uncontrollable_modes(A, B)
+    if uncontrollable:
+        modes = ", ".join(f"{complex(z):.4g}" for z in uncontrollable)
+        return f"{where}: (A, B) is not stabilisable; the modes {modes} (|λ| ≥ 1) are uncontrollable"
+    return f"{where}: no stabilising solution ({reason})"
+
+
+def _unstable_uncontrollable_modes(A: torch.Tensor, B: torch.Tensor) -> list[complex]:
+    """Eigenvalues λ of A with |λ| ≥ 1 that fail the PBH test rank [A − λI, B] = n."""
+    n = A.shape[-1]
+    scale = float(torch.linalg.matrix_norm(torch.cat([A, B], dim=-1))) + 1.0
+    modes = []
+    for z in torch.linalg.eigvals(A).tolist():
+        if abs(z) < 1.0 - _STABILITY_MARGIN:
+            continue
+        pencil = torch.cat([A.to(torch.complex128) - z * torch.eye(n, dtype=torch.complex128), B.to(torch.complex128)], -1)
+        if float(torch.linalg.svdvals(pencil)[-1]) < 1e-9 * scale:
+            modes.append(z)
+    return modes
+
+
+def solve_stein(A: torch.Tensor, G: torch.Tensor) -> torch.Tensor:
+    """Solve S = A S Aᵀ + G for Schur-stable A by Smith doubling (batched, O(n³) per step).
+
+    S = Σₖ Aᵏ G (Aᵀ)ᵏ; each doubling step squares A, so ρ(A) = 0.99 needs about 12 steps.
+    """
+    S = G
+    power = A
+    for _ in range(_STEIN_MAX_ITERATIONS):
+        increment = power @ S @ power.mT
+        S = S + increment
+        power = power @ power
+        if bool((torch.linalg.matrix_norm(increment) <= 1e-16 * torch.linalg.matrix_norm(S)).all()):
+            break
+    return S
+
+
+def _vec(M: torch.Tensor) -> torch.Tensor:
+    """Column-major vectorisation, the convention of Proposition 1."""
+    return M.mT.reshape(*M.shape[:-2], -1)
+
+
+def _unvec(v: torch.Tensor, rows: int, cols: int) -> torch.Tensor:
+    return v.reshape(*v.shape[:-1], cols, rows).mT
+
+
+def _commutation(rows: int, cols: int, dtype) -> torch.Tensor:
+    """V with V vec(X) = vec(Xᵀ) for X of shape (rows, cols)."""
+    V = torch.zeros(rows * cols, rows * cols, dtype=dtype)
+    for i in range(rows):
+        for j in range(cols):
+            V[i * cols + j, j * rows + i] = 1.0
+    return V
+
+
+def _kron(X: torch.Tensor, Y: torch.Tensor) -> torch.Tensor:
+    """Batched Kronecker product."""
+    *batch, a, b = X.shape
+    c, d = Y.shape[-2:]
+    return (X[..., :, None, :, None] * Y[..., None, :, None, :]).reshape(*batch, a * c, b * d)
+
+
+def _kronecker_jacobians(A, B, R, P):
+    """Proposition 1 of the paper (East et al. 2020): dvecP/dvec{A, B, Q, R}."""
+    n, m = B.shape[-2:]
+    dtype = A.dtype
+    I_n, I_m = torch.eye(n, dtype=dtype), torch.eye(m, dtype=dtype)
+    I_n2, I_m2 = torch.eye(n * n, dtype=dtype), torch.eye(m * m, dtype=dtype)
+    V_nn, V_mm = _commutation(n, n, dtype), _commutation(m, m, dtype)
+    M2 = torch.linalg.inv(R + B.mT @ P @ B)
+    M1 = P - P @ B @ M2 @ B.mT @ P
+    PB = P @ B
+    PBM2Bt = PB @ M2 @ B.mT
+    AtkAt = _kron(A.mT, A.mT)
+    PBkPB_M2kM2 = _kron(PB, PB) @ _kron(M2, M2)
+    Z1 = I_n2 - AtkAt @ (
+        I_n2 - _kron(PBM2Bt, I_n.expand_as(A)) + PBkPB_M2kM2 @ _kron(B.mT, B.mT) - _kron(I_n.expand_as(A), PBM2Bt)
+    )
+    Z2 = (V_nn + I_n2) @ _kron(I_n.expand_as(A), A.mT @ M1)
+    Z3 = AtkAt @ (
+        PBkPB_M2kM2 @ (I_m2 + V_mm) @ _kron(I_m.expand(*A.shape[:-2], m, m), B.mT @ P)
+        - (I_n2 + V_nn) @ _kron(PB @ M2, P)
+    )
+    ZR = AtkAt @ PBkPB_M2kM2
+    Z1_inv = torch.linalg.inv(Z1)
+    return Z1_inv @ Z2, Z1_inv @ Z3, Z1_inv, Z1_inv @ ZR
+
+
+class _DareFunction(torch.autograd.Function):
+    """P = dare(A, B, Q, R) on a flat float64 batch, with the analytic backward of the module docstring."""
+
+    @staticmethod
+    def forward(ctx, A, B, Q, R, solver, backward, batch_shape):
+        with torch.no_grad():
+            P = _solve_forward(A, B, Q, R, solver, batch_shape)
+        ctx.save_for_backward(A, B, R, P)
+        ctx.backward_kind = backward
+        return P
+
+    @staticmethod
+    def backward(ctx, grad_P):
+        A, B, R, P = ctx.saved_tensors
+        G = _symmetric(grad_P)
+        n, m = B.shape[-2:]
+        if ctx.backward_kind == "kronecker":
+            J_A, J_B, J_Q, J_R = _kronecker_jacobians(A, B, R, P)
+            g = _vec(G)[..., None, :]
+            grads = [
+                _unvec((g @ J).squeeze(-2), rows, cols)
+                for J, (rows, cols) in ((J_A, (n, n)), (J_B, (n, m)), (J_Q, (n, n)), (J_R, (m, m)))
+            ]
+            return (*grads, None, None, None)
+        K = _gain(A, B, R, P)
+        A_cl = A - B @ K
+        S = solve_stein(A_cl, G)
+        PAclS = P @ A_cl @ S
+        return 2.0 * PAclS, -2.0 * PAclS @ K.mT, S, K @ S @ K.mT, None, None, None
+
+
+def _broadcast(A, B, Q, R):
+    for name, M in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        if not isinstance(M, torch.Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(M).__name__}")
+        if M.dim() < 2:
+            raise ValueError(f"{name} must have at least 2 dimensions, got shape {tuple(M.shape)}")
+    n, m = B.shape[-2:]
+    expected = {"A": (n, n), "Q": (n, n), "R": (m, m)}
+    for name, M in (("A", A), ("Q", Q), ("R", R)):
+        if tuple(M.shape[-2:]) != expected[name]:
+            raise ValueError(
+                f"{name} has trailing shape {tuple(M.shape[-2:])}, expected {expected[name]} for B of shape (..., {n}, {m})"
+            )
+    batch_shape = torch.broadcast_shapes(A.shape[:-2], B.shape[:-2], Q.shape[:-2], R.shape[:-2])
+    dtype = torch.promote_types(torch.promote_types(A.dtype, B.dtype), torch.promote_types(Q.dtype, R.dtype))
+    if not dtype.is_floating_point:
+        raise TypeError(f"A, B, Q, R must be floating point, got {dtype}")
+
+    def flat(M, rows, cols):
+        return M.to(torch.float64).expand(*batch_shape, rows, cols).reshape(-1, rows, cols)
+
+    return flat(A, n, n), flat(B, n, m), flat(Q, n, n), flat(R, m, m), batch_shape, dtype
+
+
+def _solve_flat(A, B, Q, R, solver, backward, batch_shape) -> torch.Tensor:
+    if solver not in ("doubling", "scipy"):
+        raise ValueError(f"solver must be 'doubling' or 'scipy', got {solver!r}")
+    if backward not in ("adjoint", "kronecker"):
+        raise ValueError(f"backward must be 'adjoint' or 'kronecker', got {backward!r}")
+    return _DareFunction.apply(A, B, _symmetric(Q), _symmetric(R), solver, backward, batch_shape)
+
+
+def dare(
+    A: torch.Tensor,
+    B: torch.Tensor,
+    Q: torch.Tensor,
+    R: torch.Tensor,
+    solver: str = "doubling",
+    backward: str = "adjoint",
+) -> torch.Tensor:
+    """Stabilising solution P of the DARE (paper eq. 3), differentiable in A, B, Q and R.
+
+    Args:
+        A: state matrix, shape (..., n, n).
+        B: input matrix, shape (..., n, m).
+        Q: state cost, symmetric positive semidefinite, shape (..., n, n).
+        R: input cost, symmetric positive definite, shape (..., m, m).
+        solver: ``"doubling"`` (default: batched structured doubling, SciPy only as fallback) or
+            ``"scipy"`` (:func:`scipy.linalg.solve_discrete_are` element by element, the paper's
+            recipe; kept for comparison).
+        backward: ``"adjoint"`` (default, O(n³)) or ``"kronecker"`` (the paper's Proposition 1,
+            O(n⁶); a test oracle).
+
+    Leading dimensions broadcast. float32 and float64 inputs are accepted; the solve runs in
+    float64 and P is returned in the promoted input dtype with the broadcast batch shape.
+    Only the symmetric parts of Q and R enter.
+
+    Raises:
+        DareError: an input holds NaN or Inf, R is not positive definite, Q is not positive
+            semidefinite, or no stabilising solution exists for some batch element.
+    """
+    A64, B64, Q64, R64, batch_shape, dtype = _broadcast(A, B, Q, R)
+    P = _solve_flat(A64, B64, Q64, R64, solver, backward, batch_shape)
+    n = A64.shape[-1]
+    return P.reshape(*batch_shape, n, n).to(dtype)
+
+
+def lqr_gain(
+    A: torch.Tensor,
+    B: torch.Tensor,
+    Q: torch.Tensor,
+    R: torch.Tensor,
+    solver: str = "doubling",
+    backward: str = "adjoint",
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Discrete LQR gain K = (R + BᵀPB)⁻¹BᵀPA (paper eq. 4 and eq. 17) and the DARE solution P.
+
+    The optimal input is u = −K(x − x_d) + u_d. Shapes, dtypes and errors as in :func:`dare`;
+    K has shape (..., m, n). K is formed from P with ordinary torch operations, so gradients
+    flow to A, B, Q and R both directly and through P.
+    """
+    A64, B64, Q64, R64, batch_shape, dtype = _broadcast(A, B, Q, R)
+    P = _solve_flat(A64, B64, Q64, R64, solver, backward, batch_shape)
+    K = _gain(A64, B64, _symmetric(R64), P)
+    n, m = B64.shape[-2:]
+    return K.reshape(*batch_shape, m, n).to(dtype), P.reshape(*batch_shape, n, n).to(dtype)

@@ -1,0 +1,179 @@
+"""pkpaper.dlqr against SciPy, python-control and finite differences."""
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+import torch
+
+from pkpaper.dlqr import DareError, dare, lqr_gain, solve_stein
+
+F64 = torch.float64
+
+
+def random_system(n, m, seed, radius=1.3):
+    """A random (generically controllable) system whose A has spectral radius `radius`."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A *= radius / np.abs(np.linalg.eigvals(A)).max()
+    B = rng.standard_normal((n, m))
+    L = rng.standard_normal((n, n))
+    Q = L @ L.T / n + 0.1 * np.eye(n)
+    S = rng.standard_normal((m, m))
+    R = S @ S.T + 0.5 * np.eye(m)
+    return [torch.from_numpy(M) for M in (A, B, Q, R)]
+
+
+SIZES = [(n, m) for n in (2, 4, 6, 12) for m in (1, 2)]
+
+
+@pytest.mark.parametrize("n,m", SIZES)
+def test_matches_scipy_and_control(n, m):
+    A, B, Q, R = random_system(n, m, seed=10 * n + m)
+    K, P = lqr_gain(A, B, Q, R)
+    P_ref = scipy.linalg.solve_discrete_are(A.numpy(), B.numpy(), Q.numpy(), R.numpy())
+    K_ref, S_ref, _ = control.dlqr(A.numpy(), B.numpy(), Q.numpy(), R.numpy())
+    scale = np.abs(P_ref).max()
+    np.testing.assert_allclose(P.numpy(), P_ref, atol=1e-9 * scale, rtol=0)
+    np.testing.assert_allclose(P.numpy(), S_ref, atol=1e-9 * scale, rtol=0)
+    np.testing.assert_allclose(K.numpy(), K_ref, atol=1e-8 * np.abs(K_ref).max(), rtol=0)
+    assert np.abs(np.linalg.eigvals(A.numpy() - B.numpy() @ K.numpy())).max() < 1
+
+
+def test_batch_equals_elements_and_broadcasts():
+    systems = [random_system(4, 2, seed) for seed in range(5)]
+    A, B, Q, R = (torch.stack(parts) for parts in zip(*systems))
+    K, P = lqr_gain(A.reshape(5, 1, 4, 4), B.reshape(5, 1, 4, 2), Q[0], R[0])
+    assert K.shape == (5, 1, 2, 4) and P.shape == (5, 1, 4, 4)
+    for i in range(5):
+        K_i, P_i = lqr_gain(A[i], B[i], Q[0], R[0])
+        torch.testing.assert_close(P[i, 0], P_i, rtol=1e-10, atol=1e-10)
+        torch.testing.assert_close(K[i, 0], K_i, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("backward", ["adjoint", "kronecker"])
+@pytest.mark.parametrize("n,m", [(3, 1), (4, 2)])
+def test_gradcheck(backward, n, m):
+    inputs = [M.clone().requires_grad_() for M in random_system(n, m, seed=n + m)]
+    assert torch.autograd.gradcheck(lambda *x: dare(*x, backward=backward), inputs)
+    assert torch.autograd.gradcheck(lambda *x: lqr_gain(*x, backward=backward)[0], inputs)
+
+
+def test_adjoint_equals_kronecker_on_a_batch():
+    systems = [random_system(5, 2, seed) for seed in range(4)]
+    grads = {}
+    for backward in ("adjoint", "kronecker"):
+        inputs = [torch.stack(parts).requires_grad_() for parts in zip(*systems)]
+        K, P = lqr_gain(*inputs, backward=backward)
+        (K.sin().sum() + (P * P).sum()).backward()
+        grads[backward] = [x.grad for x in inputs]
+    for a, k in zip(grads["adjoint"], grads["kronecker"]):
+        torch.testing.assert_close(a, k, rtol=1e-7, atol=1e-9)
+
+
+def test_gradient_matches_finite_differences_of_scipy():
+    """Directional derivatives of a loss on K, the reference side computed with SciPy alone."""
+    A, B, Q, R = random_system(6, 1, seed=3)
+    rng = np.random.default_rng(0)
+    W = rng.standard_normal((1, 6))
+
+    def loss_scipy(A_, B_, Q_, R_):
+        P = scipy.linalg.solve_discrete_are(A_, B_, Q_, R_)
+        K = np.linalg.solve(R_ + B_.T @ P @ B_, B_.T @ P @ A_)
+        return float((W * K).sum())
+
+    inputs = [M.clone().requires_grad_() for M in (A, B, Q, R)]
+    K, _ = lqr_gain(*inputs)
+    (torch.from_numpy(W) * K).sum().backward()
+    base = [M.numpy() for M in (A, B, Q, R)]
+    eps = 1e-6
+    for index, x in enumerate(inputs):
+        D = rng.standard_normal(base[index].shape)
+        if index >= 2:
+            D = D + D.T
+        plus = [M.copy() for M in base]
+        minus = [M.copy() for M in base]
+        plus[index] += eps * D
+        minus[index] -= eps * D
+        fd = (loss_scipy(*plus) - loss_scipy(*minus)) / (2 * eps)
+        analytic = float((x.grad.numpy() * D).sum())
+        assert analytic == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+def test_solve_stein_matches_scipy():
+    rng = np.random.default_rng(1)
+    A = rng.standard_normal((5, 5))
+    A *= 0.97 / np.abs(np.linalg.eigvals(A)).max()
+    G = rng.standard_normal((5, 5))
+    G = G @ G.T
+    S = solve_stein(torch.from_numpy(A), torch.from_numpy(G))
+    np.testing.assert_allclose(S.numpy(), scipy.linalg.solve_discrete_lyapunov(A, G), rtol=1e-9, atol=1e-9)
+
+
+def test_not_stabilisable_raises():
+    A = torch.diag(torch.tensor([1.5, 0.5], dtype=F64))
+    B = torch.tensor([[0.0], [1.0]], dtype=F64)
+    with pytest.raises(DareError, match="not stabilisable"):
+        dare(A, B, torch.eye(2, dtype=F64), torch.eye(1, dtype=F64))
+
+
+def test_uncontrollable_mode_on_unit_circle_raises():
+    theta = 0.3
+    rotation = [[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]]
+    A = torch.from_numpy(scipy.linalg.block_diag(rotation, 0.5))
+    B = torch.tensor([[0.0], [0.0], [1.0]], dtype=F64)
+    with pytest.raises(DareError):
+        dare(A, B, torch.eye(3, dtype=F64), torch.eye(1, dtype=F64))
+
+
+def test_batch_error_names_the_element():
+    good = torch.eye(2, dtype=F64) * 0.5
+    bad = torch.diag(torch.tensor([2.0, 0.5], dtype=F64))
+    A = torch.stack([good, good, bad]).reshape(3, 2, 2)
+    B = torch.tensor([[0.0], [1.0]], dtype=F64)
+    with pytest.raises(DareError, match=r"batch element \(2,\)"):
+        dare(A, B, torch.eye(2, dtype=F64), torch.eye(1, dtype=F64))
+
+
+def test_not_detectable_gives_the_stabilising_solution():
+    """An unstable mode with zero state cost: doubling alone converges to P = 0 on that mode."""
+    A = torch.diag(torch.tensor([2.0, 0.5], dtype=F64))
+    B = torch.ones(2, 1, dtype=F64)
+    Q = torch.diag(torch.tensor([0.0, 1.0], dtype=F64))
+    R = torch.eye(1, dtype=F64)
+    K, P = lqr_gain(A, B, Q, R)
+    P_ref = scipy.linalg.solve_discrete_are(A.numpy(), B.numpy(), Q.numpy(), R.numpy())
+    np.testing.assert_allclose(P.numpy(), P_ref, rtol=1e-9)
+    assert np.abs(np.linalg.eigvals((A - B @ K).numpy())).max() < 1
+
+
+@pytest.mark.parametrize("position", range(4))
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_input_raises(position, value):
+    inputs = random_system(3, 1, seed=0)
+    inputs[position][0, 0] = value
+    with pytest.raises(DareError, match=["A", "B", "Q", "R"][position] + " has NaN or Inf"):
+        dare(*inputs)
+
+
+def test_bad_cost_matrices_raise():
+    A, B, Q, R = random_system(3, 1, seed=0)
+    with pytest.raises(DareError, match="R is not symmetric positive definite"):
+        dare(A, B, Q, -R)
+    with pytest.raises(DareError, match="Q is not positive semidefinite"):
+        dare(A, B, -Q, R)
+
+
+def test_float32_in_float32_out():
+    systems64 = random_system(6, 1, seed=5)
+    K32, P32 = lqr_gain(*(M.float() for M in systems64))
+    K64, P64 = lqr_gain(*(M.float().double() for M in systems64))
+    assert K32.dtype == torch.float32 and P32.dtype == torch.float32
+    torch.testing.assert_close(P32, P64.float(), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(K32, K64.float(), rtol=1e-5, atol=1e-5)
+
+
+def test_shape_errors_are_clear():
+    A, B, Q, R = random_system(3, 1, seed=0)
+    with pytest.raises(ValueError, match="Q has trailing shape"):
+        dare(A, B, Q[:2, :2], R)
