@@ -70,52 +70,68 @@ def _describe(flat_index: int, batch_shape: torch.Size) -> str:
     return f"batch element {_batch_index(flat_index, batch_shape)}" if batch_shape else "the system"
 
 
-def _symmetric(M: torch.Tensor) -> torch.Tensor:
-    return 0.5 * (M + M.mT)
+def _symmetric(M):
+    """Symmetric part of a batch of matrices (NumPy arrays or torch tensors)."""
+    return 0.5 * (M + np.swapaxes(M, -1, -2)) if isinstance(M, np.ndarray) else 0.5 * (M + M.mT)
 
 
-def _sda(A: torch.Tensor, G: torch.Tensor, H: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _t(M: np.ndarray) -> np.ndarray:
+    return np.swapaxes(M, -1, -2)
+
+
+def _frobenius(M: np.ndarray) -> np.ndarray:
+    return np.sqrt((M * M).sum(axis=(-2, -1)))
+
+
+# The numerical core works on NumPy arrays: at the sizes of control problems (n ≲ 24) the
+# per-call overhead of small torch kernels dominates, and NumPy's is several times lower.
+
+
+def _sda(A: np.ndarray, G: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Structured doubling for X = Q + AᵀX(I + GX)⁻¹A with G = BR⁻¹Bᵀ, H₀ = Q (batched).
 
     Returns the limit of H_k and a boolean mask of the elements whose relative change fell
     below tolerance. Converges quadratically for stabilisable and detectable systems.
     """
     n = A.shape[-1]
-    eye = torch.eye(n, dtype=A.dtype)
-    converged = torch.zeros(A.shape[:-2], dtype=torch.bool)
-    for _ in range(_SDA_MAX_ITERATIONS):
-        W = eye + G @ H
-        WinvA, WinvG = torch.linalg.solve(W, torch.cat([A, G], dim=-1)).split(n, dim=-1)
-        H_next = _symmetric(H + A.mT @ H @ WinvA)
-        G = _symmetric(G + A @ WinvG @ A.mT)
-        A = A @ WinvA
-        change = torch.linalg.matrix_norm(H_next - H) / torch.linalg.matrix_norm(H_next).clamp_min(1e-300)
-        H = H_next
-        converged = change < _SDA_TOLERANCE
-        if bool(converged.all()):
-            break
-    return H, converged & torch.isfinite(H).flatten(-2).all(-1)
+    eye = np.eye(n)
+    converged = np.zeros(A.shape[:-2], dtype=bool)
+    with np.errstate(all="ignore"):
+        for _ in range(_SDA_MAX_ITERATIONS):
+            W = eye + G @ H
+            try:
+                WinvAG = np.linalg.solve(W, np.concatenate([A, G], axis=-1))
+            except np.linalg.LinAlgError:
+                break
+            WinvA, WinvG = WinvAG[..., :n], WinvAG[..., n:]
+            H_next = _symmetric(H + _t(A) @ H @ WinvA)
+            G = _symmetric(G + A @ WinvG @ _t(A))
+            A = A @ WinvA
+            change = _frobenius(H_next - H) / np.maximum(_frobenius(H_next), 1e-300)
+            H = H_next
+            converged = change < _SDA_TOLERANCE
+            if converged.all():
+                break
+    return H, converged & np.isfinite(H).all(axis=(-2, -1))
 
 
 def _gain(A, B, R, P):
+    """K = (R + BᵀPB)⁻¹BᵀPA for NumPy arrays or torch tensors."""
+    if isinstance(A, np.ndarray):
+        return np.linalg.solve(R + _t(B) @ P @ B, _t(B) @ P @ A)
     return torch.linalg.solve(R + B.mT @ P @ B, B.mT @ P @ A)
 
 
-def _certify(A, B, Q, R, P) -> tuple[torch.Tensor, list[str]]:
+def _certify(A, B, Q, R, P) -> tuple[np.ndarray, list[str]]:
     """Check each element of a batched candidate P; return the pass mask and failure reasons."""
-    finite = torch.isfinite(P).flatten(-2).all(-1)
-    P_safe = torch.where(finite[..., None, None], P, torch.zeros_like(P))
-    AtPB = A.mT @ P_safe @ B
-    M = R + B.mT @ P_safe @ B
-    residual = Q + A.mT @ P_safe @ A - AtPB @ torch.linalg.solve(M, AtPB.mT) - P_safe
-    scale = (
-        torch.linalg.matrix_norm(Q)
-        + torch.linalg.matrix_norm(A.mT @ P_safe @ A)
-        + torch.linalg.matrix_norm(P_safe)
-    ).clamp_min(1e-300)
-    relative_residual = torch.linalg.matrix_norm(residual) / scale
-    K = torch.linalg.solve(M, AtPB.mT)
-    radius = torch.linalg.eigvals(A - B @ K).abs().amax(-1)
+    finite = np.isfinite(P).all(axis=(-2, -1))
+    P_safe = np.where(finite[..., None, None], P, 0.0)
+    AtPB = _t(A) @ P_safe @ B
+    K = np.linalg.solve(R + _t(B) @ P_safe @ B, _t(AtPB))
+    residual = Q + _t(A) @ P_safe @ A - AtPB @ K - P_safe
+    scale = _frobenius(Q) + _frobenius(_t(A) @ P_safe @ A) + _frobenius(P_safe)
+    relative_residual = _frobenius(residual) / np.maximum(scale, 1e-300)
+    radius = np.abs(np.linalg.eigvals(A - B @ K)).max(axis=-1)
     ok = finite & (relative_residual < _RESIDUAL_TOLERANCE) & (radius < 1.0 - _STABILITY_MARGIN)
     reasons = []
     for f, res, rho in zip(finite.tolist(), relative_residual.tolist(), radius.tolist()):
@@ -133,50 +149,50 @@ def _certify(A, B, Q, R, P) -> tuple[torch.Tensor, list[str]]:
     return ok, reasons
 
 
+def _first(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
 def _validate_inputs(A, B, Q, R, batch_shape) -> None:
     for name, M in (("A", A), ("B", B), ("Q", Q), ("R", R)):
-        bad = ~torch.isfinite(M).flatten(-2).all(-1)
-        if bool(bad.any()):
-            index = int(bad.flatten().nonzero()[0])
-            raise DareError(f"{_describe(index, batch_shape)}: {name} has NaN or Inf entries")
-    r_ok = torch.linalg.cholesky_ex(R)[1] == 0
-    if not bool(r_ok.all()):
-        index = int((~r_ok).flatten().nonzero()[0])
-        raise DareError(f"{_describe(index, batch_shape)}: R is not symmetric positive definite")
-    q_min = torch.linalg.eigvalsh(Q)[..., 0]
-    q_bad = q_min < -1e-10 * torch.linalg.matrix_norm(Q).clamp_min(1.0)
-    if bool(q_bad.any()):
-        index = int(q_bad.flatten().nonzero()[0])
-        raise DareError(f"{_describe(index, batch_shape)}: Q is not positive semidefinite")
+        bad = ~np.isfinite(M).all(axis=(-2, -1))
+        if bad.any():
+            raise DareError(f"{_describe(_first(bad), batch_shape)}: {name} has NaN or Inf entries")
+    r_min = np.linalg.eigvalsh(R)[..., 0]
+    r_bad = r_min <= 1e-14 * np.maximum(_frobenius(R), 1e-300)
+    if r_bad.any():
+        raise DareError(f"{_describe(_first(r_bad), batch_shape)}: R is not symmetric positive definite")
+    q_min = np.linalg.eigvalsh(Q)[..., 0]
+    q_bad = q_min < -1e-10 * np.maximum(_frobenius(Q), 1.0)
+    if q_bad.any():
+        raise DareError(f"{_describe(_first(q_bad), batch_shape)}: Q is not positive semidefinite")
 
 
-def _solve_forward(A, B, Q, R, solver, batch_shape) -> torch.Tensor:
+def _solve_forward(A, B, Q, R, solver, batch_shape) -> np.ndarray:
     """Solve and certify a flattened batch (N, ...) in float64; re-solve failures with SciPy."""
     _validate_inputs(A, B, Q, R, batch_shape)
     if solver == "doubling":
-        G = _symmetric(B @ torch.linalg.solve(R, B.mT))
+        G = _symmetric(B @ np.linalg.solve(R, _t(B)))
         P, converged = _sda(A, G, Q)
         ok, reasons = _certify(A, B, Q, R, P)
-        failed = (~(ok & converged)).nonzero().flatten().tolist()
+        failed = np.flatnonzero(~(ok & converged)).tolist()
     else:
-        P = torch.full_like(Q, float("nan"))
+        P = np.full_like(Q, np.nan)
         reasons = [""] * len(Q)
         failed = list(range(len(Q)))
     if not failed:
         return P
-    P = P.clone()
     for i in failed:
         try:
-            solution = scipy.linalg.solve_discrete_are(A[i].numpy(), B[i].numpy(), Q[i].numpy(), R[i].numpy())
+            solution = scipy.linalg.solve_discrete_are(A[i], B[i], Q[i], R[i])
         except (np.linalg.LinAlgError, ValueError) as error:
             doubling = reasons[i] or f"doubling did not converge in {_SDA_MAX_ITERATIONS} iterations"
             context = f"{doubling}; " if solver == "doubling" else ""
             raise DareError(_explain(A[i], B[i], i, batch_shape, f"{context}SciPy: {error}")) from error
-        P[i] = _symmetric(torch.from_numpy(solution))
-    index = torch.tensor(failed)
-    ok_retry, retry_reasons = _certify(A[index], B[index], Q[index], R[index], P[index])
+        P[i] = _symmetric(solution)
+    ok_retry, retry_reasons = _certify(A[failed], B[failed], Q[failed], R[failed], P[failed])
     for j, i in enumerate(failed):
-        if not bool(ok_retry[j]):
+        if not ok_retry[j]:
             raise DareError(_explain(A[i], B[i], i, batch_shape, retry_reasons[j]))
     return P
 
@@ -191,34 +207,37 @@ def _explain(A, B, flat_index, batch_shape, reason: str) -> str:
     return f"{where}: no stabilising solution ({reason})"
 
 
-def _unstable_uncontrollable_modes(A: torch.Tensor, B: torch.Tensor) -> list[complex]:
+def _unstable_uncontrollable_modes(A: np.ndarray, B: np.ndarray) -> list[complex]:
     """Eigenvalues λ of A with |λ| ≥ 1 that fail the PBH test rank [A − λI, B] = n."""
     n = A.shape[-1]
-    scale = float(torch.linalg.matrix_norm(torch.cat([A, B], dim=-1))) + 1.0
-    modes = []
-    for z in torch.linalg.eigvals(A).tolist():
-        if abs(z) < 1.0 - _STABILITY_MARGIN:
-            continue
-        pencil = torch.cat([A.to(torch.complex128) - z * torch.eye(n, dtype=torch.complex128), B.to(torch.complex128)], -1)
-        if float(torch.linalg.svdvals(pencil)[-1]) < 1e-9 * scale:
-            modes.append(z)
-    return modes
+    scale = np.linalg.norm(np.concatenate([A, B], axis=-1)) + 1.0
+    return [
+        z for z in np.linalg.eigvals(A)
+        if abs(z) >= 1.0 - _STABILITY_MARGIN
+        and np.linalg.svd(np.concatenate([A - z * np.eye(n), B], axis=-1), compute_uv=False)[-1] < 1e-9 * scale
+    ]
+
+
+def _stein(A: np.ndarray, G: np.ndarray) -> np.ndarray:
+    S = G
+    power = A
+    for _ in range(_STEIN_MAX_ITERATIONS):
+        increment = power @ S @ _t(power)
+        S = S + increment
+        power = power @ power
+        if (_frobenius(increment) <= 1e-16 * _frobenius(S)).all():
+            break
+    return S
 
 
 def solve_stein(A: torch.Tensor, G: torch.Tensor) -> torch.Tensor:
     """Solve S = A S Aᵀ + G for Schur-stable A by Smith doubling (batched, O(n³) per step).
 
     S = Σₖ Aᵏ G (Aᵀ)ᵏ; each doubling step squares A, so ρ(A) = 0.99 needs about 12 steps.
+    Not differentiable; returns float64.
     """
-    S = G
-    power = A
-    for _ in range(_STEIN_MAX_ITERATIONS):
-        increment = power @ S @ power.mT
-        S = S + increment
-        power = power @ power
-        if bool((torch.linalg.matrix_norm(increment) <= 1e-16 * torch.linalg.matrix_norm(S)).all()):
-            break
-    return S
+    as_numpy = lambda M: M.detach().to(torch.float64).numpy()  # noqa: E731
+    return torch.from_numpy(_stein(as_numpy(A), as_numpy(G)))
 
 
 def _vec(M: torch.Tensor) -> torch.Tensor:
@@ -277,8 +296,7 @@ class _DareFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, A, B, Q, R, solver, backward, batch_shape):
-        with torch.no_grad():
-            P = _solve_forward(A, B, Q, R, solver, batch_shape)
+        P = torch.from_numpy(_solve_forward(A.numpy(), B.numpy(), Q.numpy(), R.numpy(), solver, batch_shape))
         ctx.save_for_backward(A, B, R, P)
         ctx.backward_kind = backward
         return P
@@ -286,21 +304,22 @@ class _DareFunction(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_P):
         A, B, R, P = ctx.saved_tensors
-        G = _symmetric(grad_P)
         n, m = B.shape[-2:]
         if ctx.backward_kind == "kronecker":
             J_A, J_B, J_Q, J_R = _kronecker_jacobians(A, B, R, P)
-            g = _vec(G)[..., None, :]
+            g = _vec(grad_P)[..., None, :]
             grads = [
                 _unvec((g @ J).squeeze(-2), rows, cols)
                 for J, (rows, cols) in ((J_A, (n, n)), (J_B, (n, m)), (J_Q, (n, n)), (J_R, (m, m)))
             ]
             return (*grads, None, None, None)
+        A, B, R, P = (M.numpy() for M in (A, B, R, P))
         K = _gain(A, B, R, P)
         A_cl = A - B @ K
-        S = solve_stein(A_cl, G)
+        S = _stein(A_cl, _symmetric(grad_P.detach().numpy()))
         PAclS = P @ A_cl @ S
-        return 2.0 * PAclS, -2.0 * PAclS @ K.mT, S, K @ S @ K.mT, None, None, None
+        grads = (2.0 * PAclS, -2.0 * PAclS @ _t(K), S, K @ S @ _t(K))
+        return (*(torch.from_numpy(g) for g in grads), None, None, None)
 
 
 def _broadcast(A, B, Q, R):
@@ -322,7 +341,7 @@ def _broadcast(A, B, Q, R):
         raise TypeError(f"A, B, Q, R must be floating point, got {dtype}")
 
     def flat(M, rows, cols):
-        return M.to(torch.float64).expand(*batch_shape, rows, cols).reshape(-1, rows, cols)
+        return M.to(torch.float64).expand(*batch_shape, rows, cols).reshape(-1, rows, cols).contiguous()
 
     return flat(A, n, n), flat(B, n, m), flat(Q, n, n), flat(R, m, m), batch_shape, dtype
 

@@ -1,0 +1,90 @@
+"""The partial-knowledge model f_app(x, u; ψ) of the paper (§IV-A, eq. 8–9).
+
+A :class:`PartialModel` keeps its *known* structure and parameters fixed (registered as buffers)
+and exposes its *unknown* physical parameters ψ as trainable ``nn.Parameter``s. Positive physical
+quantities (masses, lengths, gains) are trained through their logarithm, so ψ stays positive
+whatever step an optimiser takes. The model knows nothing of LQR or RL: it provides the dynamics,
+their in-graph linearisation (eq. 12) and the Euler discretisation (eq. 13).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import torch
+from torch import nn
+
+
+class PartialModel(nn.Module):
+    """Base class of partial models f_app(x, u; ψ).
+
+    Subclasses call ``super().__init__(known=..., unknown=...)`` with two mappings from parameter
+    name to physical value, define :attr:`state_dim`, :attr:`input_dim` and implement
+    :meth:`dynamics`. Inside :meth:`dynamics`, :meth:`parameter` returns any parameter, known or
+    unknown, as a physical value.
+
+    Args:
+        known: parameters fixed a priori; stored as float64 buffers and never trained.
+        unknown: initial values of the unknown, positive parameters ψ; trained through their log.
+        discrete: whether :meth:`dynamics` returns the next state x⁺ (a discrete-time model,
+            paper eq. 14) rather than the time derivative ẋ.
+    """
+
+    state_dim: int
+    input_dim: int
+
+    def __init__(self, known: Mapping[str, float], unknown: Mapping[str, float], discrete: bool = False):
+        super().__init__()
+        overlap = set(known) & set(unknown)
+        if overlap:
+            raise ValueError(f"parameters {sorted(overlap)} are declared both known and unknown")
+        for name, value in unknown.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"unknown parameter {name!r} must be a positive finite number, got {value!r}")
+        self.discrete = discrete
+        self.known_names = tuple(known)
+        self.unknown_names = tuple(unknown)
+        for name, value in known.items():
+            self.register_buffer(name, torch.tensor(float(value), dtype=torch.float64))
+        self.log_psi = nn.ParameterDict(
+            {name: nn.Parameter(torch.tensor(math.log(value), dtype=torch.float64)) for name, value in unknown.items()}
+        )
+
+    def parameter(self, name: str) -> torch.Tensor:
+        """The physical value of a known or unknown parameter (a 0-d tensor, in the graph)."""
+        if name in self.log_psi:
+            return self.log_psi[name].exp()
+        if name in self.known_names:
+            return getattr(self, name)
+        raise KeyError(f"{type(self).__name__} has no parameter {name!r}")
+
+    def psi(self) -> dict[str, float]:
+        """Current physical values of the unknown parameters ψ, for logging."""
+        return {name: float(self.log_psi[name].detach().exp()) for name in self.unknown_names}
+
+    def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """ẋ = f_app(x, u; ψ) (continuous) or x⁺ (discrete), batched over leading dimensions."""
+        raise NotImplementedError
+
+    def linearize(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A = ∂f/∂x at (x_d, u_d) and B = ∂f/∂u (paper eq. 12), differentiable functions of ψ.
+
+        Leading dimensions of x_d and u_d (a reference trajectory) give a batch of (A, B).
+        Returns float64 tensors of shapes (..., n, n) and (..., n, m).
+        """
+        x_d = torch.as_tensor(x_d, dtype=torch.float64)
+        u_d = torch.as_tensor(u_d, dtype=torch.float64)
+        jacobian = torch.func.jacrev(self.dynamics, argnums=(0, 1))
+        for _ in range(x_d.dim() - 1):
+            jacobian = torch.func.vmap(jacobian)
+        return jacobian(x_d, u_d)
+
+    @staticmethod
+    def discretize(A: torch.Tensor, B: torch.Tensor, tau: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Explicit Euler discretisation A_dis = I + τA, B_dis = τB (paper eq. 13)."""
+        return torch.eye(A.shape[-1], dtype=A.dtype) + tau * A, tau * B
+
+    def extra_repr(self) -> str:
+        psi = ", ".join(f"{k}={v:.4g}" for k, v in self.psi().items())
+        return f"discrete={self.discrete}, psi=({psi})"

@@ -1,0 +1,47 @@
+"""Partial model of gymnasium's CartPole (paper Table II, left)."""
+
+from __future__ import annotations
+
+import torch
+
+from pkpaper.models.base import PartialModel
+
+TRUE_PARAMETERS = {"masscart": 1.0, "masspole": 0.1, "length": 0.5}
+"""gymnasium CartPole-v1's cart mass m_c (kg), pole mass m_p (kg) and pole half-length l (m)."""
+
+
+class CartPoleModel(PartialModel):
+    """Cart-pole of Florian (2005) as gymnasium CartPole-v1 integrates it.
+
+    State x = (x, ẋ, θ, θ̇) in gymnasium's order, input u = horizontal force in newtons. With
+    temp = (u + m_p l θ̇² sin θ)/(m_c + m_p):
+
+        θ̈ = (g sin θ − cos θ · temp) / (l (4/3 − m_p cos²θ / (m_c + m_p)))
+        ẍ = temp − m_p l θ̈ cos θ / (m_c + m_p)
+
+    The paper's table prints a "1/10" in the θ̈ denominator and the opposite sign on the θ̇²
+    term; gymnasium's equations (θ positive clockwise) are the consistent reading, used here.
+
+    Known: g = 9.8 m/s² and the structure. Unknown ψ: ``masscart``, ``masspole``, ``length``
+    (true values in :data:`TRUE_PARAMETERS`).
+    """
+
+    state_dim = 4
+    input_dim = 1
+
+    def __init__(self, masscart: float = 1.0, masspole: float = 0.1, length: float = 0.5, gravity: float = 9.8):
+        super().__init__(
+            known={"gravity": gravity},
+            unknown={"masscart": masscart, "masspole": masspole, "length": length},
+        )
+
+    def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        g = self.parameter("gravity")
+        m_c, m_p, l = self.parameter("masscart"), self.parameter("masspole"), self.parameter("length")
+        total = m_c + m_p
+        _, x_dot, theta, theta_dot = x.unbind(-1)
+        sin, cos = torch.sin(theta), torch.cos(theta)
+        temp = (u[..., 0] + m_p * l * theta_dot**2 * sin) / total
+        theta_acc = (g * sin - cos * temp) / (l * (4.0 / 3.0 - m_p * cos**2 / total))
+        x_acc = temp - m_p * l * theta_acc * cos / total
+        return torch.stack([x_dot, x_acc, theta_dot, theta_acc], dim=-1)

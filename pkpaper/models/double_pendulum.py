@@ -1,0 +1,91 @@
+"""Partial model of the cart with two poles of gymnasium's InvertedDoublePendulum (paper Table II, right)."""
+
+from __future__ import annotations
+
+import torch
+
+from pkpaper.models.base import PartialModel
+
+TRUE_PARAMETERS = {"mass_cart": 10.471975511965976, "mass_pole1": 4.198738581377792,
+                   "mass_pole2": 4.198738581377792, "length_pole1": 0.6, "length_pole2": 0.6}
+"""MuJoCo's values in gymnasium's inverted_double_pendulum.xml (masses from the capsule geometry)."""
+
+GEAR = 500.0
+"""Actuator gear of the MuJoCo model: force in newtons per unit action."""
+
+F_BIAS_TERMS = {"joint_damping": 0.05, "capsule_inertia_about_centre": 0.155, "uniform_rod_inertia": 0.126}
+"""What MuJoCo contains and the paper's model leaves to f_bias (damping in N·m·s/rad; inertias in kg·m²)."""
+
+
+class DoublePendulumModel(PartialModel):
+    """Cart with two uniform rods, from Lagrangian mechanics, as in the paper's Table II.
+
+    State x = (x, θ₁, θ₂, ẋ, θ̇₁, θ̇₂) with *absolute* angles from the vertical (θ = 0 upright,
+    positive towards +x), input u = force on the cart in newtons. The equations of motion are
+    M(q) q̈ = f(q, q̇, u), with q = (x, θ₁, θ₂), a = (m₁/2 + m₂) L₁ and b = m₂ L₂ / 2:
+
+        M = [[m₀ + m₁ + m₂,  a cos θ₁,                b cos θ₂],
+             [a cos θ₁,      (m₁/3 + m₂) L₁²,         b L₁ cos(θ₁ − θ₂)],
+             [b cos θ₂,      b L₁ cos(θ₁ − θ₂),       m₂ L₂² / 3]]
+        f = [u + a sin θ₁ θ̇₁² + b sin θ₂ θ̇₂²,
+             −b L₁ sin(θ₁ − θ₂) θ̇₂² + g a sin θ₁,
+             b L₁ sin(θ₁ − θ₂) θ̇₁² + g b sin θ₂]
+
+    solved with :func:`torch.linalg.solve`. Known: g = 9.81 m/s² (MuJoCo's) and the structure.
+    Unknown ψ: ``mass_cart`` m₀, ``mass_pole1`` m₁, ``mass_pole2`` m₂, ``length_pole1`` L₁,
+    ``length_pole2`` L₂. Joint damping and the capsules' inertia (:data:`F_BIAS_TERMS`) are not
+    modelled: they are part of f_bias.
+    """
+
+    state_dim = 6
+    input_dim = 1
+
+    def __init__(
+        self,
+        mass_cart: float = TRUE_PARAMETERS["mass_cart"],
+        mass_pole1: float = TRUE_PARAMETERS["mass_pole1"],
+        mass_pole2: float = TRUE_PARAMETERS["mass_pole2"],
+        length_pole1: float = TRUE_PARAMETERS["length_pole1"],
+        length_pole2: float = TRUE_PARAMETERS["length_pole2"],
+        gravity: float = 9.81,
+    ):
+        super().__init__(
+            known={"gravity": gravity},
+            unknown={"mass_cart": mass_cart, "mass_pole1": mass_pole1, "mass_pole2": mass_pole2,
+                     "length_pole1": length_pole1, "length_pole2": length_pole2},
+        )
+
+    def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        g = self.parameter("gravity")
+        m0, m1, m2 = (self.parameter(k) for k in ("mass_cart", "mass_pole1", "mass_pole2"))
+        L1, L2 = self.parameter("length_pole1"), self.parameter("length_pole2")
+        _, th1, th2, x_dot, w1, w2 = x.unbind(-1)
+        a = (0.5 * m1 + m2) * L1
+        b = 0.5 * m2 * L2
+        c1, c2, c12 = torch.cos(th1), torch.cos(th2), torch.cos(th1 - th2)
+        s1, s2, s12 = torch.sin(th1), torch.sin(th2), torch.sin(th1 - th2)
+        total = (m0 + m1 + m2).expand_as(c1)
+        mass_matrix = torch.stack([
+            torch.stack([total, a * c1, b * c2], -1),
+            torch.stack([a * c1, ((m1 / 3 + m2) * L1**2).expand_as(c1), b * L1 * c12], -1),
+            torch.stack([b * c2, b * L1 * c12, (m2 * L2**2 / 3).expand_as(c1)], -1),
+        ], -2)
+        forces = torch.stack([
+            u[..., 0] + a * s1 * w1**2 + b * s2 * w2**2,
+            -b * L1 * s12 * w2**2 + g * a * s1,
+            b * L1 * s12 * w1**2 + g * b * s2,
+        ], -1)
+        accelerations = torch.linalg.solve(mass_matrix, forces)
+        return torch.cat([torch.stack([x_dot, w1, w2], -1), accelerations], -1)
+
+
+def observation_to_state(obs: torch.Tensor) -> torch.Tensor:
+    """Map InvertedDoublePendulum-v5 observations to the model state (batched).
+
+    The observation is (x, sin φ₁, sin φ₂, cos φ₁, cos φ₂, ẋ, φ̇₁, φ̇₂, constraint force) with φ₂
+    measured relative to the first pole, so θ₁ = φ₁ and θ₂ = φ₁ + φ₂. Velocities in the
+    observation are clipped to ±10 by gymnasium.
+    """
+    phi1 = torch.atan2(obs[..., 1], obs[..., 3])
+    phi2 = torch.atan2(obs[..., 2], obs[..., 4])
+    return torch.stack([obs[..., 0], phi1, phi1 + phi2, obs[..., 5], obs[..., 6], obs[..., 6] + obs[..., 7]], -1)

@@ -1,0 +1,151 @@
+"""Actor and critic networks shared by every agent (Spinning Up's ``core.py`` conventions).
+
+Actor contract (shapes for a batch of B observations of dimension d, actions of dimension k):
+
+* :class:`DeterministicActor` — ``actor(obs) -> act`` of shape (B, k), inside the action box.
+* :class:`SquashedGaussianActor` — ``actor(obs, deterministic, with_logprob) -> (act, logp)``,
+  act of shape (B, k) inside the box, logp of shape (B,) (or None).
+* :class:`GaussianActor` — ``actor.distribution(obs)`` is a diagonal Normal over (B, k);
+  ``actor.log_prob(dist, act)`` sums over the action dimension. Actions are not squashed;
+  the environment clips them (Spinning Up's VPG/PPO convention).
+
+Every actor accepts an optional ``prior``: a module mapping observations to a baseline action
+in environment units (the PK controller û of paper eq. 16). With a prior, the network is the
+residual δu of paper eq. 18, and the last layer of its mean head starts at zero, so the initial
+policy *is* the prior (paper §IV-B: "we set the initial value of δu to 0"). Without a prior the
+actor is the plain MLP actor of the baseline algorithm.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.distributions import Normal
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+
+
+def mlp(sizes: Sequence[int], activation: type[nn.Module], output_activation: type[nn.Module] = nn.Identity) -> nn.Sequential:
+    """Fully connected network with `activation` between layers."""
+    layers: list[nn.Module] = []
+    for j in range(len(sizes) - 1):
+        layers += [nn.Linear(sizes[j], sizes[j + 1]), activation() if j < len(sizes) - 2 else output_activation()]
+    return nn.Sequential(*layers)
+
+
+def _zero_(layer: nn.Linear) -> None:
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+
+
+def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
+    if not bool(torch.isfinite(act).all()):
+        raise FloatingPointError(f"{who} produced a non-finite action {act.detach().flatten()[:8].tolist()}")
+    return act
+
+
+class DeterministicActor(nn.Module):
+    """a = a_max · tanh(z), z = net(obs) + prior(obs)/a_max (TD3).
+
+    With a prior, tanh keeps the small-signal behaviour of the prior (slope 1 at 0: a ≈ û for
+    |û| ≪ a_max) while its gradient never vanishes at the bounds, unlike clipping; large prior
+    actions are compressed smoothly toward the bound.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, act_limit: float, hidden: Sequence[int] = (256, 256),
+                 activation: type[nn.Module] = nn.ReLU, prior: nn.Module | None = None):
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, act_dim], activation)
+        self.act_limit = float(act_limit)
+        self.prior = prior
+        if prior is not None:
+            _zero_(self.net[-2])
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        z = self.net(obs)
+        if self.prior is not None:
+            z = z + self.prior(obs) / self.act_limit
+        return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
+
+
+class SquashedGaussianActor(nn.Module):
+    """Tanh-squashed Gaussian policy of SAC; pre-tanh mean μ = net_μ(obs) + prior(obs)/a_max."""
+
+    def __init__(self, obs_dim: int, act_dim: int, act_limit: float, hidden: Sequence[int] = (256, 256),
+                 activation: type[nn.Module] = nn.ReLU, prior: nn.Module | None = None):
+        super().__init__()
+        self.trunk = mlp([obs_dim, *hidden], activation, activation)
+        self.mu_layer = nn.Linear(hidden[-1], act_dim)
+        self.log_std_layer = nn.Linear(hidden[-1], act_dim)
+        self.act_limit = float(act_limit)
+        self.prior = prior
+        if prior is not None:
+            _zero_(self.mu_layer)
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False, with_logprob: bool = True):
+        features = self.trunk(obs)
+        mu = self.mu_layer(features)
+        if self.prior is not None:
+            mu = mu + self.prior(obs) / self.act_limit
+        log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, LOG_STD_MAX)
+        std = log_std.exp()
+        u = mu if deterministic else mu + std * torch.randn_like(mu)
+        logp = None
+        if with_logprob:
+            # log N(u) − Σ log(1 − tanh²u) − k log a_max, the tanh term in its stable form
+            logp = Normal(mu, std).log_prob(u).sum(-1)
+            logp = logp - (2 * (math.log(2) - u - nn.functional.softplus(-2 * u))).sum(-1)
+            logp = logp - u.shape[-1] * math.log(self.act_limit)
+        act = _check_finite(self.act_limit * torch.tanh(u), type(self).__name__)
+        return act, logp
+
+
+class GaussianActor(nn.Module):
+    """Diagonal Gaussian policy of VPG/PPO: mean = net(obs) + prior(obs), state-independent log σ."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64),
+                 activation: type[nn.Module] = nn.Tanh, prior: nn.Module | None = None, log_std_init: float = -0.5):
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, act_dim], activation)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        self.prior = prior
+        if prior is not None:
+            _zero_(self.net[-2])
+
+    def mean(self, obs: torch.Tensor) -> torch.Tensor:
+        mu = self.net(obs)
+        if self.prior is not None:
+            mu = mu + self.prior(obs)
+        return _check_finite(mu, type(self).__name__)
+
+    def distribution(self, obs: torch.Tensor) -> Normal:
+        return Normal(self.mean(obs), self.log_std.exp())
+
+    @staticmethod
+    def log_prob(dist: Normal, act: torch.Tensor) -> torch.Tensor:
+        return dist.log_prob(act).sum(-1)
+
+
+class QCritic(nn.Module):
+    """Q(obs, act) → (B,)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256), activation: type[nn.Module] = nn.ReLU):
+        super().__init__()
+        self.q = mlp([obs_dim + act_dim, *hidden, 1], activation)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.q(torch.cat([obs, act], dim=-1)).squeeze(-1)
+
+
+class VCritic(nn.Module):
+    """V(obs) → (B,)."""
+
+    def __init__(self, obs_dim: int, hidden: Sequence[int] = (64, 64), activation: type[nn.Module] = nn.Tanh):
+        super().__init__()
+        self.v = mlp([obs_dim, *hidden, 1], activation)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.v(obs).squeeze(-1)

@@ -1,0 +1,110 @@
+"""The partial-knowledge (PK) control module inside an RL policy (paper §IV-B, Fig. 2).
+
+:class:`PKController` turns a :class:`~pkpaper.models.PartialModel` into the baseline action
+û(ψ) = −K(ψ)(x − x_d) + u_d (eq. 16): linearise f_app(ψ) at the set point in the graph (eq. 12),
+Euler-discretise (eq. 13; skipped for a discrete model, eq. 14), solve the DARE and form K (eq. 17)
+with :mod:`pkpaper.dlqr`. Gradients reach the unknown parameters ψ through K; the known ones are
+buffers and receive none.
+
+The actor heads add the residual network δu(x), whose last layer starts at zero, so u = û + δu
+(eq. 18) and the untrained policy is the LQR controller of the initial model:
+
+* :class:`PKDeterministicActor` for TD3, :class:`PKSquashedGaussianActor` for SAC,
+  :class:`PKGaussianActor` for policy gradient and PPO (see :mod:`pkpaper.networks`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+from pkpaper.dlqr import lqr_gain
+from pkpaper.models.base import PartialModel
+from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
+
+
+def _identity(obs: torch.Tensor) -> torch.Tensor:
+    return obs
+
+
+class PKController(nn.Module):
+    """û(ψ) = −K(ψ)(x − x_d) + u_d in the environment's action units (paper eq. 16–17).
+
+    Args:
+        model: the partial model f_app(x, u; ψ); its unknown parameters are trained through K.
+        Q: state weight (n, n) of the LQR cost (paper eq. 2).
+        R: input weight (m, m), in the model's input units.
+        x_d: set point state (n,).
+        u_d: set point input (m,), in the model's input units.
+        tau: Euler step of the discretisation; ignored (may be None) for a discrete model.
+        obs_to_state: maps a batch of observations to model states; identity by default.
+        action_scale: model input units per unit of environment action (e.g. 10 N for CartPole),
+            so that the returned action is û / action_scale.
+
+    K depends on ψ alone, never on the batch: one DARE solve per call. Outside autograd (acting,
+    evaluation, target computation) K is cached until a parameter of the model changes.
+    """
+
+    def __init__(self, model: PartialModel, Q, R, x_d, u_d, tau: float | None,
+                 obs_to_state: Callable[[torch.Tensor], torch.Tensor] = _identity, action_scale: float = 1.0):
+        super().__init__()
+        if not model.discrete and tau is None:
+            raise ValueError("a continuous-time model needs the discretisation step tau")
+        self.model = model
+        as64 = lambda v: torch.as_tensor(v, dtype=torch.float64)  # noqa: E731
+        self.register_buffer("Q", as64(Q))
+        self.register_buffer("R", as64(R))
+        self.register_buffer("x_d", as64(x_d))
+        self.register_buffer("u_d", as64(u_d))
+        n, m = model.state_dim, model.input_dim
+        for name, shape in (("Q", (n, n)), ("R", (m, m)), ("x_d", (n,)), ("u_d", (m,))):
+            if tuple(getattr(self, name).shape) != shape:
+                raise ValueError(f"{name} must have shape {shape} for {type(model).__name__}, got {tuple(getattr(self, name).shape)}")
+        self.tau = tau
+        self.obs_to_state = obs_to_state
+        self.action_scale = float(action_scale)
+        self._cache: tuple[tuple, torch.Tensor] | None = None
+
+    def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14)."""
+        A, B = self.model.linearize(self.x_d, self.u_d)
+        return (A, B) if self.model.discrete else self.model.discretize(A, B, self.tau)
+
+    def gain(self) -> torch.Tensor:
+        """K(ψ), shape (m, n), float64, differentiable in ψ."""
+        key = tuple((p.data_ptr(), p._version) for p in self.model.parameters())
+        if not torch.is_grad_enabled() and self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        A, B = self.linear_model()
+        K, _ = lqr_gain(A, B, self.Q, self.R)
+        if not torch.is_grad_enabled():
+            self._cache = (key, K)
+        return K
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        state = self.obs_to_state(obs).to(torch.float64)
+        u = -(state - self.x_d) @ self.gain().mT + self.u_d
+        return (u / self.action_scale).to(obs.dtype)
+
+
+class PKDeterministicActor(DeterministicActor):
+    """TD3 actor a = a_max · tanh((û + δu)/a_max); δu starts at zero (see :class:`DeterministicActor`)."""
+
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float, **kwargs):
+        super().__init__(obs_dim, act_dim, act_limit, prior=controller, **kwargs)
+
+
+class PKSquashedGaussianActor(SquashedGaussianActor):
+    """SAC actor with pre-tanh mean û/a_max + δμ(x); log σ from the network."""
+
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float, **kwargs):
+        super().__init__(obs_dim, act_dim, act_limit, prior=controller, **kwargs)
+
+
+class PKGaussianActor(GaussianActor):
+    """VPG/PPO actor with mean û + δμ(x) and a state-independent log σ."""
+
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, **kwargs):
+        super().__init__(obs_dim, act_dim, prior=controller, **kwargs)

@@ -1,0 +1,38 @@
+"""One plotting style for every figure, and byte-stable saving to figures/."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib as mpl
+import matplotlib.pyplot as plt
+
+ROOT = Path(__file__).resolve().parent.parent
+FIGURES = ROOT / "figures"
+
+COLORS = {
+    "PK-SAC": "#c0392b", "SAC": "#e69f9a",
+    "PK-TD3": "#1f5fa8", "TD3": "#8fb4de",
+    "PK-PG": "#1e8449", "PG": "#93c9a0",
+    "PK-PPO": "#7d3c98", "PPO": "#c9a6d6",
+    "LQR": "#333333",
+}
+"""A PK method and its base algorithm share a hue: dark for PK, light for the baseline."""
+
+
+def use_style() -> None:
+    """Paper-like defaults: serif-free, light grid, no top/right spines."""
+    mpl.rcParams.update({
+        "figure.dpi": 110, "savefig.dpi": 200, "font.size": 10, "axes.titlesize": 11,
+        "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False, "axes.spines.right": False,
+        "legend.frameon": False, "svg.hashsalt": "pkpaper", "pdf.compression": 9,
+    })
+
+
+def save_figure(fig: plt.Figure, name: str) -> list[Path]:
+    """Save `fig` as figures/<name>.png and .pdf without timestamps, so reruns give the same bytes."""
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    paths = [FIGURES / f"{name}.png", FIGURES / f"{name}.pdf"]
+    fig.savefig(paths[0], bbox_inches="tight", metadata={"Software": None})
+    fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None, "Producer": None, "Creator": None})
+    return paths

@@ -1,0 +1,215 @@
+"""Partial models against finite differences, gymnasium and MuJoCo; the PK actor against python-control."""
+
+import control
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from pkpaper.models import CartPoleModel, DoublePendulumModel
+from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
+from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
+from pkpaper.pk import PKController, PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
+
+F64 = torch.float64
+
+
+def central_differences(f, x, u, eps=1e-6):
+    n, m = x.shape[-1], u.shape[-1]
+    A = torch.stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in torch.eye(n, dtype=F64)], -1)
+    B = torch.stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in torch.eye(m, dtype=F64)], -1)
+    return A, B
+
+
+@pytest.mark.parametrize("model", [CartPoleModel(0.7, 0.3, 0.8), DoublePendulumModel(8.0, 3.0, 5.0, 0.5, 0.7)],
+                         ids=["cartpole", "double_pendulum"])
+def test_linearize_matches_finite_differences(model):
+    rng = np.random.default_rng(0)
+    with torch.no_grad():
+        for _ in range(5):
+            x = torch.from_numpy(rng.uniform(-1, 1, model.state_dim))
+            u = torch.from_numpy(rng.uniform(-5, 5, model.input_dim))
+            A, B = model.linearize(x, u)
+            A_fd, B_fd = central_differences(model.dynamics, x, u)
+            torch.testing.assert_close(A, A_fd, rtol=1e-6, atol=1e-7)
+            torch.testing.assert_close(B, B_fd, rtol=1e-6, atol=1e-7)
+
+
+def test_linearize_batched_reference_and_float32():
+    model = CartPoleModel()
+    x_ref = torch.randn(7, 4, dtype=F64) * 0.1
+    A, B = model.linearize(x_ref, torch.zeros(7, 1, dtype=F64))
+    assert A.shape == (7, 4, 4) and B.shape == (7, 4, 1)
+    torch.testing.assert_close(A[3], model.linearize(x_ref[3], torch.zeros(1, dtype=F64))[0])
+    xdot32 = model.dynamics(x_ref.float(), torch.ones(7, 1))
+    assert xdot32.dtype == torch.float32
+
+
+@pytest.mark.parametrize("action", [0, 1])
+def test_cartpole_euler_step_equals_gymnasium(action):
+    env = gym.make("CartPole-v1").unwrapped
+    env.reset(seed=3)
+    model = CartPoleModel()
+    for _ in range(8):  # stays inside the 12° termination bound, where gymnasium warns
+        state = np.array(env.state, dtype=np.float64)
+        env.step(action)
+        force = torch.tensor([10.0 if action == 1 else -10.0], dtype=F64)
+        with torch.no_grad():
+            predicted = torch.from_numpy(state) + 0.02 * model.dynamics(torch.from_numpy(state), force)
+        np.testing.assert_allclose(predicted.numpy(), np.array(env.state), rtol=1e-12, atol=1e-12)
+
+
+def mujoco_idp():
+    env = gym.make("InvertedDoublePendulum-v5").unwrapped
+    env.reset(seed=0)
+    return env.model, env.data
+
+
+def model_state_from_mujoco(qpos, qvel):
+    return np.array([qpos[0], qpos[1], qpos[1] + qpos[2], qvel[0], qvel[1], qvel[1] + qvel[2]])
+
+
+def rk4(model, x, u, dt, substeps):
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = model.dynamics(x, u)
+        k2 = model.dynamics(x + h / 2 * k1, u)
+        k3 = model.dynamics(x + h / 2 * k2, u)
+        k4 = model.dynamics(x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_double_pendulum_step_against_mujoco():
+    """One 0.05 s step from random near-upright states; differences are f_bias (damping, inertia)."""
+    mj_model, data = mujoco_idp()
+    model = DoublePendulumModel()
+    rng = np.random.default_rng(1)
+    errors = []
+    for _ in range(10):
+        qpos, qvel = rng.uniform(-0.1, 0.1, 3), rng.normal(0, 0.3, 3)
+        action = rng.uniform(-0.2, 0.2)
+        data.qpos[:], data.qvel[:], data.ctrl[:] = qpos, qvel, action
+        mujoco.mj_forward(mj_model, data)
+        for _ in range(5):
+            mujoco.mj_step(mj_model, data)
+        truth = model_state_from_mujoco(data.qpos, data.qvel)
+        x0 = torch.from_numpy(model_state_from_mujoco(qpos, qvel))
+        with torch.no_grad():
+            predicted = rk4(model, x0, torch.tensor([GEAR * action], dtype=F64), 0.05, 5).numpy()
+        change = truth - x0.numpy()
+        errors.append(np.linalg.norm(predicted - truth) / np.linalg.norm(change))
+    print(f"double pendulum one-step error relative to the state change: median {np.median(errors):.3f}, max {np.max(errors):.3f}")
+    assert np.max(errors) < 0.2
+
+
+def test_double_pendulum_unstable_eigenvalues_against_mujoco():
+    mj_model, data = mujoco_idp()
+    eps = 1e-6
+
+    def qacc(qpos, qvel, ctrl=0.0):
+        data.qpos[:], data.qvel[:], data.ctrl[:] = qpos, qvel, ctrl
+        mujoco.mj_forward(mj_model, data)
+        return data.qacc.copy()
+
+    zero = np.zeros(3)
+    A_mj = np.zeros((6, 6))
+    A_mj[:3, 3:] = np.eye(3)
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = eps
+        plus = qacc(zero + e[:3], zero + e[3:])
+        minus = qacc(zero - e[:3], zero - e[3:])
+        A_mj[3:, j] = (plus - minus) / (2 * eps)
+    with torch.no_grad():
+        A, _ = DoublePendulumModel().linearize(torch.zeros(6, dtype=F64), torch.zeros(1, dtype=F64))
+    ours = np.sort(np.linalg.eigvals(A.numpy()).real)[-2:]
+    theirs = np.sort(np.linalg.eigvals(A_mj).real)[-2:]
+    print(f"unstable eigenvalues: model {ours}, MuJoCo {theirs}")
+    np.testing.assert_allclose(ours, theirs, rtol=0.15)
+
+
+def test_observation_to_state_uses_absolute_angles():
+    env = gym.make("InvertedDoublePendulum-v5").unwrapped
+    obs, _ = env.reset(seed=4)
+    state = observation_to_state(torch.from_numpy(obs)).numpy()
+    expected = model_state_from_mujoco(env.data.qpos, env.data.qvel)
+    np.testing.assert_allclose(state, expected, atol=1e-12)
+
+
+def cartpole_controller(model):
+    return PKController(model, Q=np.diag([1.0, 1.0, 10.0, 1.0]), R=np.eye(1) * 0.1, x_d=np.zeros(4), u_d=np.zeros(1),
+                        tau=0.02, action_scale=10.0)
+
+
+@pytest.mark.parametrize("head", ["deterministic", "squashed", "gaussian"])
+def test_actor_mean_equals_python_control_lqr(head):
+    model = CartPoleModel(**CARTPOLE_TRUE)
+    controller = cartpole_controller(model)
+    with torch.no_grad():
+        A, B = model.linearize(torch.zeros(4, dtype=F64), torch.zeros(1, dtype=F64))
+    K_ref, _, _ = control.dlqr(np.eye(4) + 0.02 * A.numpy(), 0.02 * B.numpy(), controller.Q.numpy(), controller.R.numpy())
+    obs = torch.randn(16, 4, dtype=torch.float64) * 0.01
+    expected = -(obs.numpy() @ K_ref.T) / 10.0
+    if head == "deterministic":
+        actor = PKDeterministicActor(controller, 4, 1, act_limit=1.0).double()
+        action = torch.atanh(actor(obs))
+    elif head == "squashed":
+        actor = PKSquashedGaussianActor(controller, 4, 1, act_limit=1.0).double()
+        action = torch.atanh(actor(obs, deterministic=True, with_logprob=False)[0])
+    else:
+        actor = PKGaussianActor(controller, 4, 1).double()
+        action = actor.mean(obs)
+    np.testing.assert_allclose(action.detach().numpy(), expected, rtol=1e-8, atol=1e-10)
+
+
+def test_gradients_reach_psi_but_not_known_parameters():
+    model = CartPoleModel(0.5, 0.3, 0.9)
+    actor = PKSquashedGaussianActor(cartpole_controller(model), 4, 1, act_limit=1.0)
+    obs = torch.randn(32, 4) * 0.1
+    act, logp = actor(obs)
+    (act.square().sum() + logp.sum()).backward()
+    for name, p in model.log_psi.items():
+        assert p.grad is not None and float(p.grad.abs()) > 0, name
+    assert all(not b.requires_grad for b in model.buffers())
+    trainable = {name for name, p in actor.named_parameters() if p.requires_grad}
+    assert {"prior.model.log_psi.masscart", "prior.model.log_psi.masspole", "prior.model.log_psi.length"} <= trainable
+    assert not any("gravity" in name for name in trainable)
+
+
+@pytest.mark.parametrize("make_model,true", [
+    (lambda: CartPoleModel(0.5, 0.3, 0.9), CARTPOLE_TRUE),
+    (lambda: DoublePendulumModel(9.0, 3.5, 4.8, 0.55, 0.65), IDP_TRUE),
+], ids=["cartpole", "double_pendulum"])
+def test_one_step_toward_the_true_gain_moves_psi_toward_the_truth(make_model, true):
+    model = make_model()
+    n = model.state_dim
+    controller = PKController(model, Q=np.eye(n), R=np.eye(1) * 1e-3, x_d=np.zeros(n), u_d=np.zeros(1), tau=0.02)
+    with torch.no_grad():
+        K_true = PKController(type(model)(**true), Q=np.eye(n), R=np.eye(1) * 1e-3, x_d=np.zeros(n),
+                              u_d=np.zeros(1), tau=0.02).gain()
+
+    def distance():
+        return sum((np.log(model.psi()[k]) - np.log(v)) ** 2 for k, v in true.items()) ** 0.5
+
+    before = distance()
+    loss = ((controller.gain() - K_true) / K_true.abs().clamp_min(1e-3)).square().sum()
+    loss.backward()
+    # a gradient step of fixed length 0.01 in log ψ: to first order it reduces the distance to
+    # the truth whenever the loss is locally quadratic, g·(ψ − ψ*) ≈ |J(ψ − ψ*)|² ≥ 0
+    step = 0.01 / torch.cat([p.grad.reshape(1) for p in model.parameters()]).norm()
+    torch.optim.SGD(model.parameters(), lr=float(step)).step()
+    assert distance() < before
+
+
+def test_gain_is_cached_outside_autograd_and_refreshed_after_a_step():
+    model = CartPoleModel(0.5, 0.3, 0.9)
+    controller = cartpole_controller(model)
+    with torch.no_grad():
+        K1 = controller.gain()
+        assert controller.gain() is K1
+    with torch.no_grad():
+        model.log_psi["length"].add_(0.1)
+        K2 = controller.gain()
+    assert not torch.equal(K1, K2)
