@@ -1,0 +1,70 @@
+"""Classical LQR baselines and the evaluation helper (paper §V-A, "Comparisons with LQR").
+
+:class:`LQRPolicy` is the controller a control engineer would design from a partial model at
+fixed parameter values: linearise at the set point, discretise, and take the gain from
+python-control's :func:`control.dlqr`; actions are clipped to the environment's box.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import control
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+
+from pkpaper.pk import PKController
+
+
+class LQRPolicy:
+    """u = clip(−K(x − x_d) + u_d) / action_scale with K from :func:`control.dlqr`.
+
+    Args:
+        controller: a :class:`PKController` whose model holds the parameter values to design with
+            (it supplies the model, Q, R, set point, τ, observation map and action scale).
+        low, high: the environment's action bounds.
+    """
+
+    def __init__(self, controller: PKController, low, high):
+        with torch.no_grad():
+            A, B = controller.linear_model()
+        self.K, _, _ = control.dlqr(A.numpy(), B.numpy(), controller.Q.numpy(), controller.R.numpy())
+        self.controller = controller
+        self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            state = self.controller.obs_to_state(torch.as_tensor(obs, dtype=torch.float64)).numpy()
+        u = -self.K @ (state - self.controller.x_d.numpy()) + self.controller.u_d.numpy()
+        return np.clip(u / self.controller.action_scale, self.low, self.high).astype(np.float32)
+
+
+def evaluate(policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: int, seed: int = 0,
+             env_kwargs: dict | None = None, reset_options: dict | None = None) -> pd.DataFrame:
+    """Run `policy` for `episodes` episodes, reset with seeds seed, seed + 1, …
+
+    Returns one row per episode: ``episode``, ``seed``, ``return``, ``length`` and, where the
+    environment reports them, ``rail_hits`` (steps against the rail) and ``fell`` (ever fell).
+    """
+    env = gym.make(env_id, **(env_kwargs or {}))
+    rows = []
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode, options=reset_options)
+            total, length, rail_hits, fell, done = 0.0, 0, 0, False, False
+            while not done:
+                obs, reward, terminated, truncated, info = env.step(policy(obs))
+                total += float(reward)
+                length += 1
+                rail_hits += int(info.get("rail_hit", False))
+                fell |= bool(info.get("fallen", False))
+                done = terminated or truncated
+            row = {"episode": episode, "seed": seed + episode, "return": total, "length": length}
+            if "rail_hit" in info:
+                row.update(rail_hits=rail_hits, fell=fell)
+            rows.append(row)
+    finally:
+        env.close()
+    return pd.DataFrame(rows)
