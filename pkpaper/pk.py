@@ -25,7 +25,8 @@ from pkpaper.models.base import PartialModel
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 
 
-def _identity(obs: torch.Tensor) -> torch.Tensor:
+def identity(obs: torch.Tensor) -> torch.Tensor:
+    """The default observation → state map: the observation is the state."""
     return obs
 
 
@@ -48,7 +49,7 @@ class PKController(nn.Module):
     """
 
     def __init__(self, model: PartialModel, Q, R, x_d, u_d, tau: float | None,
-                 obs_to_state: Callable[[torch.Tensor], torch.Tensor] = _identity, action_scale: float = 1.0):
+                 obs_to_state: Callable[[torch.Tensor], torch.Tensor] = identity, action_scale: float = 1.0):
         super().__init__()
         if not model.discrete and tau is None:
             raise ValueError("a continuous-time model needs the discretisation step tau")

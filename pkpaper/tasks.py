@@ -16,11 +16,7 @@ from pkpaper.envs.cartpole import FORCE_SCALE
 from pkpaper.models import CartPoleModel, DoublePendulumModel, PartialModel
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
-from pkpaper.pk import PKController
-
-
-def _identity(obs):
-    return obs
+from pkpaper.pk import PKController, identity
 
 
 @dataclass(frozen=True)
@@ -45,7 +41,7 @@ class Task:
     R: np.ndarray
     tau: float
     action_scale: float
-    obs_to_state: Callable = _identity
+    obs_to_state: Callable = identity
     env_kwargs: dict = field(default_factory=dict)
 
     def controller(self, psi: dict | None = None) -> PKController:
