@@ -1,0 +1,109 @@
+"""Soft actor-critic (Haarnoja et al. 2018) with Spinning Up's defaults; PK-SAC is the same code
+with a :class:`~pkpaper.pk.PKSquashedGaussianActor` (paper §V-A)."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from pkpaper.networks import QCritic, SquashedGaussianActor
+
+
+@dataclass
+class SACConfig:
+    """Hyperparameters of SAC (Spinning Up defaults)."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    polyak: float = 0.995
+    """Target networks: θ_targ ← polyak θ_targ + (1 − polyak) θ."""
+    lr: float = 1e-3
+    """Adam learning rate of the actor and of the critics."""
+    alpha: float = 0.2
+    """Entropy coefficient (initial value when `autotune_alpha`)."""
+    autotune_alpha: bool = False
+    """Adapt α toward the target entropy −dim(A) (Haarnoja et al. 2018b)."""
+    batch_size: int = 100
+    """Minibatch size of each gradient update."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (transitions)."""
+    start_steps: int = 10_000
+    """Steps of uniform random actions before the policy acts. Set 0 for PK-SAC: random warm-up
+    throws away the prior the PK module brings."""
+    update_after: int = 1000
+    """Environment steps collected before the first update."""
+    update_every: int = 50
+    """Steps between update phases; each phase makes this many updates (ratio 1)."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the critics (and of the default MLP actor)."""
+
+
+class SAC:
+    """SAC agent around any actor obeying the :class:`SquashedGaussianActor` contract.
+
+    Args:
+        obs_dim, act_dim: observation and action dimensions.
+        act_limit: the symmetric action bound a_max.
+        config: hyperparameters.
+        actor: the policy; default a plain MLP :class:`SquashedGaussianActor`.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, act_limit: float, config: SACConfig | None = None,
+                 actor: nn.Module | None = None):
+        self.config = config = config or SACConfig()
+        self.actor = actor if actor is not None else SquashedGaussianActor(obs_dim, act_dim, act_limit, config.hidden)
+        self.q1, self.q2 = QCritic(obs_dim, act_dim, config.hidden), QCritic(obs_dim, act_dim, config.hidden)
+        self.q1_targ, self.q2_targ = copy.deepcopy(self.q1), copy.deepcopy(self.q2)
+        for p in itertools.chain(self.q1_targ.parameters(), self.q2_targ.parameters()):
+            p.requires_grad_(False)
+        self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
+        self.pi_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.log_alpha = torch.tensor(float(np.log(config.alpha)), requires_grad=config.autotune_alpha)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr) if config.autotune_alpha else None
+        self.target_entropy = -float(act_dim)
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        with torch.no_grad():
+            action, _ = self.actor(torch.as_tensor(obs, dtype=torch.float32), deterministic, with_logprob=False)
+        return action.numpy()
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        c = self.config
+        alpha = self.log_alpha.exp().detach()
+        o, a, r, o2, d = batch["obs"], batch["act"], batch["rew"], batch["next_obs"], batch["done"]
+        with torch.no_grad():
+            a2, logp2 = self.actor(o2)
+            q_targ = torch.min(self.q1_targ(o2, a2), self.q2_targ(o2, a2))
+            backup = r + c.gamma * (1 - d) * (q_targ - alpha * logp2)
+        loss_q = ((self.q1(o, a) - backup) ** 2).mean() + ((self.q2(o, a) - backup) ** 2).mean()
+        self.q_optimizer.zero_grad()
+        loss_q.backward()
+        self.q_optimizer.step()
+
+        for p in self.q_params:
+            p.requires_grad_(False)
+        pi, logp = self.actor(o)
+        loss_pi = (alpha * logp - torch.min(self.q1(o, pi), self.q2(o, pi))).mean()
+        self.pi_optimizer.zero_grad()
+        loss_pi.backward()
+        self.pi_optimizer.step()
+        for p in self.q_params:
+            p.requires_grad_(True)
+
+        if self.alpha_optimizer is not None:
+            loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+            self.alpha_optimizer.zero_grad()
+            loss_alpha.backward()
+            self.alpha_optimizer.step()
+
+        with torch.no_grad():
+            for net, targ in ((self.q1, self.q1_targ), (self.q2, self.q2_targ)):
+                for p, p_targ in zip(net.parameters(), targ.parameters()):
+                    p_targ.mul_(c.polyak).add_((1 - c.polyak) * p)
+        return {"loss_q": float(loss_q), "loss_pi": float(loss_pi)}

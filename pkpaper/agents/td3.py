@@ -1,0 +1,105 @@
+"""Twin delayed DDPG (Fujimoto et al. 2018) with Spinning Up's defaults; PK-TD3 is the same code
+with a :class:`~pkpaper.pk.PKDeterministicActor` (paper §V-A)."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from pkpaper.networks import DeterministicActor, QCritic
+
+
+@dataclass
+class TD3Config:
+    """Hyperparameters of TD3 (Spinning Up defaults)."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    polyak: float = 0.995
+    """Target networks: θ_targ ← polyak θ_targ + (1 − polyak) θ."""
+    lr: float = 1e-3
+    """Adam learning rate of the actor and of the critics."""
+    act_noise: float = 0.1
+    """Std of the Gaussian exploration noise, as a fraction of a_max."""
+    target_noise: float = 0.2
+    """Std of the target-policy smoothing noise, as a fraction of a_max."""
+    noise_clip: float = 0.5
+    """Bound on the target-policy smoothing noise, as a fraction of a_max."""
+    policy_delay: int = 2
+    """Critic updates per actor (and target) update."""
+    batch_size: int = 100
+    """Minibatch size of each gradient update."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (transitions)."""
+    start_steps: int = 10_000
+    """Steps of uniform random actions before the policy acts. Set 0 for PK-TD3: random warm-up
+    throws away the prior the PK module brings."""
+    update_after: int = 1000
+    """Environment steps collected before the first update."""
+    update_every: int = 50
+    """Steps between update phases; each phase makes this many updates (ratio 1)."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the critics (and of the default MLP actor)."""
+
+
+class TD3:
+    """TD3 agent around any actor obeying the :class:`DeterministicActor` contract."""
+
+    def __init__(self, obs_dim: int, act_dim: int, act_limit: float, config: TD3Config | None = None,
+                 actor: nn.Module | None = None, seed: int = 0):
+        self.config = config = config or TD3Config()
+        self.act_limit = float(act_limit)
+        self.actor = actor if actor is not None else DeterministicActor(obs_dim, act_dim, act_limit, config.hidden)
+        self.actor_targ = copy.deepcopy(self.actor)
+        self.q1, self.q2 = QCritic(obs_dim, act_dim, config.hidden), QCritic(obs_dim, act_dim, config.hidden)
+        self.q1_targ, self.q2_targ = copy.deepcopy(self.q1), copy.deepcopy(self.q2)
+        for p in itertools.chain(self.actor_targ.parameters(), self.q1_targ.parameters(), self.q2_targ.parameters()):
+            p.requires_grad_(False)
+        self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
+        self.pi_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.noise_rng = np.random.default_rng(seed)
+        self.updates = 0
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        with torch.no_grad():
+            action = self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        if not deterministic:
+            action = action + self.config.act_noise * self.act_limit * self.noise_rng.standard_normal(action.shape)
+        return np.clip(action, -self.act_limit, self.act_limit).astype(np.float32)
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        c = self.config
+        o, a, r, o2, d = batch["obs"], batch["act"], batch["rew"], batch["next_obs"], batch["done"]
+        with torch.no_grad():
+            a_targ = self.actor_targ(o2)
+            noise = (c.target_noise * self.act_limit * torch.randn_like(a_targ)).clamp(
+                -c.noise_clip * self.act_limit, c.noise_clip * self.act_limit)
+            a2 = (a_targ + noise).clamp(-self.act_limit, self.act_limit)
+            backup = r + c.gamma * (1 - d) * torch.min(self.q1_targ(o2, a2), self.q2_targ(o2, a2))
+        loss_q = ((self.q1(o, a) - backup) ** 2).mean() + ((self.q2(o, a) - backup) ** 2).mean()
+        self.q_optimizer.zero_grad()
+        loss_q.backward()
+        self.q_optimizer.step()
+        self.updates += 1
+        info = {"loss_q": float(loss_q)}
+        if self.updates % c.policy_delay == 0:
+            for p in self.q_params:
+                p.requires_grad_(False)
+            loss_pi = -self.q1(o, self.actor(o)).mean()
+            self.pi_optimizer.zero_grad()
+            loss_pi.backward()
+            self.pi_optimizer.step()
+            for p in self.q_params:
+                p.requires_grad_(True)
+            with torch.no_grad():
+                for net, targ in ((self.actor, self.actor_targ), (self.q1, self.q1_targ), (self.q2, self.q2_targ)):
+                    for p, p_targ in zip(net.parameters(), targ.parameters()):
+                        p_targ.mul_(c.polyak).add_((1 - c.polyak) * p)
+            info["loss_pi"] = float(loss_pi)
+        return info

@@ -1,0 +1,74 @@
+"""Off-policy agents: determinism, bootstrapping on truncation, PK and MLP actors through one loop."""
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+
+from pkpaper.agents import SAC, TD3, SACConfig, TD3Config, seed_everything, train_off_policy
+from pkpaper.envs import CARTPOLE
+from pkpaper.pk import PKDeterministicActor, PKSquashedGaussianActor
+from pkpaper.tasks import TASKS
+
+SHORT = dict(start_steps=100, update_after=100, update_every=50, batch_size=32)
+
+
+def make_agent(name: str, seed: int):
+    seed_everything(seed)
+    controller = TASKS[CARTPOLE].controller()
+    if name == "sac":
+        return SAC(4, 1, 1.0, SACConfig(**SHORT)), None
+    if name == "pk-sac":
+        actor = PKSquashedGaussianActor(controller, 4, 1, 1.0)
+        return SAC(4, 1, 1.0, SACConfig(**{**SHORT, "start_steps": 0}), actor=actor), controller.model.psi
+    if name == "td3":
+        return TD3(4, 1, 1.0, TD3Config(**SHORT), seed=seed), None
+    actor = PKDeterministicActor(controller, 4, 1, 1.0)
+    return TD3(4, 1, 1.0, TD3Config(**{**SHORT, "start_steps": 0}), actor=actor, seed=seed), controller.model.psi
+
+
+def run(name: str, seed: int, steps: int = 300) -> pd.DataFrame:
+    agent, psi = make_agent(name, seed)
+    log = train_off_policy(agent, gym.make(CARTPOLE), gym.make(CARTPOLE), steps, seed=seed, eval_every=150,
+                           eval_episodes=1, psi=psi, progress=False)
+    return log.drop(columns="wall_time")
+
+
+@pytest.mark.parametrize("name", ["sac", "pk-sac", "td3", "pk-td3"])
+def test_same_seed_same_log(name):
+    first, second = run(name, seed=3), run(name, seed=3)
+    pd.testing.assert_frame_equal(first, second, check_exact=True)
+    assert (first["kind"] == "eval").sum() == 3
+
+
+def test_pk_agents_log_psi_and_train_it():
+    log = run("pk-sac", seed=0)
+    psi = log.filter(like="psi_")
+    assert list(psi.columns) == ["psi_masscart", "psi_masspole", "psi_length"]
+    assert not np.allclose(psi.iloc[0], psi.iloc[-1])
+
+
+class RecordingAgent:
+    """Acts randomly and records the `done` flags of the batches it is given."""
+
+    def __init__(self, action_space):
+        self.config = SACConfig(start_steps=0, update_after=20, update_every=10, batch_size=64, buffer_size=1000)
+        self.space = action_space
+        self.done_flags = []
+
+    def act(self, obs, deterministic=False):
+        return self.space.sample()
+
+    def update(self, batch):
+        self.done_flags.append(batch["done"].numpy())
+
+
+@pytest.mark.parametrize("env_id,max_steps,expect_terminal", [("Pendulum-v1", 10, False), (CARTPOLE, 500, True)])
+def test_truncation_is_bootstrapped_termination_is_not(env_id, max_steps, expect_terminal):
+    env = gym.make(env_id, max_episode_steps=max_steps)
+    agent = RecordingAgent(env.action_space)
+    env.action_space.seed(0)
+    train_off_policy(agent, env, gym.make(env_id, max_episode_steps=max_steps), 200, seed=0, eval_every=1000,
+                     eval_episodes=1, progress=False)
+    flags = np.concatenate(agent.done_flags)
+    assert flags.any() == expect_terminal
