@@ -1,8 +1,7 @@
 """The interaction loop shared by the off-policy agents (SAC, TD3), Spinning Up style.
 
 An agent provides ``act(obs, deterministic) -> action`` (numpy, inside the action box),
-``update(batch) -> dict`` and ``config`` with the fields ``start_steps``, ``update_after``,
-``update_every``, ``batch_size`` and ``buffer_size``. The loop owns the environment, the replay
+``update(batch) -> dict`` and ``config``, an :class:`OffPolicyConfig`. The loop owns the environment, the replay
 buffer and the log; it knows nothing of the agent's networks, so an MLP actor and a PK actor run
 through exactly the same code.
 """
@@ -11,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +19,31 @@ import torch
 from tqdm.auto import tqdm
 
 from pkpaper.agents.replay import ReplayBuffer
+
+
+@dataclass
+class OffPolicyConfig:
+    """Hyperparameters common to SAC and TD3 (Spinning Up defaults)."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    polyak: float = 0.995
+    """Target networks: θ_targ ← polyak θ_targ + (1 − polyak) θ."""
+    lr: float = 1e-3
+    """Adam learning rate of the actor and of the critics."""
+    batch_size: int = 100
+    """Minibatch size of each gradient update."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (transitions)."""
+    start_steps: int = 10_000
+    """Steps of uniform random actions before the policy acts. Set 0 for PK agents: random
+    warm-up throws away the prior the PK module brings."""
+    update_after: int = 1000
+    """Environment steps collected before the first update."""
+    update_every: int = 50
+    """Steps between update phases; each phase makes this many updates (ratio 1)."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the critics (and of the default MLP actor)."""
 
 
 def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> float:

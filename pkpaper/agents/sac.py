@@ -11,36 +11,18 @@ import numpy as np
 import torch
 from torch import nn
 
+from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import QCritic, SquashedGaussianActor
 
 
 @dataclass
-class SACConfig:
-    """Hyperparameters of SAC (Spinning Up defaults)."""
+class SACConfig(OffPolicyConfig):
+    """Hyperparameters of SAC beyond :class:`OffPolicyConfig` (Spinning Up defaults)."""
 
-    gamma: float = 0.99
-    """Discount factor."""
-    polyak: float = 0.995
-    """Target networks: θ_targ ← polyak θ_targ + (1 − polyak) θ."""
-    lr: float = 1e-3
-    """Adam learning rate of the actor and of the critics."""
     alpha: float = 0.2
     """Entropy coefficient (initial value when `autotune_alpha`)."""
     autotune_alpha: bool = False
     """Adapt α toward the target entropy −dim(A) (Haarnoja et al. 2018b)."""
-    batch_size: int = 100
-    """Minibatch size of each gradient update."""
-    buffer_size: int = 1_000_000
-    """Replay buffer capacity (transitions)."""
-    start_steps: int = 10_000
-    """Steps of uniform random actions before the policy acts. Set 0 for PK-SAC: random warm-up
-    throws away the prior the PK module brings."""
-    update_after: int = 1000
-    """Environment steps collected before the first update."""
-    update_every: int = 50
-    """Steps between update phases; each phase makes this many updates (ratio 1)."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden layer sizes of the critics (and of the default MLP actor)."""
 
 
 class SAC:

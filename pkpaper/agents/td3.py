@@ -11,19 +11,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import DeterministicActor, QCritic
 
 
 @dataclass
-class TD3Config:
-    """Hyperparameters of TD3 (Spinning Up defaults)."""
+class TD3Config(OffPolicyConfig):
+    """Hyperparameters of TD3 beyond :class:`OffPolicyConfig` (Spinning Up defaults)."""
 
-    gamma: float = 0.99
-    """Discount factor."""
-    polyak: float = 0.995
-    """Target networks: θ_targ ← polyak θ_targ + (1 − polyak) θ."""
-    lr: float = 1e-3
-    """Adam learning rate of the actor and of the critics."""
     act_noise: float = 0.1
     """Std of the Gaussian exploration noise, as a fraction of a_max."""
     target_noise: float = 0.2
@@ -32,19 +27,6 @@ class TD3Config:
     """Bound on the target-policy smoothing noise, as a fraction of a_max."""
     policy_delay: int = 2
     """Critic updates per actor (and target) update."""
-    batch_size: int = 100
-    """Minibatch size of each gradient update."""
-    buffer_size: int = 1_000_000
-    """Replay buffer capacity (transitions)."""
-    start_steps: int = 10_000
-    """Steps of uniform random actions before the policy acts. Set 0 for PK-TD3: random warm-up
-    throws away the prior the PK module brings."""
-    update_after: int = 1000
-    """Environment steps collected before the first update."""
-    update_every: int = 50
-    """Steps between update phases; each phase makes this many updates (ratio 1)."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden layer sizes of the critics (and of the default MLP actor)."""
 
 
 class TD3:
