@@ -19,7 +19,7 @@ from pkpaper.pk import PKController
 
 
 class LQRPolicy:
-    """u = clip(−K(x − x_d) + u_d) / action_scale with K from :func:`control.dlqr`.
+    """u = clip((−K(x − x_d) + u_d) / action_scale) with K from :func:`control.dlqr`.
 
     Args:
         controller: a :class:`PKController` whose model holds the parameter values to design with
@@ -30,15 +30,18 @@ class LQRPolicy:
     def __init__(self, controller: PKController, low, high):
         with torch.no_grad():
             A, B = controller.linear_model()
-        self.K, _, _ = control.dlqr(A.numpy(), B.numpy(), controller.Q.numpy(), controller.R.numpy())
+        Q, R = controller.Q.numpy(), controller.R.numpy()
+        # one design per linearisation point (a gain-scheduled tracking controller has several)
+        gains = [control.dlqr(a, b, Q, R)[0] for a, b in zip(A.reshape(-1, *A.shape[-2:]).numpy(),
+                                                             B.reshape(-1, *B.shape[-2:]).numpy())]
+        self.K = np.stack(gains).reshape(*A.shape[:-2], *gains[0].shape)
         self.controller = controller
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            state = self.controller.obs_to_state(torch.as_tensor(obs, dtype=torch.float64)).numpy()
-        u = -self.K @ (state - self.controller.x_d.numpy()) + self.controller.u_d.numpy()
-        return np.clip(u / self.controller.action_scale, self.low, self.high).astype(np.float32)
+            u = self.controller.apply(torch.as_tensor(obs, dtype=torch.float64), torch.as_tensor(self.K)).numpy()
+        return np.clip(u, self.low, self.high).astype(np.float32)
 
 
 def evaluate(policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: int, seed: int = 0,

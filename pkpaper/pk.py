@@ -60,21 +60,25 @@ class PKController(nn.Module):
         self.register_buffer("x_d", as64(x_d))
         self.register_buffer("u_d", as64(u_d))
         n, m = model.state_dim, model.input_dim
-        for name, shape in (("Q", (n, n)), ("R", (m, m)), ("x_d", (n,)), ("u_d", (m,))):
+        for name, shape in (("Q", (n, n)), ("R", (m, m))):
             if tuple(getattr(self, name).shape) != shape:
                 raise ValueError(f"{name} must have shape {shape} for {type(model).__name__}, got {tuple(getattr(self, name).shape)}")
+        for name, size in (("x_d", n), ("u_d", m)):
+            if getattr(self, name).shape[-1:] != (size,):
+                raise ValueError(f"{name} must end in dimension {size} for {type(model).__name__}, "
+                                 f"got shape {tuple(getattr(self, name).shape)}")
         self.tau = tau
         self.obs_to_state = obs_to_state
         self.action_scale = float(action_scale)
         self._cache: tuple[tuple, torch.Tensor] | None = None
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14)."""
+        """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14); batched over leading dimensions of x_d."""
         A, B = self.model.linearize(self.x_d, self.u_d)
         return (A, B) if self.model.discrete else self.model.discretize(A, B, self.tau)
 
     def gain(self) -> torch.Tensor:
-        """K(ψ), shape (m, n), float64, differentiable in ψ."""
+        """K(ψ), shape (..., m, n), float64, differentiable in ψ."""
         key = tuple((p.data_ptr(), p._version) for p in self.model.parameters())
         if not torch.is_grad_enabled() and self._cache is not None and self._cache[0] == key:
             return self._cache[1]
@@ -84,9 +88,57 @@ class PKController(nn.Module):
             self._cache = (key, K)
         return K
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+        """The control law with a given gain K (e.g. a classical LQR's), in environment action units."""
         state = self.obs_to_state(obs).to(torch.float64)
-        u = -(state - self.x_d) @ self.gain().mT + self.u_d
+        u = -(state - self.x_d) @ K.mT + self.u_d
+        return (u / self.action_scale).to(obs.dtype)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.apply(obs, self.gain())
+
+
+class PKTrackingController(PKController):
+    """û = −K(ψ; s)(x − x_d(s)) + u_d(s) along a reference (paper §IV-B, the "reference trajectory"
+    case of eq. 12): the model is linearised at reference points x_d(s_j) of a grid s_1 … s_G of the
+    path parameter, all G DAREs are solved in one batched call, and each state uses the gain of
+    the grid point nearest to its own path parameter s = schedule(x), with the exact reference at s.
+
+    Args:
+        reference: s ↦ (x_d(s), u_d(s)), batched over s (shapes (..., n) and (..., m)).
+        grid: the path parameters s_j at which gains are computed, shape (G,).
+        schedule: state ↦ s, batched.
+        period: if given, s is periodic with this period (the nearest grid point wraps around).
+        error: (state, x_d) ↦ the state error fed to the gain (default x − x_d; e.g. wrap angles).
+        The other arguments are those of :class:`PKController`.
+    """
+
+    def __init__(self, model: PartialModel, Q, R, reference: Callable, grid, tau: float | None,
+                 schedule: Callable[[torch.Tensor], torch.Tensor], period: float | None = None,
+                 error: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+                 obs_to_state: Callable[[torch.Tensor], torch.Tensor] = identity, action_scale: float = 1.0):
+        grid = torch.as_tensor(grid, dtype=torch.float64)
+        if grid.dim() != 1 or len(grid) < 1:
+            raise ValueError(f"grid must be a non-empty 1-d sequence of path parameters, got shape {tuple(grid.shape)}")
+        x_d, u_d = reference(grid)
+        super().__init__(model, Q, R, x_d, u_d, tau, obs_to_state=obs_to_state, action_scale=action_scale)
+        self.register_buffer("grid", grid)
+        self.reference, self.schedule, self.period = reference, schedule, period
+        self.error = error if error is not None else torch.sub
+
+    def nearest(self, s: torch.Tensor) -> torch.Tensor:
+        """Index of the grid point nearest to each path parameter in `s`."""
+        distance = s[..., None] - self.grid
+        if self.period is not None:
+            distance = torch.remainder(distance + self.period / 2, self.period) - self.period / 2
+        return distance.abs().argmin(-1)
+
+    def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+        """The control law with a given gain table K of shape (G, m, n)."""
+        state = self.obs_to_state(obs).to(torch.float64)
+        s = self.schedule(state)
+        x_d, u_d = self.reference(s)
+        u = -(K[self.nearest(s)] @ self.error(state, x_d)[..., None])[..., 0] + u_d
         return (u / self.action_scale).to(obs.dtype)
 
 

@@ -36,3 +36,16 @@ def save_figure(fig: plt.Figure, name: str) -> list[Path]:
     fig.savefig(paths[0], bbox_inches="tight", metadata={"Software": None})
     fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None, "Producer": None, "Creator": None})
     return paths
+
+
+def plot_curve(ax: plt.Axes, curve, name: str, **kwargs) -> None:
+    """Mean return against steps with a ±1 std band; `curve` has columns step, mean, std."""
+    color = COLORS.get(name)
+    ax.plot(curve["step"], curve["mean"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
+    ax.fill_between(curve["step"], curve["mean"] - curve["std"], curve["mean"] + curve["std"], color=color,
+                    alpha=0.2, lw=0)
+
+
+def reference_line(ax: plt.Axes, value: float, name: str) -> None:
+    """A horizontal reference (e.g. the LQR's mean return), drawn dashed in the LQR colour."""
+    ax.axhline(value, color=COLORS["LQR"], ls="--", lw=1.2, label=name)

@@ -11,12 +11,17 @@ from typing import Callable
 
 import numpy as np
 
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+import math
+
+import torch
+
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.envs import mecanum
 from pkpaper.envs.cartpole import FORCE_SCALE
-from pkpaper.models import CartPoleModel, DoublePendulumModel, PartialModel
+from pkpaper.models import CartPoleModel, DoublePendulumModel, PartialModel, UnicycleModel
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
-from pkpaper.pk import PKController, identity
+from pkpaper.pk import PKController, PKTrackingController, identity
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,10 @@ class Task:
         action_scale: model input units per unit of environment action.
         obs_to_state: observation → model state.
         env_kwargs: keyword arguments for ``gymnasium.make`` in the paper's setting.
+        tracking: for a reference-tracking task, the keyword arguments of
+            :class:`~pkpaper.pk.PKTrackingController` beyond the model, Q, R, τ and observation map
+            (``reference``, ``grid``, ``schedule``, ``period``, ``error``); ``None`` regulates to
+            the origin.
     """
 
     model: Callable[..., PartialModel]
@@ -43,10 +52,14 @@ class Task:
     action_scale: float
     obs_to_state: Callable = identity
     env_kwargs: dict = field(default_factory=dict)
+    tracking: dict | None = None
 
     def controller(self, psi: dict | None = None) -> PKController:
         """A PK controller whose model starts at `psi` (default: :attr:`initial_psi`)."""
         model = self.model(**(self.initial_psi if psi is None else psi))
+        if self.tracking is not None:
+            return PKTrackingController(model, self.Q, self.R, tau=self.tau, obs_to_state=self.obs_to_state,
+                                        action_scale=self.action_scale, **self.tracking)
         n, m = model.state_dim, model.input_dim
         return PKController(model, self.Q, self.R, x_d=np.zeros(n), u_d=np.zeros(m), tau=self.tau,
                             obs_to_state=self.obs_to_state, action_scale=self.action_scale)
@@ -58,6 +71,28 @@ def _idp_state_weight(length1: float, length2: float) -> np.ndarray:
     joint2 = np.array([0, 0, 0, 0, -1.0, 1.0])
     joint1 = np.array([0, 0, 0, 0, 1.0, 0])
     return np.outer(tip, tip) + 10 * np.outer(joint1, joint1) + 20 * np.outer(joint2, joint2) + 1e-3 * np.eye(6)
+
+
+def _mecanum_reference(s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """x_d(s) = (s, 0.8 sin s, atan(0.8 cos s), 0.35, ω_d(s)); u_d(s) keeps ω on the reference as
+    the path's curvature changes: δω_d = ω_d(s⁺) − ω_d(s), with s⁺ the abscissa one period later."""
+    y_d, theta_d, v_d, w_d = mecanum.reference(s)
+    *_, w_next = mecanum.reference(s + mecanum.CONTROL_PERIOD * v_d * torch.cos(theta_d))
+    x_d = torch.stack([s, y_d, theta_d, v_d, w_d], dim=-1)
+    u_d = torch.stack([torch.zeros_like(s), (w_next - w_d) / mecanum.DW_MAX], dim=-1)
+    return x_d, u_d
+
+
+def _mecanum_error(state: torch.Tensor, x_d: torch.Tensor) -> torch.Tensor:
+    """x − x_d with the heading error wrapped to [−π, π)."""
+    error = state - x_d
+    return torch.cat([error[..., :2], mecanum.wrap(error[..., 2:3]), error[..., 3:]], dim=-1)
+
+
+def _mecanum_effective_gains(config: mecanum.PlantConfig) -> dict:
+    """The unicycle gains the plant behaves like on average: a_v = g (1 − s), a_ω = a_v / χ."""
+    speed = config.gain[0] * (1 - config.slip[0])
+    return {"speed_gain": speed, "turn_gain": speed / config.yaw_slip[0]}
 
 
 TASKS: dict[str, Task] = {
@@ -82,5 +117,21 @@ TASKS: dict[str, Task] = {
         action_scale=GEAR,
         obs_to_state=observation_to_state,
         env_kwargs={"position_noise": 0.1, "velocity_noise": 0.3},
+    ),
+    MECANUM: Task(
+        model=UnicycleModel,
+        initial_psi={"speed_gain": 1.0, "turn_gain": 1.0},
+        true_psi=_mecanum_effective_gains(mecanum.CONFIGS["sim"]),
+        # the tracking cost's weights on e_y and e_θ, speed weighted 20× (with the cost's weight the
+        # LQR corrects y with the speed and reverses from the upper start), a small ω weight, and a
+        # token weight on x, whose error is zero by construction (x_d = x) but keeps the x mode
+        # detectable for the DARE
+        Q=np.diag([1e-3, 1.0, 1.0, 20.0, 0.01]),
+        R=np.diag([0.1, 0.1]),
+        tau=None,
+        action_scale=1.0,
+        env_kwargs={"config": "sim"},
+        tracking={"reference": _mecanum_reference, "grid": np.linspace(0, 2 * math.pi, 64, endpoint=False),
+                  "schedule": lambda state: state[..., 0], "period": 2 * math.pi, "error": _mecanum_error},
     ),
 }

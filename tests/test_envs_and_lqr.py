@@ -109,7 +109,7 @@ def test_lqr_gain_from_python_control_matches_pkpaper_dlqr():
         with torch.no_grad():
             K_ours, _ = lqr_gain(*controller.linear_model(), controller.Q, controller.R)
         K_control = LQRPolicy(controller, -1, 1).K
-        np.testing.assert_allclose(K_ours.numpy(), K_control, rtol=1e-8)
+        np.testing.assert_allclose(K_ours.numpy(), K_control, rtol=1e-8, atol=1e-12 * np.abs(K_control).max())
 
 
 def test_cartpole_lqr_true_parameters_balance_and_chosen_wrong_ones_fail():

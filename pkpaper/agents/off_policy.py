@@ -8,16 +8,15 @@ through exactly the same code.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
-import torch
 from tqdm.auto import tqdm
 
+from pkpaper.agents.common import RunLog
 from pkpaper.agents.replay import ReplayBuffer
 
 
@@ -46,20 +45,6 @@ class OffPolicyConfig:
     """Hidden layer sizes of the critics (and of the default MLP actor)."""
 
 
-def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> float:
-    """Mean undiscounted return of `act` over `episodes` episodes reset with seeds seed, seed + 1, …"""
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(act(obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
-
-
 def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, seed: int, eval_every: int = 1000,
                      eval_episodes: int = 5, psi: Callable[[], dict] | None = None, progress: bool = True) -> pd.DataFrame:
     """Run `agent` for `total_steps` environment steps; return the tidy log.
@@ -69,26 +54,18 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     ``update_after``, ``update_every`` gradient updates are made. A deterministic evaluation runs
     at step 0 and every `eval_every` steps on `eval_env` (seeded apart from the training env).
 
-    Log rows: ``step``, ``kind`` ("train" per finished episode, "eval" per evaluation),
-    ``return``, ``length``, ``wall_time`` and, if `psi` is given, its values as ``psi_<name>``.
+    Returns the tidy log of :class:`~pkpaper.agents.common.RunLog`.
     """
     config = agent.config
     rng = np.random.default_rng(seed)
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
-    rows: list[dict] = []
-    start = time.perf_counter()
-
-    def log(step: int, kind: str, ret: float, length: int | None) -> None:
-        row = {"step": step, "kind": kind, "return": ret, "length": length, "wall_time": time.perf_counter() - start}
-        if psi is not None:
-            row.update({f"psi_{k}": v for k, v in psi().items()})
-        rows.append(row)
+    log = RunLog(eval_env, eval_episodes, seed, psi)
 
     def deterministic(obs):
         return agent.act(obs, deterministic=True)
 
-    log(0, "eval", evaluate_policy(deterministic, eval_env, eval_episodes, seed + 10_000), None)
+    log.evaluate(0, deterministic)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
     for step in tqdm(range(1, total_steps + 1), disable=not progress, desc=type(agent).__name__, mininterval=1.0):
@@ -99,18 +76,12 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
         episode_length += 1
         obs = next_obs
         if terminated or truncated:
-            log(step, "train", episode_return, episode_length)
+            log.episode(step, episode_return, episode_length)
             obs, _ = env.reset()
             episode_return, episode_length = 0.0, 0
         if step >= config.update_after and step % config.update_every == 0:
             for _ in range(config.update_every):
                 agent.update(buffer.sample(config.batch_size, rng))
         if step % eval_every == 0:
-            log(step, "eval", evaluate_policy(deterministic, eval_env, eval_episodes, seed + 10_000), None)
-    return pd.DataFrame(rows)
-
-
-def seed_everything(seed: int) -> None:
-    """Seed torch's and numpy's global generators (the loop seeds its own and the env's)."""
-    torch.manual_seed(seed)
-    np.random.seed(seed)
+            log.evaluate(step, deterministic)
+    return log.frame()

@@ -67,7 +67,11 @@ class SAC:
         self.q_optimizer.zero_grad()
         loss_q.backward()
         self.q_optimizer.step()
+        info = {"loss_q": float(loss_q.detach()), **self._update_actor(o, alpha)}
+        self._update_targets()
+        return info
 
+    def _update_actor(self, o: torch.Tensor, alpha: torch.Tensor) -> dict[str, float]:
         for p in self.q_params:
             p.requires_grad_(False)
         pi, logp = self.actor(o)
@@ -83,9 +87,11 @@ class SAC:
             self.alpha_optimizer.zero_grad()
             loss_alpha.backward()
             self.alpha_optimizer.step()
+        return {"loss_pi": float(loss_pi.detach())}
 
+    def _update_targets(self) -> None:
+        polyak = self.config.polyak
         with torch.no_grad():
             for net, targ in ((self.q1, self.q1_targ), (self.q2, self.q2_targ)):
                 for p, p_targ in zip(net.parameters(), targ.parameters()):
-                    p_targ.mul_(c.polyak).add_((1 - c.polyak) * p)
-        return {"loss_q": float(loss_q), "loss_pi": float(loss_pi)}
+                    p_targ.mul_(polyak).add_((1 - polyak) * p)

@@ -69,7 +69,7 @@ class TD3:
         loss_q.backward()
         self.q_optimizer.step()
         self.updates += 1
-        info = {"loss_q": float(loss_q)}
+        info = {"loss_q": float(loss_q.detach())}
         if self.updates % c.policy_delay == 0:
             for p in self.q_params:
                 p.requires_grad_(False)
@@ -83,5 +83,5 @@ class TD3:
                 for net, targ in ((self.actor, self.actor_targ), (self.q1, self.q1_targ), (self.q2, self.q2_targ)):
                     for p, p_targ in zip(net.parameters(), targ.parameters()):
                         p_targ.mul_(c.polyak).add_((1 - c.polyak) * p)
-            info["loss_pi"] = float(loss_pi)
+            info["loss_pi"] = float(loss_pi.detach())
         return info

@@ -1,0 +1,66 @@
+"""What every training loop shares: seeding, deterministic evaluation and the tidy run log."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+
+
+def seed_everything(seed: int) -> None:
+    """Seed torch's and numpy's global generators (the loops seed their own and the envs')."""
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+
+
+def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> float:
+    """Mean undiscounted return of `act` over `episodes` episodes reset with seeds seed, seed + 1, …"""
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(act(obs))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+class RunLog:
+    """Rows of the tidy training log of one run.
+
+    Columns: ``step``, ``kind`` ("train" per finished episode, "eval" per deterministic
+    evaluation), ``return``, ``length`` (empty for evaluations), ``wall_time`` (seconds since the
+    log was created) and, if `psi` is given, the physical values of ψ as ``psi_<name>``.
+
+    Evaluations run on `eval_env`, always from the same seeds (``seed + 10_000`` onwards), so the
+    evaluation curve of two algorithms sees the same initial states.
+    """
+
+    def __init__(self, eval_env: gym.Env, eval_episodes: int, seed: int, psi: Callable[[], dict] | None = None):
+        self.eval_env, self.eval_episodes, self.eval_seed = eval_env, eval_episodes, seed + 10_000
+        self.psi = psi
+        self.rows: list[dict] = []
+        self.start = time.perf_counter()
+
+    def episode(self, step: int, ret: float, length: int) -> None:
+        self._add(step, "train", ret, length)
+
+    def evaluate(self, step: int, act: Callable[[np.ndarray], np.ndarray]) -> float:
+        ret = evaluate_policy(act, self.eval_env, self.eval_episodes, self.eval_seed)
+        self._add(step, "eval", ret, None)
+        return ret
+
+    def _add(self, step: int, kind: str, ret: float, length: int | None) -> None:
+        row = {"step": step, "kind": kind, "return": ret, "length": length, "wall_time": time.perf_counter() - self.start}
+        if self.psi is not None:
+            row.update({f"psi_{k}": v for k, v in self.psi().items()})
+        self.rows.append(row)
+
+    def frame(self) -> pd.DataFrame:
+        return pd.DataFrame(self.rows)

@@ -1,0 +1,111 @@
+"""The paper's experiments, their budgets, and the single entry point ``python -m pkpaper reproduce``.
+
+Each :class:`Experiment` names the training runs it needs (:class:`~pkpaper.runner.Job`\\ s) and a
+``summarise`` step that turns finished runs into the tables the notebooks draw. All selected
+experiments' runs go into one process pool (longest first, so both cores stay busy to the end);
+runs shared by two experiments are trained once. Finished runs are never redone: rerunning after
+an interruption continues where it stopped.
+
+Output, under ``data/`` (or a scratch folder in quick mode):
+
+* ``runs/<env>/<algo>/seed<S>.{csv,json,pt}`` — one training run (see :mod:`pkpaper.runner`);
+* the summaries written by each experiment (see the experiment modules);
+* ``reproduce_log.csv`` — one row per invocation and experiment: runs trained, wall time, commit.
+
+Quick mode (``--quick`` or :func:`reproduce(quick=True) <reproduce>`): one seed, a few thousand
+steps, a subset of algorithms, never into ``data/``; ``make test`` runs it end to end.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pandas as pd
+
+from pkpaper.plotting import ROOT
+from pkpaper.runner import Job, provenance, sweep
+
+DATA = ROOT / "data"
+SCRATCH = ROOT / "scratch" / "quick"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A named set of runs and the summary computed from them.
+
+    Attributes:
+        jobs: ``jobs(quick) -> list[Job]``.
+        summarise: ``summarise(out, quick)`` writes the experiment's tables into `out` once its
+            runs are finished.
+    """
+
+    jobs: Callable[[bool], list[Job]]
+    summarise: Callable[[Path, bool], None]
+
+
+_STEP_COST = {"sac": 1.0, "td3": 0.6, "pg": 0.1, "ppo": 0.2, "pk-sac": 2.3, "pk-td3": 1.4, "pk-pg": 0.2, "pk-ppo": 0.4}
+
+
+def _estimated_cost(job: Job) -> float:
+    return job.steps * _STEP_COST[job.algo]
+
+
+def _experiments() -> dict[str, Experiment]:
+    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves
+    return {
+        "cartpole_curves": Experiment(cartpole_curves.jobs, cartpole_curves.summarise),
+        "idp_curves": Experiment(idp_curves.jobs, idp_curves.summarise),
+        "idp_cost_table": Experiment(idp_cost_table.jobs, idp_cost_table.summarise),
+    }
+
+
+EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table")
+"""Names accepted by :func:`reproduce`, in the order their summaries are written."""
+
+
+def _unique(jobs) -> list[Job]:
+    """Jobs shared by several experiments run once; the same files with two settings is an error."""
+    by_stem: dict[Path, Job] = {}
+    for job in jobs:
+        other = by_stem.setdefault(job.stem(Path()), job)
+        if other != job:
+            raise ValueError(f"two experiments define {job.stem(Path())} differently: {other} vs {job}")
+    return list(by_stem.values())
+
+
+def runs_folder(out: Path) -> Path:
+    return Path(out) / "runs"
+
+
+def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path | None = None,
+              workers: int | None = None, progress: bool = True) -> Path:
+    """Train every unfinished run of the experiments `names`, then write their summaries; return `out`."""
+    experiments = _experiments()
+    unknown = set(names) - set(experiments)
+    if unknown:
+        raise ValueError(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS)}")
+    out = Path(out) if out is not None else (SCRATCH if quick else DATA)
+    if quick and out.resolve() == DATA.resolve():
+        raise ValueError("quick mode never writes into data/: pass another --out")
+    jobs = _unique(job for name in names for job in experiments[name].jobs(quick))
+    jobs.sort(key=_estimated_cost, reverse=True)
+    todo = sum(not job.done(runs_folder(out)) for job in jobs)
+    start = time.perf_counter()
+    sweep(jobs, runs_folder(out), workers=workers, progress=progress)
+    trained = time.perf_counter() - start
+    rows = []
+    for name in names:
+        began = time.perf_counter()
+        experiments[name].summarise(out, quick)
+        rows.append({"experiment": name, "summary_s": round(time.perf_counter() - began, 1)})
+    record = provenance()
+    log = pd.DataFrame(rows).assign(
+        finished=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), quick=quick, runs=len(jobs),
+        runs_trained_now=todo, training_wall_s=round(trained, 1), commit=record["commit"], dirty=record["dirty"])
+    path = out / "reproduce_log.csv"
+    log.to_csv(path, mode="a", header=not path.exists(), index=False)
+    return out

@@ -1,0 +1,41 @@
+"""Fig. 3 (right) of the paper: training curves on the double pendulum with widened initial states.
+
+PK-SAC and PK-TD3 for 5 000 steps (the paper shows their first 1 000), SAC and TD3 for 80 000
+(the paper: "training extended beyond 80,000 steps, yet these algorithms consistently failed"),
+5 seeds, on ``pkpaper/InvertedDoublePendulumQuadratic-v0`` with the task's widened initial states
+(positions U(±0.1), velocities N(0, 0.3²)) for training and evaluation alike. Deterministic
+evaluation: 3 episodes of 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3).
+
+Summary: ``idp_lqr.csv``, the exact-parameter LQR over 20 evaluation episodes from the same
+distribution (the figure's reference line).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pkpaper.envs import DOUBLE_PENDULUM
+from pkpaper.lqr import LQRPolicy, evaluate
+from pkpaper.runner import Job
+from pkpaper.tasks import TASKS
+
+ALGORITHMS = ("sac", "td3", "pk-sac", "pk-td3")
+SEEDS = (0, 1, 2, 3, 4)
+STEPS = {"sac": 80_000, "td3": 80_000, "pk-sac": 5_000, "pk-td3": 5_000}
+EVAL_EVERY = {"sac": 2000, "td3": 2000, "pk-sac": 250, "pk-td3": 250}
+QUICK_ALGORITHMS, QUICK_STEPS = ("pk-td3",), 1000
+LQR_EPISODES = 20
+
+
+def jobs(quick: bool) -> list[Job]:
+    if quick:
+        return [Job(DOUBLE_PENDULUM, algo, 0, QUICK_STEPS, eval_every=500, eval_episodes=1) for algo in QUICK_ALGORITHMS]
+    return [Job(DOUBLE_PENDULUM, algo, seed, STEPS[algo], eval_every=EVAL_EVERY[algo], eval_episodes=3)
+            for algo in ALGORITHMS for seed in SEEDS]
+
+
+def summarise(out: Path, quick: bool) -> None:
+    task = TASKS[DOUBLE_PENDULUM]
+    policy = LQRPolicy(task.controller(task.true_psi), -1, 1)
+    lqr = evaluate(policy, DOUBLE_PENDULUM, 2 if quick else LQR_EPISODES, seed=10_000, env_kwargs=task.env_kwargs)
+    lqr.assign(policy="LQR, exact parameters").to_csv(Path(out) / "idp_lqr.csv", index=False)

@@ -1,0 +1,71 @@
+"""Reading finished experiments back: learning curves, steps to a threshold, tables on disk.
+
+The notebooks call these helpers and draw; nothing here trains.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pkpaper.experiments import DATA, runs_folder
+from pkpaper.plotting import FIGURES
+from pkpaper.runner import Job, load_log
+
+
+def label(algo: str) -> str:
+    """Display name of an algorithm: ``pk-sac`` → ``PK-SAC``, ``pg`` → ``PG``."""
+    return algo.upper()
+
+
+def load_runs(jobs: list[Job], out: Path = DATA) -> pd.DataFrame:
+    """The logs of `jobs` stacked into one tidy frame; a missing run raises FileNotFoundError naming it."""
+    return pd.concat([load_log(job, runs_folder(out)) for job in jobs], ignore_index=True)
+
+
+def load_table(name: str, out: Path = DATA) -> pd.DataFrame:
+    path = Path(out) / name
+    if not path.exists():
+        raise FileNotFoundError(f"missing result {path}: run `make reproduce` (or python -m pkpaper reproduce)")
+    return pd.read_csv(path)
+
+
+def eval_curves(logs: pd.DataFrame) -> pd.DataFrame:
+    """Per algorithm and evaluation step: mean, std (over seeds, ddof 0) and number of seeds."""
+    evals = logs[logs["kind"] == "eval"]
+    return (evals.groupby(["algo", "step"])["return"].agg(mean="mean", std=lambda r: r.std(ddof=0), seeds="count")
+            .reset_index())
+
+
+def steps_to_threshold(logs: pd.DataFrame, threshold: float) -> pd.DataFrame:
+    """Per run: the first evaluation step whose return reaches `threshold` (NaN if none does), and
+    the first (step 0) and last evaluation returns."""
+    evals = logs[logs["kind"] == "eval"].sort_values("step")
+    rows = []
+    for (algo, seed), run in evals.groupby(["algo", "seed"]):
+        reached = run.loc[run["return"] >= threshold, "step"]
+        rows.append({"algo": algo, "seed": seed, "steps": float(reached.iloc[0]) if len(reached) else np.nan,
+                     "budget": int(run["step"].max()), "first_return": run["return"].iloc[0],
+                     "final_return": run["return"].iloc[-1]})
+    return pd.DataFrame(rows)
+
+
+def summarise_steps(per_run: pd.DataFrame) -> pd.DataFrame:
+    """Per algorithm: mean and std of steps-to-threshold over the seeds that reached it, how many
+    did, the budget, and the mean first and final evaluation returns."""
+    table = per_run.groupby("algo").agg(
+        reached=("steps", lambda s: int(s.notna().sum())), seeds=("seed", "count"),
+        steps_mean=("steps", "mean"), steps_std=("steps", lambda s: s.std(ddof=0)), budget=("budget", "max"),
+        first_return=("first_return", "mean"), final_return=("final_return", "mean"))
+    return table.reset_index()
+
+
+def write_table(table: pd.DataFrame, name: str, float_format: str = "%.2f") -> list[Path]:
+    """Write `table` as figures/<name>.csv and figures/<name>.tex."""
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    paths = [FIGURES / f"{name}.csv", FIGURES / f"{name}.tex"]
+    table.to_csv(paths[0], float_format=float_format)
+    paths[1].write_text(table.to_latex(float_format=lambda x: float_format % x, na_rep="--"))
+    return paths

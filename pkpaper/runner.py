@@ -1,0 +1,241 @@
+"""Training runs and sweeps: one (environment, algorithm, seed) job → one CSV log, one JSON record,
+one saved policy.
+
+A run builds its agent from the algorithm name alone — ``sac``, ``td3``, ``pg``, ``ppo`` with the
+default MLP actor, ``pk-sac``, ``pk-td3``, ``pk-pg``, ``pk-ppo`` with the PK actor of the
+environment's :class:`~pkpaper.tasks.Task` — so a PK agent and its baseline differ only in the actor.
+
+Files of a job under ``out/<env>/<algo>/`` (``<env>`` is the id with "/" replaced by "__"):
+
+* ``seed<S>.csv`` — the tidy log (:class:`~pkpaper.agents.common.RunLog`); written last, atomically,
+  so its presence means the run finished;
+* ``seed<S>.json`` — the job, the full hyperparameter dataclass, torch threads, package versions,
+  git commit and wall time;
+* ``seed<S>.pt`` — the final actor's ``state_dict`` (reload with :func:`load_agent`).
+
+A sweep skips every job whose CSV exists; a run killed midway loses only its own progress.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from importlib import metadata
+from multiprocessing import get_context
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+import pkpaper.envs  # noqa: F401  (registers the environments)
+from pkpaper.agents import PPO, SAC, TD3, VPG, PPOConfig, SACConfig, TD3Config, VPGConfig, seed_everything
+from pkpaper.agents.off_policy import train_off_policy
+from pkpaper.agents.on_policy import train_on_policy
+from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
+from pkpaper.tasks import TASKS
+
+ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo")
+"""Algorithm names accepted by :class:`Job`, the CLI and the experiments."""
+
+_BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig)}
+_VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One training run.
+
+    Attributes:
+        env_id: a registered gymnasium id; PK algorithms need one of :data:`pkpaper.tasks.TASKS`.
+        algo: one of :data:`ALGORITHMS`.
+        seed: seeds torch, numpy, the environment, its action space and (offset by 10 000) the
+            evaluation environment.
+        steps: environment steps (on-policy runs complete their last epoch).
+        config: overrides of the algorithm's hyperparameter dataclass, e.g. ``{"start_steps": 0}``.
+            PK off-policy agents default to ``start_steps=0``: uniform random warm-up would
+            discard the prior the PK module brings.
+        eval_every: steps between deterministic evaluations (and one at step 0).
+        eval_episodes: episodes per evaluation.
+        env_kwargs: keyword arguments of ``gymnasium.make``; ``None`` takes the task's
+            :attr:`~pkpaper.tasks.Task.env_kwargs` (the paper's setting) for every algorithm alike.
+    """
+
+    env_id: str
+    algo: str
+    seed: int
+    steps: int
+    config: dict = field(default_factory=dict)
+    eval_every: int = 1000
+    eval_episodes: int = 5
+    env_kwargs: dict | None = None
+
+    def __post_init__(self):
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+        if self.env_id not in gym.registry:
+            raise ValueError(f"unknown environment {self.env_id!r}: not registered with gymnasium")
+        if self.algo.startswith("pk-") and self.env_id not in TASKS:
+            raise ValueError(f"{self.algo} needs a partial model; pkpaper has one for {', '.join(TASKS)}, not for "
+                             f"{self.env_id!r} (for your own system build the PK actor in Python, see the README)")
+        if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1:
+            raise ValueError("steps, eval_every and eval_episodes must be positive")
+        _, config_class = _BASE[self.base_algo]
+        names = {f.name for f in dataclasses.fields(config_class)}
+        unknown = set(self.config) - names
+        if unknown:
+            raise ValueError(f"{config_class.__name__} has no field(s) {sorted(unknown)}; fields: {sorted(names)}")
+
+    @property
+    def base_algo(self) -> str:
+        return self.algo.removeprefix("pk-")
+
+    @property
+    def is_pk(self) -> bool:
+        return self.algo.startswith("pk-")
+
+    def make_env(self) -> gym.Env:
+        kwargs = self.env_kwargs if self.env_kwargs is not None else getattr(TASKS.get(self.env_id), "env_kwargs", {})
+        return gym.make(self.env_id, **kwargs)
+
+    def hyperparameters(self):
+        """The algorithm's config dataclass with this job's overrides applied."""
+        _, config_class = _BASE[self.base_algo]
+        defaults = {"start_steps": 0} if self.is_pk and "start_steps" in {f.name for f in dataclasses.fields(config_class)} else {}
+        return config_class(**{**defaults, **self.config})
+
+    def stem(self, out: Path) -> Path:
+        """``out/<env>/<algo>/seed<S>``, the path of this job's files without suffix."""
+        return Path(out) / self.env_id.replace("/", "__") / self.algo / f"seed{self.seed}"
+
+    def done(self, out: Path) -> bool:
+        return self.stem(out).with_suffix(".csv").exists()
+
+
+def build_agent(job: Job, env: gym.Env):
+    """The agent of `job` for `env`'s spaces, and ψ's logger (``None`` for baselines)."""
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    low, high = env.action_space.low, env.action_space.high
+    agent_class, _ = _BASE[job.base_algo]
+    config = job.hyperparameters()
+    controller = TASKS[job.env_id].controller() if job.is_pk else None
+    if job.base_algo in ("pg", "ppo"):
+        actor = PKGaussianActor(controller, obs_dim, act_dim, hidden=config.hidden) if controller else None
+        return agent_class(obs_dim, act_dim, low, high, config, actor=actor), controller and controller.model.psi
+    if not np.allclose(low, -high) or not np.allclose(high, high.flat[0]):
+        raise ValueError(f"{job.algo} needs a symmetric action box with one bound, got [{low}, {high}]")
+    limit = float(high.flat[0])
+    head = PKSquashedGaussianActor if job.base_algo == "sac" else PKDeterministicActor
+    actor = head(controller, obs_dim, act_dim, limit, hidden=config.hidden) if controller else None
+    extra = {"seed": job.seed} if job.base_algo == "td3" else {}
+    return agent_class(obs_dim, act_dim, limit, config, actor=actor, **extra), controller and controller.model.psi
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def provenance() -> dict:
+    """Python, package versions, git commit (and whether the tree had uncommitted changes), torch threads."""
+    versions = {name: metadata.version(name) for name in _VERSIONED}
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                                cwd=Path(__file__).parent).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                                    text=True, cwd=Path(__file__).parent).stdout.strip())
+    except (OSError, subprocess.CalledProcessError):
+        commit, dirty = None, None
+    return {"python": platform.python_version(), "versions": versions, "commit": commit, "dirty": dirty,
+            "torch_threads": torch.get_num_threads(), "machine": platform.machine()}
+
+
+def run(job: Job, out: Path, progress: bool = True) -> Path:
+    """Train `job` unless its CSV exists in `out`; return the CSV's path."""
+    csv = job.stem(out).with_suffix(".csv")
+    if csv.exists():
+        return csv
+    csv.parent.mkdir(parents=True, exist_ok=True)
+    seed_everything(job.seed)
+    env, eval_env = job.make_env(), job.make_env()
+    agent, psi = build_agent(job, env)
+    train = train_on_policy if job.base_algo in ("pg", "ppo") else train_off_policy
+    start = time.perf_counter()
+    log = train(agent, env, eval_env, job.steps, seed=job.seed, eval_every=job.eval_every,
+                eval_episodes=job.eval_episodes, psi=psi, progress=progress)
+    wall = time.perf_counter() - start
+    log.insert(0, "seed", job.seed)
+    log.insert(0, "algo", job.algo)
+    log.insert(0, "env", job.env_id)
+    record = {"job": dataclasses.asdict(job), "hyperparameters": dataclasses.asdict(agent.config),
+              "wall_time_s": round(wall, 1), **provenance()}
+    stem = job.stem(out)
+    _atomic_write(stem.with_suffix(".pt"), lambda p: torch.save(agent.actor.state_dict(), p))
+    _atomic_write(stem.with_suffix(".json"), lambda p: p.write_text(json.dumps(record, indent=2, default=list) + "\n"))
+    _atomic_write(csv, lambda p: log.to_csv(p, index=False, float_format="%.10g"))
+    return csv
+
+
+def load_agent(job: Job, out: Path):
+    """Rebuild the agent of a finished `job` with its saved final actor (for evaluation)."""
+    weights = job.stem(out).with_suffix(".pt")
+    if not weights.exists():
+        raise FileNotFoundError(f"no saved policy {weights}: run the job first (python -m pkpaper sweep …)")
+    seed_everything(job.seed)
+    env = job.make_env()
+    agent, _ = build_agent(job, env)
+    agent.actor.load_state_dict(torch.load(weights, weights_only=True))
+    env.close()
+    return agent
+
+
+def load_log(job: Job, out: Path) -> pd.DataFrame:
+    csv = job.stem(out).with_suffix(".csv")
+    if not csv.exists():
+        raise FileNotFoundError(f"missing result {csv}: run the experiment first (make reproduce)")
+    return pd.read_csv(csv)
+
+
+def _init_worker(threads: int) -> None:
+    torch.set_num_threads(threads)
+
+
+def _run_quietly(job: Job, out: Path) -> Path:
+    return run(job, out, progress=False)
+
+
+def sweep(jobs: Iterable[Job], out: Path, workers: int | None = None, threads: int = 1, progress: bool = True) -> list[Path]:
+    """Run the unfinished `jobs` in a pool of `workers` processes (default: one per core), each with
+    `threads` torch threads; return the CSV paths of all jobs. Finished jobs are skipped; a failing
+    job is reported after the others have finished, and its error re-raised."""
+    jobs = list(jobs)
+    todo = [job for job in jobs if not job.done(out)]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    errors = []
+    if todo:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                                 initargs=(threads,)) as pool:
+            futures = {pool.submit(_run_quietly, job, out): job for job in todo}
+            bar = tqdm(as_completed(futures), total=len(todo), disable=not progress, desc=f"sweep ({workers} workers)")
+            for future in bar:
+                job = futures[future]
+                try:
+                    future.result()
+                    bar.write(f"done {job.env_id} {job.algo} seed {job.seed}")
+                except Exception as error:  # noqa: BLE001  (keep the other runs going)
+                    errors.append((job, error))
+                    bar.write(f"FAILED {job.env_id} {job.algo} seed {job.seed}: {error!r}")
+    if errors:
+        job, error = errors[0]
+        raise RuntimeError(f"{len(errors)} of {len(todo)} runs failed; first: {job}") from error
+    return [job.stem(out).with_suffix(".csv") for job in jobs]

@@ -1,0 +1,104 @@
+"""The runner and CLI: every algorithm name trains, same seed → same log, resumable sweeps, clear errors."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pkpaper.__main__ import main
+from pkpaper.agents import evaluate_policy
+from pkpaper.envs import CARTPOLE
+from pkpaper.runner import ALGORITHMS, Job, load_agent, load_log, run, sweep
+
+SHORT = {"sac": dict(start_steps=100, update_after=100, batch_size=32),
+         "td3": dict(start_steps=100, update_after=100, batch_size=32),
+         "pg": dict(steps_per_epoch=200, train_v_iters=5), "ppo": dict(steps_per_epoch=200, train_v_iters=5, train_pi_iters=5)}
+
+
+def short_job(algo: str, seed: int = 0, steps: int = 400) -> Job:
+    config = dict(SHORT[algo.removeprefix("pk-")])
+    if algo.startswith("pk-") and "start_steps" in config:
+        del config["start_steps"]
+    return Job(CARTPOLE, algo, seed, steps=steps, config=config, eval_every=200, eval_episodes=1)
+
+
+@pytest.mark.parametrize("algo", ["pg", "ppo", "pk-pg", "pk-ppo"])
+def test_on_policy_same_seed_same_log(algo, tmp_path):
+    first = pd.read_csv(run(short_job(algo), tmp_path / "a", progress=False))
+    second = pd.read_csv(run(short_job(algo), tmp_path / "b", progress=False))
+    columns = [c for c in first.columns if c != "wall_time"]
+    pd.testing.assert_frame_equal(first[columns], second[columns], check_exact=True)
+    assert (first["kind"] == "eval").sum() == 3
+
+
+def test_pk_variants_start_at_the_lqr_prior_and_skip_random_warm_up(tmp_path):
+    assert Job(CARTPOLE, "pk-sac", 0, 10).hyperparameters().start_steps == 0
+    assert Job(CARTPOLE, "sac", 0, 10).hyperparameters().start_steps == 10_000
+    assert Job(CARTPOLE, "pk-td3", 0, 10, config={"start_steps": 5}).hyperparameters().start_steps == 5
+    # the untrained PK policies are the LQR of the initial (wrong) ψ: same first evaluation
+    first_evals = {algo: pd.read_csv(run(short_job(algo), tmp_path, progress=False))["return"].iloc[0]
+                   for algo in ("pk-sac", "pk-td3", "pk-pg")}
+    assert len(set(first_evals.values())) == 1, first_evals
+
+
+def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
+    job = short_job("pk-td3")
+    csv = run(job, tmp_path, progress=False)
+    stamp = csv.stat().st_mtime_ns
+    assert run(job, tmp_path, progress=False) == csv and csv.stat().st_mtime_ns == stamp
+    assert not list(tmp_path.rglob("*.tmp"))
+    record = json.loads(csv.with_suffix(".json").read_text())
+    assert record["job"]["algo"] == "pk-td3" and record["hyperparameters"]["start_steps"] == 0
+    assert {"torch", "gymnasium", "mujoco"} <= set(record["versions"])
+    log = load_log(job, tmp_path)
+    assert {"psi_masscart", "psi_masspole", "psi_length"} <= set(log.columns)
+    # the saved actor reproduces the last evaluation
+    agent = load_agent(job, tmp_path)
+    env = job.make_env()
+    again = evaluate_policy(lambda o: agent.act(o, deterministic=True), env, 1, job.seed + 10_000)
+    assert again == log[log["kind"] == "eval"]["return"].iloc[-1]
+
+
+def test_sweep_runs_the_rest_in_a_pool_and_keeps_finished_runs(tmp_path):
+    jobs = [short_job("td3", seed=s, steps=200) for s in (0, 1)]
+    done = run(jobs[0], tmp_path, progress=False)
+    stamp = done.stat().st_mtime_ns
+    paths = sweep(jobs, tmp_path, workers=2, progress=False)
+    assert all(p.exists() for p in paths) and done.stat().st_mtime_ns == stamp
+    solo = run(jobs[1], tmp_path / "solo", progress=False)
+    columns = ["step", "kind", "return", "length"]
+    pd.testing.assert_frame_equal(pd.read_csv(paths[1])[columns], pd.read_csv(solo)[columns], check_exact=True)
+
+
+def test_every_algorithm_trains_from_the_cli(tmp_path, capsys):
+    for algo in ALGORITHMS:
+        overrides = [f"--set={k}={v}" for k, v in SHORT[algo.removeprefix("pk-")].items()]
+        assert main(["train", "--env", CARTPOLE, "--algo", algo, "--steps", "200", "--eval-every", "200",
+                     "--eval-episodes", "1", "--out", str(tmp_path), "--quiet", *overrides]) == 0
+    assert len(list(tmp_path.rglob("seed0.csv"))) == len(ALGORITHMS)
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["train", "--env", "Nope-v0", "--algo", "sac", "--steps", "10", "--out", "x"], "unknown environment 'Nope-v0'"),
+    (["train", "--env", "Pendulum-v1", "--algo", "pk-sac", "--steps", "10", "--out", "x"], "needs a partial model"),
+    (["train", "--env", "Pendulum-v1", "--algo", "sax", "--steps", "10", "--out", "x"], "invalid choice: 'sax'"),
+    (["train", "--env", "Pendulum-v1", "--algo", "pg", "--steps", "10", "--out", "x", "--set", "start_steps=0"],
+     "VPGConfig has no field(s) ['start_steps']"),
+    (["train", "--env", "Pendulum-v1", "--algo", "sac", "--steps", "0", "--out", "x"], "must be a positive integer"),
+    (["sweep", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--set", "lr"], "expected KEY=VALUE"),
+])
+def test_bad_arguments_get_a_message_not_a_traceback(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_short_pk_sac_run_learns_on_cartpole(tmp_path):
+    """Smoke test of learning: PK-SAC from the wrong ψ improves on its LQR prior within 2000 steps."""
+    job = Job(CARTPOLE, "pk-sac", 0, steps=2000, eval_every=1000, eval_episodes=3)
+    log = pd.read_csv(run(job, tmp_path, progress=False))
+    evals = log.query("kind == 'eval'")["return"].to_numpy()
+    assert evals[-1] > evals[0] + 50, evals
+    assert np.isfinite(evals).all()
