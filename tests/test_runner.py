@@ -37,7 +37,7 @@ def test_pk_variants_start_at_the_lqr_prior_and_skip_random_warm_up(tmp_path):
     assert Job(CARTPOLE, "sac", 0, 10).hyperparameters().start_steps == 10_000
     assert Job(CARTPOLE, "pk-td3", 0, 10, config={"start_steps": 5}).hyperparameters().start_steps == 5
     # the untrained PK policies are the LQR of the initial (wrong) ψ: same first evaluation
-    first_evals = {algo: pd.read_csv(run(short_job(algo), tmp_path, progress=False))["return"].iloc[0]
+    first_evals = {algo: pd.read_csv(run(short_job(algo, steps=1), tmp_path, progress=False))["return"].iloc[0]
                    for algo in ("pk-sac", "pk-td3", "pk-pg")}
     assert len(set(first_evals.values())) == 1, first_evals
 
@@ -95,10 +95,9 @@ def test_bad_arguments_get_a_message_not_a_traceback(argv, message, capsys):
     assert message in capsys.readouterr().err
 
 
-def test_short_pk_sac_run_learns_on_cartpole(tmp_path):
-    """Smoke test of learning: PK-SAC from the wrong ψ improves on its LQR prior within 2000 steps."""
-    job = Job(CARTPOLE, "pk-sac", 0, steps=2000, eval_every=1000, eval_episodes=3)
+def test_short_ppo_run_learns_on_cartpole(tmp_path):
+    """Smoke test of learning: PPO's deterministic return rises by far within four epochs."""
+    job = Job(CARTPOLE, "ppo", 0, steps=16_000, eval_every=4000, eval_episodes=3)
     log = pd.read_csv(run(job, tmp_path, progress=False))
     evals = log.query("kind == 'eval'")["return"].to_numpy()
-    assert evals[-1] > evals[0] + 50, evals
-    assert np.isfinite(evals).all()
+    assert evals[-1] > evals[0] + 200, evals

@@ -55,15 +55,16 @@ def _estimated_cost(job: Job) -> float:
 
 
 def _experiments() -> dict[str, Experiment]:
-    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves
+    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking
     return {
         "cartpole_curves": Experiment(cartpole_curves.jobs, cartpole_curves.summarise),
         "idp_curves": Experiment(idp_curves.jobs, idp_curves.summarise),
         "idp_cost_table": Experiment(idp_cost_table.jobs, idp_cost_table.summarise),
+        "mecanum_tracking": Experiment(mecanum_tracking.jobs, mecanum_tracking.summarise),
     }
 
 
-EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table")
+EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_tracking")
 """Names accepted by :func:`reproduce`, in the order their summaries are written."""
 
 

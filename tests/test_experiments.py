@@ -1,0 +1,58 @@
+"""The experiment pipeline end to end in quick mode (train → summaries), resumability, and the
+result helpers the notebooks use."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pkpaper.experiments import DATA, EXPERIMENTS, reproduce
+from pkpaper.results import steps_to_threshold, summarise_steps
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick")
+    reproduce(EXPERIMENTS, quick=True, out=out, workers=2, progress=False)
+    return out
+
+
+def test_quick_mode_trains_every_figure_and_writes_its_summaries(quick):
+    runs = sorted(p.relative_to(quick / "runs").as_posix() for p in (quick / "runs").rglob("*.csv"))
+    assert runs == ["pkpaper__CartPoleContinuous-v0/pk-td3/seed0.csv", "pkpaper__CartPoleContinuous-v0/td3/seed0.csv",
+                    "pkpaper__InvertedDoublePendulumQuadratic-v0/pk-td3/seed0.csv",
+                    "pkpaper__MecanumTrack-v0/pk-sac/seed0.csv"]
+    assert pd.read_csv(quick / "cartpole_lqr.csv")["return"].mean() < 200  # the wrong-ψ LQR fails
+    table = pd.read_csv(quick / "idp_cost_table.csv")
+    assert set(table["policy"]) == {"LQR", "PK-TD3"} and len(table) == 6
+    tracking = pd.read_csv(quick / "mecanum_tracking.csv")
+    assert set(tracking["policy"]) == {"LQR", "PK-SAC"} and set(tracking["start"]) == {"upper", "lower"}
+    steps = pd.read_csv(quick / "mecanum_trajectories.csv")
+    assert len(steps) == tracking["length"].sum()
+    np.testing.assert_allclose(steps.groupby(["policy", "start"], sort=False)["cost"].sum().to_numpy(),
+                               tracking["cost"].to_numpy(), rtol=1e-4)
+
+
+def test_rerun_trains_nothing_and_keeps_results(quick):
+    before = {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("*.csv")}
+    reproduce(EXPERIMENTS, quick=True, out=quick, workers=2, progress=False)
+    assert before == {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("*.csv")}
+    log = pd.read_csv(quick / "reproduce_log.csv")
+    assert list(log["runs_trained_now"]) == [4] * len(EXPERIMENTS) + [0] * len(EXPERIMENTS)
+
+
+def test_quick_mode_never_writes_into_data_and_names_are_checked():
+    with pytest.raises(ValueError, match="never writes into data"):
+        reproduce(["cartpole_curves"], quick=True, out=DATA)
+    with pytest.raises(ValueError, match="unknown experiment"):
+        reproduce(["fig9"], quick=True)
+
+
+def test_steps_to_threshold_by_hand():
+    logs = pd.DataFrame({"algo": ["a"] * 6 + ["b"] * 3, "seed": [0, 0, 0, 1, 1, 1, 0, 0, 0], "kind": "eval",
+                         "step": [0, 500, 1000] * 3, "return": [10, 480, 500, 10, 100, 476, 5, 6, 7]})
+    per_run = steps_to_threshold(logs, 475)
+    assert per_run["steps"].tolist()[:2] == [500.0, 1000.0] and np.isnan(per_run["steps"].iloc[2])
+    table = summarise_steps(per_run).set_index("algo")
+    assert table.loc["a", "steps_mean"] == 750 and table.loc["a", "steps_std"] == 250
+    assert table.loc["a", "reached"] == 2 and table.loc["b", "reached"] == 0
+    assert table.loc["a", "final_return"] == 488
