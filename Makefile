@@ -1,5 +1,6 @@
-# `make figures` redraws every figure and table from data/; `make test` runs the test suite and
-# checks the notebooks' stored outputs with nbval. Both build .venv from environment.txt first.
+# `make figures` redraws every figure and table from data/; `make reproduce` reruns the experiments
+# behind them into data/ (resumable: finished runs are kept); `make test` runs the test suite and
+# checks the notebooks' stored outputs with nbval. All build .venv from environment.txt first.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -7,7 +8,7 @@ STAMP  := $(VENV)/.installed
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 export PYTHONHASHSEED := 0
 
-.PHONY: setup figures test benchmarks clean
+.PHONY: setup figures reproduce test benchmarks clean
 
 setup: $(STAMP)
 
@@ -20,6 +21,9 @@ $(STAMP): environment.txt pyproject.toml
 figures: $(STAMP)
 	$(BIN)/jupyter nbconvert --to notebook --execute --inplace \
 		--ExecutePreprocessor.timeout=1200 --ExecutePreprocessor.record_timing=False $(NOTEBOOKS)
+
+reproduce: $(STAMP)
+	$(BIN)/python -m pkpaper reproduce
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg

@@ -170,6 +170,7 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     env, eval_env = job.make_env(), job.make_env()
     agent, psi = build_agent(job, env)
     train = train_on_policy if job.base_algo in ("pg", "ppo") else train_off_policy
+    origin = provenance()  # the code as it was when the run started
     start = time.perf_counter()
     log = train(agent, env, eval_env, job.steps, seed=job.seed, eval_every=job.eval_every,
                 eval_episodes=job.eval_episodes, psi=psi, progress=progress)
@@ -178,7 +179,7 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     log.insert(0, "algo", job.algo)
     log.insert(0, "env", job.env_id)
     record = {"job": dataclasses.asdict(job), "hyperparameters": dataclasses.asdict(agent.config),
-              "wall_time_s": round(wall, 1), **provenance()}
+              "wall_time_s": round(wall, 1), **origin}
     stem = job.stem(out)
     _atomic_write(stem.with_suffix(".pt"), lambda p: torch.save(agent.actor.state_dict(), p))
     _atomic_write(stem.with_suffix(".json"), lambda p: p.write_text(json.dumps(record, indent=2, default=list) + "\n"))

@@ -38,11 +38,12 @@ class RunLog:
     evaluation), ``return``, ``length`` (empty for evaluations), ``wall_time`` (seconds since the
     log was created) and, if `psi` is given, the physical values of ψ as ``psi_<name>``.
 
-    Evaluations run on `eval_env`, always from the same seeds (``seed + 10_000`` onwards), so the
-    evaluation curve of two algorithms sees the same initial states.
+    Evaluations run `agent`'s deterministic policy on `eval_env`, always from the same seeds
+    (``seed + 10_000`` onwards), so the evaluation curves of two algorithms see the same initial states.
     """
 
-    def __init__(self, eval_env: gym.Env, eval_episodes: int, seed: int, psi: Callable[[], dict] | None = None):
+    def __init__(self, agent, eval_env: gym.Env, eval_episodes: int, seed: int, psi: Callable[[], dict] | None = None):
+        self.agent = agent
         self.eval_env, self.eval_episodes, self.eval_seed = eval_env, eval_episodes, seed + 10_000
         self.psi = psi
         self.rows: list[dict] = []
@@ -51,10 +52,13 @@ class RunLog:
     def episode(self, step: int, ret: float, length: int) -> None:
         self._add(step, "train", ret, length)
 
-    def evaluate(self, step: int, act: Callable[[np.ndarray], np.ndarray]) -> float:
-        ret = evaluate_policy(act, self.eval_env, self.eval_episodes, self.eval_seed)
+    def evaluate(self, step: int) -> float:
+        ret = evaluate_policy(self._deterministic, self.eval_env, self.eval_episodes, self.eval_seed)
         self._add(step, "eval", ret, None)
         return ret
+
+    def _deterministic(self, obs: np.ndarray) -> np.ndarray:
+        return self.agent.act(obs, deterministic=True)
 
     def _add(self, step: int, kind: str, ret: float, length: int | None) -> None:
         row = {"step": step, "kind": kind, "return": ret, "length": length, "wall_time": time.perf_counter() - self.start}

@@ -60,12 +60,8 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     rng = np.random.default_rng(seed)
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
-    log = RunLog(eval_env, eval_episodes, seed, psi)
-
-    def deterministic(obs):
-        return agent.act(obs, deterministic=True)
-
-    log.evaluate(0, deterministic)
+    log = RunLog(agent, eval_env, eval_episodes, seed, psi)
+    log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
     for step in tqdm(range(1, total_steps + 1), disable=not progress, desc=type(agent).__name__, mininterval=1.0):
@@ -83,5 +79,5 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
             for _ in range(config.update_every):
                 agent.update(buffer.sample(config.batch_size, rng))
         if step % eval_every == 0:
-            log.evaluate(step, deterministic)
+            log.evaluate(step)
     return log.frame()

@@ -167,12 +167,8 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
     env.action_space.seed(seed)
     epoch_steps = config.steps_per_epoch
     buffer = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0], epoch_steps, config.gamma, config.lam)
-    log = RunLog(eval_env, eval_episodes, seed, psi)
-
-    def deterministic(obs):
-        return agent.act(obs, deterministic=True)
-
-    log.evaluate(0, deterministic)
+    log = RunLog(agent, eval_env, eval_episodes, seed, psi)
+    log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
     epochs = -(-total_steps // epoch_steps)
@@ -193,5 +189,5 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
         if epoch_end:
             agent.update(buffer.get())
         if step % eval_every == 0:
-            log.evaluate(step, deterministic)
+            log.evaluate(step)
     return log.frame()

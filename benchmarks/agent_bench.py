@@ -1,0 +1,88 @@
+"""Training throughput: environment steps per second, updates included (one gradient update per
+step, in phases of 50), for SAC, PK-SAC, TD3 and PK-TD3 on the continuous CartPole and the double
+pendulum; and, if stable-baselines3 is installed (optional, used nowhere else), its SAC with the same
+networks, batch, learning rate, α and update ratio on the same environments.
+
+Each measurement runs the training loop for WARMUP steps and for WARMUP + STEPS steps from the same
+seed and divides STEPS by the difference of the two wall times, so set-up, the step-0 evaluation and
+the buffer's warm-up cancel out. One torch thread. Usage::
+
+    python benchmarks/agent_bench.py [--steps 2000]
+
+writes benchmarks/results/agents.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from pkpaper.agents import seed_everything
+from pkpaper.agents.off_policy import train_off_policy
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.runner import Job, build_agent
+
+RESULTS = Path(__file__).resolve().parent / "results" / "agents.csv"
+WARMUP = 500
+# no random warm-up and updates from the start, so every measured step acts with the policy and updates
+LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
+
+
+def ours(env_id: str, algo: str, steps: int) -> float:
+    def timed(total: int) -> float:
+        job = Job(env_id, algo, 0, total, config=LOOP)
+        seed_everything(0)
+        env, eval_env = job.make_env(), job.make_env()
+        agent, _ = build_agent(job, env)
+        start = time.perf_counter()
+        train_off_policy(agent, env, eval_env, total, seed=0, eval_every=10**9, eval_episodes=1, progress=False)
+        return time.perf_counter() - start
+    return steps / (timed(WARMUP + steps) - timed(WARMUP))
+
+
+def stable_baselines(env_id: str, steps: int) -> float:
+    from stable_baselines3 import SAC as SB3SAC
+
+    def timed(total: int) -> float:
+        job = Job(env_id, "sac", 0, total)
+        model = SB3SAC("MlpPolicy", job.make_env(), learning_rate=1e-3, buffer_size=1_000_000, batch_size=100,
+                       tau=0.005, gamma=0.99, train_freq=LOOP["update_every"], gradient_steps=LOOP["update_every"],
+                       learning_starts=LOOP["update_after"], ent_coef=0.2, policy_kwargs={"net_arch": [256, 256]},
+                       device="cpu", seed=0)
+        start = time.perf_counter()
+        model.learn(total)
+        return time.perf_counter() - start
+    return steps / (timed(WARMUP + steps) - timed(WARMUP))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    try:
+        import stable_baselines3  # noqa: F401
+        has_sb3 = True
+    except ImportError:
+        has_sb3 = False
+        print("stable-baselines3 not installed: skipping its SAC")
+    rows = []
+    for env_id in (CARTPOLE, DOUBLE_PENDULUM):
+        for algo in ("sac", "pk-sac", "td3", "pk-td3"):
+            rows.append({"env": env_id, "agent": algo, "steps_per_second": ours(env_id, algo, args.steps)})
+        if has_sb3:
+            rows.append({"env": env_id, "agent": "sb3-sac", "steps_per_second": stable_baselines(env_id, args.steps)})
+    table = pd.DataFrame(rows)
+    sac = table[table["agent"] == "sac"].set_index("env")["steps_per_second"]
+    table["time_per_step_vs_sac"] = table["env"].map(sac) / table["steps_per_second"]
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(RESULTS, index=False, float_format="%.3f")
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+
+
+if __name__ == "__main__":
+    main()
