@@ -38,12 +38,16 @@ def save_figure(fig: plt.Figure, name: str) -> list[Path]:
     return paths
 
 
-def plot_curve(ax: plt.Axes, curve, name: str, **kwargs) -> None:
-    """Mean return against steps with a ±1 std band; `curve` has columns step, mean, std."""
+def plot_curve(ax: plt.Axes, curve, name: str, ceiling: float | None = None, **kwargs) -> None:
+    """Mean return against steps with a ±1 std band; `curve` has columns step, mean, std.
+
+    `ceiling` caps the band where returns cannot go (e.g. 0 for a reward that is never positive)."""
     color = COLORS.get(name)
     ax.plot(curve["step"], curve["mean"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
-    ax.fill_between(curve["step"], curve["mean"] - curve["std"], curve["mean"] + curve["std"], color=color,
-                    alpha=0.2, lw=0)
+    upper = curve["mean"] + curve["std"]
+    if ceiling is not None:
+        upper = upper.clip(upper=ceiling)
+    ax.fill_between(curve["step"], curve["mean"] - curve["std"], upper, color=color, alpha=0.2, lw=0)
 
 
 def reference_line(ax: plt.Axes, value: float, name: str) -> None:
