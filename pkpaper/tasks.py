@@ -6,13 +6,11 @@ set up for each environment of the paper (§V-A, Table II).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
-
-import math
-
 import torch
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
@@ -111,6 +109,11 @@ TASKS: dict[str, Task] = {
         model=DoublePendulumModel,
         initial_psi={"mass_cart": 12.0, "mass_pole1": 3.5, "mass_pole2": 5.0, "length_pole1": 0.55, "length_pole2": 0.7},
         true_psi=dict(IDP_TRUE),
+        # the paper's reward linearised at the upright (tip position, weight 1 on the cart only
+        # through x_tip) and a tiny R; with MuJoCo's exact parameters the closed loop's slowest
+        # mode is a lightly weighted cart drift with |λ| = 0.966 per 0.05 s step (≈ 1.5 s time
+        # constant), so from tilted starts the cart runs into the ±1 m rail before it returns:
+        # see IDP_RAIL_AWARE
         Q=_idp_state_weight(0.6, 0.6),
         R=np.array([[1e-4]]),
         tau=0.05,
@@ -135,3 +138,16 @@ TASKS: dict[str, Task] = {
                   "schedule": lambda state: state[..., 0], "period": 2 * math.pi, "error": _mecanum_error},
     ),
 }
+
+
+RAIL_AWARE_CART_WEIGHT = 10.0
+"""Extra weight on the cart position in :data:`IDP_RAIL_AWARE`'s Q (so Q[0, 0] = 11 instead of 1)."""
+
+IDP_RAIL_AWARE = replace(TASKS[DOUBLE_PENDULUM],
+                         Q=TASKS[DOUBLE_PENDULUM].Q + RAIL_AWARE_CART_WEIGHT * np.diag([1.0, 0, 0, 0, 0, 0]))
+"""The double pendulum with a "rail-aware" LQR weight, a reference beyond the paper: a heavier cart
+position term speeds up the slow cart mode (|λ| 0.966 → 0.936 with the exact parameters), so the
+cart stays off the rail from starts where the task's own LQR hits it (``python
+benchmarks/lqr_baselines.py``). The weight is the smallest of 3, 10, 30, 100 with the highest
+balance share on the widened starts (evaluation seeds 10 000–10 019, exact parameters): 80 %,
+95 %, 95 %, 95 % (the task's own Q: 80 %)."""

@@ -56,7 +56,7 @@ def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
     agent = load_agent(job, tmp_path)
     env = job.make_env()
     again = evaluate_policy(lambda o: agent.act(o, deterministic=True), env, 1, job.seed + 10_000)
-    assert again == log[log["kind"] == "eval"]["return"].iloc[-1]
+    assert again["return"] == log[log["kind"] == "eval"]["return"].iloc[-1]
 
 
 def test_sweep_runs_the_rest_in_a_pool_and_keeps_finished_runs(tmp_path):

@@ -17,26 +17,32 @@ def seed_everything(seed: int) -> None:
     np.random.seed(seed)
 
 
-def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> float:
-    """Mean undiscounted return of `act` over `episodes` episodes reset with seeds seed, seed + 1, …"""
-    returns = []
+def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> dict:
+    """`act` over `episodes` episodes reset with seeds seed, seed + 1, …: the mean undiscounted
+    ``return``, the mean ``length`` and the share of episodes ``completed`` (ended by the time limit,
+    not by termination: on the double pendulum's default protocol, balanced for the whole horizon)."""
+    returns, lengths, completed = [], [], []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
-        total, done = 0.0, False
-        while not done:
+        total, length, terminated, truncated = 0.0, 0, False, False
+        while not (terminated or truncated):
             obs, reward, terminated, truncated, _ = env.step(act(obs))
             total += float(reward)
-            done = terminated or truncated
+            length += 1
         returns.append(total)
-    return float(np.mean(returns))
+        lengths.append(length)
+        completed.append(not terminated)
+    return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)), "completed": float(np.mean(completed))}
 
 
 class RunLog:
     """Rows of the tidy training log of one run.
 
     Columns: ``step``, ``kind`` ("train" per finished episode, "eval" per deterministic
-    evaluation), ``return``, ``length`` (empty for evaluations), ``wall_time`` (seconds since the
-    log was created) and, if `psi` is given, the physical values of ψ as ``psi_<name>``.
+    evaluation), ``return``, ``length`` (of the episode; for evaluations the mean over episodes),
+    ``completed`` (evaluations only: share of episodes that reached the time limit without
+    terminating, see :func:`evaluate_policy`), ``wall_time`` (seconds since the log was created)
+    and, if `psi` is given, the physical values of ψ as ``psi_<name>``.
 
     Evaluations run `agent`'s deterministic policy on `eval_env`, always from the same seeds
     (``seed + 10_000`` onwards), so the evaluation curves of two algorithms see the same initial states.
@@ -50,18 +56,20 @@ class RunLog:
         self.start = time.perf_counter()
 
     def episode(self, step: int, ret: float, length: int) -> None:
-        self._add(step, "train", ret, length)
+        self._add(step, "train", ret, length, None)
 
     def evaluate(self, step: int) -> float:
-        ret = evaluate_policy(self._deterministic, self.eval_env, self.eval_episodes, self.eval_seed)
-        self._add(step, "eval", ret, None)
-        return ret
+        """Evaluate, log, and return the mean evaluation return."""
+        result = evaluate_policy(self._deterministic, self.eval_env, self.eval_episodes, self.eval_seed)
+        self._add(step, "eval", result["return"], result["length"], result["completed"])
+        return result["return"]
 
     def _deterministic(self, obs: np.ndarray) -> np.ndarray:
         return self.agent.act(obs, deterministic=True)
 
-    def _add(self, step: int, kind: str, ret: float, length: int | None) -> None:
-        row = {"step": step, "kind": kind, "return": ret, "length": length, "wall_time": time.perf_counter() - self.start}
+    def _add(self, step: int, kind: str, ret: float, length: float, completed: float | None) -> None:
+        row = {"step": step, "kind": kind, "return": ret, "length": length, "completed": completed,
+               "wall_time": time.perf_counter() - self.start}
         if self.psi is not None:
             row.update({f"psi_{k}": v for k, v in self.psi().items()})
         self.rows.append(row)

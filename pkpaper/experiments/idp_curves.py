@@ -3,11 +3,15 @@
 PK-SAC and PK-TD3 for 5 000 steps (the paper shows their first 1 000), SAC and TD3 for 80 000
 (the paper: "training extended beyond 80,000 steps, yet these algorithms consistently failed"),
 5 seeds, on ``pkpaper/InvertedDoublePendulumQuadratic-v0`` with the task's widened initial states
-(positions U(±0.1), velocities N(0, 0.3²)) for training and evaluation alike. Deterministic
-evaluation: 3 episodes of 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3).
+(positions U(±0.1), velocities N(0, 0.3²)) for training and evaluation alike, on the environment's
+default "charged" protocol (a fall, y_tip ≤ 1, ends the episode and costs 11.52 per remaining step;
+see :class:`~pkpaper.envs.double_pendulum.InvertedDoublePendulumQuadraticEnv`). Deterministic
+evaluation: 3 episodes of up to 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3); the
+logs record each evaluation's mean return, mean length and balance rate (``completed``: the share
+of episodes that balanced the whole horizon).
 
 Summary: ``idp_lqr.csv``, the exact-parameter LQR over 20 evaluation episodes from the same
-distribution (the figure's reference line).
+distribution (the figure's reference line; with ``fell`` per episode for its balance rate).
 """
 
 from __future__ import annotations
