@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 export PYTHONHASHSEED := 0
 
-.PHONY: setup figures reproduce test benchmarks clean
+.PHONY: setup figures reproduce test test-ray benchmarks clean
 
 setup: $(STAMP)
 
@@ -18,15 +18,25 @@ $(STAMP): environment.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@touch $@
 
+# one line per notebook with its wall time
 figures: $(STAMP)
-	$(BIN)/jupyter nbconvert --to notebook --execute --inplace \
-		--ExecutePreprocessor.timeout=1200 --ExecutePreprocessor.record_timing=False $(NOTEBOOKS)
+	@for nb in $(NOTEBOOKS); do \
+		start=$$(date +%s%N); \
+		$(BIN)/jupyter nbconvert --to notebook --execute --inplace --log-level=WARN \
+			--ExecutePreprocessor.timeout=1200 --ExecutePreprocessor.record_timing=False "$$nb" || exit 1; \
+		echo "$$nb: $$(( ($$(date +%s%N) - start) / 1000000 )) ms"; \
+	done
 
 reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg
+
+# the optional Ray backend: installs the `ray` extra into .venv, then runs its test
+test-ray: $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[ray]'
+	$(BIN)/python -m pytest -q tests/test_ray.py
 
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/dlqr_bench.py

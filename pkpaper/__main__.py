@@ -10,7 +10,7 @@ from pathlib import Path
 
 import torch
 
-from pkpaper.runner import ALGORITHMS, Job, run, sweep
+from pkpaper.runner import ALGORITHMS, BACKENDS, Job, run, sweep
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -40,6 +40,14 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=_positive, default=1, help="torch threads per run (default 1)")
 
 
+def _add_backend_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=_positive, default=None, help="processes or Ray CPUs (default: one per core)")
+    parser.add_argument("--backend", choices=BACKENDS, default="pool",
+                        help="pool: processes on this machine (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: the cluster to join (e.g. auto); default: start a local Ray instance")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pkpaper", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -55,22 +63,28 @@ def main(argv: list[str] | None = None) -> int:
     many.add_argument("--env", nargs="+", required=True, dest="envs")
     many.add_argument("--algo", nargs="+", required=True, choices=ALGORITHMS, dest="algos")
     many.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    many.add_argument("--workers", type=_positive, default=None, help="processes (default: one per core)")
+    _add_backend_options(many)
     _add_run_options(many)
 
     reproduce = commands.add_parser("reproduce", help="rerun the paper's experiments into data/ (resumable)")
     reproduce.add_argument("experiments", nargs="*", help="names (default: all)")
     reproduce.add_argument("--quick", action="store_true", help="1 seed, short budgets, into a scratch folder")
     reproduce.add_argument("--out", type=Path, default=None, help="output folder (default data/, or scratch/ if --quick)")
-    reproduce.add_argument("--workers", type=_positive, default=None)
+    _add_backend_options(reproduce)
 
     args = parser.parse_args(argv)
+    if args.command != "train" and args.address is not None and args.backend != "ray":
+        parser.error("--address needs --backend ray")
     if args.command == "reproduce":
         from pkpaper.experiments import EXPERIMENTS, reproduce as run_experiments
         unknown = set(args.experiments) - set(EXPERIMENTS)
         if unknown:
             parser.error(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS)}")
-        run_experiments(args.experiments or list(EXPERIMENTS), quick=args.quick, out=args.out, workers=args.workers)
+        try:
+            run_experiments(args.experiments or list(EXPERIMENTS), quick=args.quick, out=args.out, workers=args.workers,
+                            backend=args.backend, address=args.address)
+        except ImportError as error:
+            parser.error(str(error))
         return 0
 
     common = dict(steps=args.steps, config=dict(args.set), eval_every=args.eval_every, eval_episodes=args.eval_episodes)
@@ -85,7 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
         print(run(jobs[0], args.out, progress=not args.quiet))
     else:
-        for path in sweep(jobs, args.out, workers=args.workers, threads=args.threads):
+        try:
+            paths = sweep(jobs, args.out, workers=args.workers, threads=args.threads, backend=args.backend,
+                          address=args.address)
+        except ImportError as error:
+            parser.error(str(error))
+        for path in paths:
             print(path)
     return 0
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from pkpaper.experiments import DATA, runs_folder
 from pkpaper.plotting import FIGURES
@@ -30,6 +31,25 @@ def load_table(name: str, out: Path = DATA) -> pd.DataFrame:
     if not path.exists():
         raise FileNotFoundError(f"missing result {path}: run `make reproduce` (or python -m pkpaper reproduce)")
     return pd.read_csv(path)
+
+
+def iqm(values, confidence: float = 0.95, resamples: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """Interquartile mean of `values` (one per seed) and its `confidence` bootstrap interval.
+
+    The conventions of Agarwal et al. (NeurIPS 2021) for few seeds: the IQM (``scipy.stats.trim_mean``
+    with 25 % cut at each end) and a percentile bootstrap over seeds (``scipy.stats.bootstrap``);
+    with one task the stratified bootstrap is the plain one. Seeded, so a table is reproducible.
+    Returns (iqm, low, high); with one value the interval is that value.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise ValueError(f"iqm needs finite values, got {values.tolist()}")
+    point = float(stats.trim_mean(values, 0.25))
+    if values.size == 1 or np.all(values == values[0]):
+        return point, point, point
+    interval = stats.bootstrap((values,), lambda v, axis: stats.trim_mean(v, 0.25, axis=axis), n_resamples=resamples,
+                               confidence_level=confidence, method="percentile", rng=np.random.default_rng(seed))
+    return point, float(interval.confidence_interval.low), float(interval.confidence_interval.high)
 
 
 def eval_curves(logs: pd.DataFrame) -> pd.DataFrame:

@@ -87,6 +87,8 @@ class Job:
         if self.algo.startswith("pk-") and self.env_id not in TASKS:
             raise ValueError(f"{self.algo} needs a partial model; pkpaper has one for {', '.join(TASKS)}, not for "
                              f"{self.env_id!r} (for your own system build the PK actor in Python, see the README)")
+        if not 0 <= self.seed < 2**32:
+            raise ValueError(f"seed must be an integer in [0, 2**32), got {self.seed} (numpy and gymnasium seeds are unsigned)")
         if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1:
             raise ValueError("steps, eval_every and eval_episodes must be positive")
         _, config_class = _BASE[self.base_algo]
@@ -207,6 +209,10 @@ def load_log(job: Job, out: Path) -> pd.DataFrame:
     return pd.read_csv(csv)
 
 
+BACKENDS = ("pool", "ray")
+"""Sweep backends: this machine's process pool (default) or Ray tasks (``pip install -e .[ray]``)."""
+
+
 def _init_worker(threads: int) -> None:
     torch.set_num_threads(threads)
 
@@ -215,27 +221,76 @@ def _run_quietly(job: Job, out: Path) -> Path:
     return run(job, out, progress=False)
 
 
-def sweep(jobs: Iterable[Job], out: Path, workers: int | None = None, threads: int = 1, progress: bool = True) -> list[Path]:
-    """Run the unfinished `jobs` in a pool of `workers` processes (default: one per core), each with
-    `threads` torch threads; return the CSV paths of all jobs. Finished jobs are skipped; a failing
-    job is reported after the others have finished, and its error re-raised."""
+def _pool_results(todo: list[Job], out: Path, workers: int, threads: int):
+    """(job, error or None) for each job as it finishes in a spawn process pool."""
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                             initargs=(threads,)) as pool:
+        futures = {pool.submit(_run_quietly, job, out): job for job in todo}
+        for future in as_completed(futures):
+            error = future.exception()
+            yield futures[future], error
+
+
+def _run_as_ray_task(job: Job, out: Path, threads: int) -> Path:
+    _init_worker(threads)
+    return _run_quietly(job, out)
+
+
+def _ray_results(todo: list[Job], out: Path, workers: int | None, threads: int, address: str | None):
+    """(job, error or None) for each job as it finishes as a Ray task of one CPU.
+
+    Without `address`, a local Ray instance with `workers` CPUs is started and shut down after;
+    with one (e.g. ``"auto"`` or ``"ray://head:10001"``), the sweep joins that cluster, whose nodes
+    must see `out` (a shared filesystem) and have pkpaper installed."""
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("the Ray backend needs Ray: pip install -e '.[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        options = {"address": address} if address else {"num_cpus": workers}
+        ray.init(**options, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(_run_as_ray_task)
+        pending = {task.remote(job, Path(out).resolve(), threads): job for job in todo}
+        while pending:
+            (ready,), _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready)
+            try:
+                ray.get(ready)
+                yield job, None
+            except ray.exceptions.RayError as error:
+                yield job, error
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def sweep(jobs: Iterable[Job], out: Path, workers: int | None = None, threads: int = 1, progress: bool = True,
+          backend: str = "pool", address: str | None = None) -> list[Path]:
+    """Run the unfinished `jobs` with `threads` torch threads each; return the CSV paths of all jobs.
+
+    ``backend="pool"`` runs them in a pool of `workers` processes on this machine (default: one per
+    core); ``backend="ray"`` runs each as a Ray task of one CPU, on a local Ray instance with
+    `workers` CPUs or, given `address`, on that cluster (see :func:`_ray_results`). Either way the
+    files are the same, finished jobs are skipped, and a failing job is reported by name while the
+    others go on; after the rest have finished, the first error is re-raised."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     jobs = list(jobs)
     todo = [job for job in jobs if not job.done(out)]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     errors = []
     if todo:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                                 initargs=(threads,)) as pool:
-            futures = {pool.submit(_run_quietly, job, out): job for job in todo}
-            bar = tqdm(as_completed(futures), total=len(todo), disable=not progress, desc=f"sweep ({workers} workers)")
-            for future in bar:
-                job = futures[future]
-                try:
-                    future.result()
-                    bar.write(f"done {job.env_id} {job.algo} seed {job.seed}")
-                except Exception as error:  # noqa: BLE001  (keep the other runs going)
-                    errors.append((job, error))
-                    bar.write(f"FAILED {job.env_id} {job.algo} seed {job.seed}: {error!r}")
+        results = (_pool_results(todo, out, workers, threads) if backend == "pool"
+                   else _ray_results(todo, out, workers, threads, address))
+        bar = tqdm(results, total=len(todo), disable=not progress, desc=f"sweep ({backend}, {workers} workers)")
+        for job, error in bar:
+            if error is None:
+                bar.write(f"done {job.env_id} {job.algo} seed {job.seed}")
+            else:
+                errors.append((job, error))
+                bar.write(f"FAILED {job.env_id} {job.algo} seed {job.seed}: {error!r}")
     if errors:
         job, error = errors[0]
         raise RuntimeError(f"{len(errors)} of {len(todo)} runs failed; first: {job}") from error

@@ -74,24 +74,78 @@ def test_double_pendulum_reward_is_the_papers_quadratic_cost():
         assert not terminated and not truncated
 
 
-def test_double_pendulum_fixed_horizon_and_optional_termination():
-    env = gym.make(DOUBLE_PENDULUM)
-    env.reset(seed=0)
-    steps, fell = 0, False
+def _zero_action_fall(**env_kwargs):
+    """Step a slightly tilted double pendulum with zero force until the episode ends."""
+    env = gym.make(DOUBLE_PENDULUM, **env_kwargs)
+    env.reset(seed=0, options={"initial_position": [0.0, 0.05, 0.0]})
+    steps, rewards, infos = 0, [], []
     while True:
-        _, _, terminated, truncated, info = env.step(np.zeros(1))
+        _, reward, terminated, truncated, info = env.step(np.zeros(1))
         steps += 1
-        fell |= info["fallen"]
+        rewards.append(reward)
+        infos.append(info)
         if terminated or truncated:
-            break
-    assert fell and not terminated and truncated and steps == 1000
-    env = gym.make(DOUBLE_PENDULUM, terminate_when_fallen=True)
-    env.reset(seed=0)
-    for steps in range(1, 1001):
-        _, _, terminated, _, info = env.step(np.zeros(1))
-        if terminated:
-            break
-    assert terminated and info["fallen"] and steps < 1000
+            return steps, rewards, infos, terminated
+
+
+def test_double_pendulum_charges_a_fall_for_the_rest_of_the_horizon():
+    steps, rewards, infos, terminated = _zero_action_fall()
+    assert terminated and infos[-1]["fallen"] and steps < 1000
+    remaining = 1000 - steps
+    assert rewards[-1] <= -5 * remaining
+    # the charge is the resting fallen state's cost, 2 (−1.2 − 1.2)², per remaining step
+    assert infos[-1]["fall_charge"] == pytest.approx(-2 * 2.4**2 * remaining)
+    plain = infos[-1]["distance_penalty"] + infos[-1]["velocity_penalty"]
+    assert rewards[-1] == pytest.approx(plain + infos[-1]["fall_charge"])
+
+
+def test_double_pendulum_named_protocols():
+    charged_steps, charged, _, _ = _zero_action_fall()
+    steps, rewards, infos, terminated = _zero_action_fall(protocol="gymnasium")
+    assert terminated and steps == charged_steps and infos[-1]["fall_charge"] == 0
+    assert rewards[:-1] == charged[:-1] and rewards[-1] > charged[-1]
+    steps, _, infos, terminated = _zero_action_fall(protocol="fixed_horizon")
+    assert not terminated and steps == 1000 and any(info["fallen"] for info in infos)
+    with pytest.raises(ValueError, match="unknown protocol 'endless'"):
+        gym.make(DOUBLE_PENDULUM, protocol="endless")
+
+
+def test_double_pendulum_exact_lqr_failures_stay_bounded_on_the_default_protocol():
+    task = TASKS[DOUBLE_PENDULUM]
+    table = evaluate(LQRPolicy(task.controller(task.true_psi), -1, 1), DOUBLE_PENDULUM, 20, seed=10_000,
+                     env_kwargs=task.env_kwargs)
+    assert table["fell"].any()  # the widened starts do defeat it sometimes
+    assert (table["return"] > -1e6).all()
+    assert (table.loc[table["fell"], "length"] < 1000).all()
+
+
+def test_double_pendulum_initial_position_option_and_its_bad_input():
+    env = gym.make(DOUBLE_PENDULUM).unwrapped
+    env.reset(seed=0, options={"initial_position": [0.1, 0.2, -0.1], "initial_velocity": [0.3, -0.2, 0.1]})
+    np.testing.assert_array_equal(env.data.qpos, [0.1, 0.2, -0.1])
+    np.testing.assert_array_equal(env.data.qvel, [0.3, -0.2, 0.1])
+    env.reset(seed=0, options={"initial_position": [0.0, 0.2, 0.0]})
+    np.testing.assert_array_equal(env.data.qvel, np.zeros(3))
+    for name in ("initial_position", "initial_velocity"):
+        with pytest.raises(ValueError, match=f"{name}.*3 values"):
+            env.reset(options={name: [0.0, 0.1]})
+        with pytest.raises(ValueError, match=f"{name}.*non-finite"):
+            env.reset(options={name: [0.0, np.nan, 0.0]})
+
+
+def test_cost_table_starts_follow_their_rule():
+    """The mildest tilt (0.05 rad steps) at which the exact LQR falls from all three paper velocities,
+    and one from which the rail-aware LQR still balances."""
+    from pkpaper.experiments.idp_cost_table import LQR, RAIL_AWARE_LQR, TILT, episodes
+    from pkpaper.tasks import IDP_RAIL_AWARE
+
+    task = TASKS[DOUBLE_PENDULUM]
+    exact = LQRPolicy(task.controller(task.true_psi), -1, 1)
+    at_tilt = episodes(exact, LQR, None, task.env_kwargs)
+    assert all(row["fell"] and row["rail_hits"] > 0 for row in at_tilt)
+    assert not any(row["fell"] for row in episodes(exact, LQR, None, task.env_kwargs, tilt=TILT - 0.05))
+    rail_aware = LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1)
+    assert not any(row["fell"] for row in episodes(rail_aware, RAIL_AWARE_LQR, None, task.env_kwargs))
 
 
 def test_double_pendulum_initial_velocity_and_rail():

@@ -86,6 +86,16 @@ def test_every_algorithm_trains_from_the_cli(tmp_path, capsys):
      "VPGConfig has no field(s) ['start_steps']"),
     (["train", "--env", "Pendulum-v1", "--algo", "sac", "--steps", "0", "--out", "x"], "must be a positive integer"),
     (["sweep", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--set", "lr"], "expected KEY=VALUE"),
+    (["train", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--seed", "-1"],
+     "seed must be an integer in [0, 2**32)"),
+    (["sweep", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--seeds", "0", "-3"],
+     "seed must be an integer in [0, 2**32)"),
+    (["train", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--seed", "one"], "invalid int value"),
+    (["sweep", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--backend", "dask"], "invalid choice"),
+    (["sweep", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--address", "auto"],
+     "--address needs --backend ray"),
+    (["reproduce", "--workers", "0"], "must be a positive integer"),
+    (["reproduce", "nonsense"], "unknown experiment"),
 ])
 def test_bad_arguments_get_a_message_not_a_traceback(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_info:

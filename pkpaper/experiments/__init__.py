@@ -83,8 +83,11 @@ def runs_folder(out: Path) -> Path:
 
 
 def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path | None = None,
-              workers: int | None = None, progress: bool = True) -> Path:
-    """Train every unfinished run of the experiments `names`, then write their summaries; return `out`."""
+              workers: int | None = None, progress: bool = True, backend: str = "pool",
+              address: str | None = None) -> Path:
+    """Train every unfinished run of the experiments `names`, then write their summaries; return `out`.
+
+    `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`)."""
     experiments = _experiments()
     unknown = set(names) - set(experiments)
     if unknown:
@@ -96,7 +99,7 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
     jobs.sort(key=_estimated_cost, reverse=True)
     todo = sum(not job.done(runs_folder(out)) for job in jobs)
     start = time.perf_counter()
-    sweep(jobs, runs_folder(out), workers=workers, progress=progress)
+    sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)
     trained = time.perf_counter() - start
     rows = []
     for name in names:
