@@ -1,7 +1,9 @@
 """Training throughput: environment steps per second, updates included (one gradient update per
 step, in phases of 50), for SAC, PK-SAC, TD3 and PK-TD3 on the continuous CartPole and the double
-pendulum; and, if stable-baselines3 is installed (optional, used nowhere else), its SAC with the same
-networks, batch, learning rate, α and update ratio on the same environments.
+pendulum; and, in the same invocation, stable-baselines3's SAC with the same networks, batch,
+learning rate, α and update ratio on the same environments. Ratios within one run are the result:
+PK-SAC's and PK-TD3's time per step against SAC's and TD3's (target ≤ 1.2), and our SAC's steps/s
+against SB3's (target ≥ 1.0). The BLAS kernel and OpenBLAS variables are recorded.
 
 Each measurement runs the training loop for WARMUP steps and for WARMUP + STEPS steps from the same
 seed and divides STEPS by the difference of the two wall times, so set-up, the step-0 evaluation and
@@ -24,7 +26,7 @@ import torch
 from pkpaper.agents import seed_everything
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.runner import Job, build_agent
+from pkpaper.runner import Job, blas_info, build_agent
 
 RESULTS = Path(__file__).resolve().parent / "results" / "agents.csv"
 WARMUP = 500
@@ -64,21 +66,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    try:
-        import stable_baselines3  # noqa: F401
-        has_sb3 = True
-    except ImportError:
-        has_sb3 = False
-        print("stable-baselines3 not installed: skipping its SAC")
     rows = []
     for env_id in (CARTPOLE, DOUBLE_PENDULUM):
         for algo in ("sac", "pk-sac", "td3", "pk-td3"):
             rows.append({"env": env_id, "agent": algo, "steps_per_second": ours(env_id, algo, args.steps)})
-        if has_sb3:
-            rows.append({"env": env_id, "agent": "sb3-sac", "steps_per_second": stable_baselines(env_id, args.steps)})
+        rows.append({"env": env_id, "agent": "sb3-sac", "steps_per_second": stable_baselines(env_id, args.steps)})
     table = pd.DataFrame(rows)
-    sac = table[table["agent"] == "sac"].set_index("env")["steps_per_second"]
-    table["time_per_step_vs_sac"] = table["env"].map(sac) / table["steps_per_second"]
+    speed = table.set_index(["env", "agent"])["steps_per_second"]
+    base = {"pk-sac": "sac", "pk-td3": "td3"}
+    table["time_per_step_vs_base"] = [speed[(env, base[agent])] / s if agent in base else None
+                                      for env, agent, s in zip(table["env"], table["agent"], table["steps_per_second"])]
+    table["our_sac_vs_sb3_sac"] = [speed[(env, "sac")] / speed[(env, "sb3-sac")] if agent == "sac" else None
+                                   for env, agent in zip(table["env"], table["agent"])]
+    table = table.assign(**blas_info(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.3f")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))

@@ -1,7 +1,9 @@
 """Forward+backward time of the PK actor against a plain MLP actor of the same hidden size.
 
 Double-pendulum partial model, batch 100 observations, residual network 256×256, SAC's squashed
-Gaussian head, loss = mean action + mean log-probability. Usage::
+Gaussian head, loss = mean action + mean log-probability; one torch thread. The actor's K(ψ)
+is recomputed with its graph on every call at a new ψ (the DARE solved afresh), as in an actor
+update. Usage::
 
     python benchmarks/pk_actor_bench.py [--repeats N]
 
@@ -21,6 +23,7 @@ import torch
 from pkpaper.models.double_pendulum import GEAR, DoublePendulumModel, observation_to_state
 from pkpaper.networks import SquashedGaussianActor
 from pkpaper.pk import PKController, PKSquashedGaussianActor
+from pkpaper.runner import blas_info
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pk_actor.csv"
 OBS_DIM, ACT_DIM, BATCH = 9, 1, 100
@@ -46,6 +49,9 @@ def observations() -> torch.Tensor:
 def measure(actor: torch.nn.Module, obs: torch.Tensor, repeats: int) -> float:
     times = []
     for _ in range(repeats + 3):
+        with torch.no_grad():  # a new ψ each call, as after an actor step: K is solved afresh
+            for p in actor.parameters():
+                p.add_(1e-6)
         start = time.perf_counter()
         act, logp = actor(obs)
         (act.mean() + logp.mean()).backward()
@@ -59,9 +65,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=200)
     args = parser.parse_args()
     obs = observations()
+    torch.set_num_threads(1)
     rows = [dict(actor=name, batch=BATCH, hidden="256x256", forward_backward_ms=1e3 * measure(actor, obs, args.repeats))
             for name, actor in actors().items()]
-    table = pd.DataFrame(rows)
+    table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.4f")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")

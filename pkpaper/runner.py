@@ -148,8 +148,19 @@ def _atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def blas_info() -> dict:
+    """The BLAS kernel NumPy runs (threadpoolctl) and the OpenBLAS variables that select it: the
+    DARE's NumPy core, and so the last digits of every PK run, depend on them."""
+    from threadpoolctl import threadpool_info
+
+    info = next((i for i in threadpool_info() if i.get("user_api") == "blas"), {})
+    return {"blas": " ".join(str(info.get(k, "")) for k in ("internal_api", "version", "architecture")).strip(),
+            **{name: os.environ.get(name, "") for name in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}}
+
+
 def provenance() -> dict:
-    """Python, package versions, git commit (and whether the tree had uncommitted changes), torch threads."""
+    """Python, package versions, git commit (and whether the tree had uncommitted changes), torch
+    threads, the BLAS kernel (:func:`blas_info`)."""
     versions = {name: metadata.version(name) for name in _VERSIONED}
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
@@ -159,7 +170,7 @@ def provenance() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit, dirty = None, None
     return {"python": platform.python_version(), "versions": versions, "commit": commit, "dirty": dirty,
-            "torch_threads": torch.get_num_threads(), "machine": platform.machine()}
+            "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **blas_info()}
 
 
 def run(job: Job, out: Path, progress: bool = True) -> Path:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from pkpaper.models import CartPoleModel, DoublePendulumModel
+from pkpaper.models import CartPoleModel, DoublePendulumModel, UnicycleModel
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
 from pkpaper.pk import PKController, PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
@@ -34,6 +34,41 @@ def test_linearize_matches_finite_differences(model):
             A_fd, B_fd = central_differences(model.dynamics, x, u)
             torch.testing.assert_close(A, A_fd, rtol=1e-6, atol=1e-7)
             torch.testing.assert_close(B, B_fd, rtol=1e-6, atol=1e-7)
+
+
+UPRIGHT_CASES = [
+    (CartPoleModel(0.7, 0.3, 0.8), [0.4, -0.3, 0.0, 0.0], [0.0]),
+    (DoublePendulumModel(8.0, 3.0, 5.0, 0.5, 0.7), [0.3, 0, 0, 0, 0, 0], [0.0]),
+    (UnicycleModel(0.8, 1.3), [[0.1, -0.2, 0.7, 0.35, -0.4], [2.0, 0.5, -1.2, 0.2, 0.3]], [[0.3, -0.5], [0.0, 0.2]]),
+]
+
+
+@pytest.mark.parametrize("model, x, u", UPRIGHT_CASES, ids=["cartpole", "double_pendulum", "unicycle_batch"])
+def test_closed_form_jacobians_equal_autodiff_in_value_and_psi_gradient(model, x, u):
+    x, u = torch.tensor(x, dtype=F64), torch.tensor(u, dtype=F64)
+    closed, autodiff = model.closed_form_jacobians(x, u), model.autodiff_jacobians(x, u)
+    weights = [torch.randn_like(M) for M in autodiff]
+    grads = []
+    for A, B in (closed, autodiff):
+        loss = (weights[0] * A).sum() + (weights[1] * B).sum()
+        grads.append(torch.autograd.grad(loss, list(model.log_psi.values())))
+    for ours, oracle in zip(closed, autodiff):
+        torch.testing.assert_close(ours, oracle, rtol=1e-12, atol=1e-12)
+    for ours, oracle in zip(*grads):
+        torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("model, x, u", [
+    (CartPoleModel(), [0.0, 0.0, 0.1, 0.0], [0.0]),
+    (CartPoleModel(), [0.0, 0.0, 0.0, 0.0], [1.0]),
+    (DoublePendulumModel(), [0, 0, 0, 0, 0.2, 0], [0.0]),
+    (DoublePendulumModel(), [0.0] * 6, [0.5]),
+])
+def test_closed_form_jacobians_only_at_the_upright_rest(model, x, u):
+    x, u = torch.tensor(x, dtype=F64), torch.tensor(u, dtype=F64)
+    assert model.closed_form_jacobians(x, u) is None
+    for ours, oracle in zip(model.linearize(x, u), model.autodiff_jacobians(x, u)):
+        torch.testing.assert_close(ours, oracle)
 
 
 def test_linearize_batched_reference_and_float32():

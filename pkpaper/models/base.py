@@ -71,10 +71,27 @@ class PartialModel(nn.Module):
         """A = ∂f/∂x at (x_d, u_d) and B = ∂f/∂u (paper eq. 12), differentiable functions of ψ.
 
         Leading dimensions of x_d and u_d (a reference trajectory) give a batch of (A, B).
-        Returns float64 tensors of shapes (..., n, n) and (..., n, m).
+        Returns float64 tensors of shapes (..., n, n) and (..., n, m). Uses the model's
+        :meth:`closed_form_jacobians` where it provides them, else :meth:`autodiff_jacobians`.
         """
         x_d = torch.as_tensor(x_d, dtype=torch.float64)
         u_d = torch.as_tensor(u_d, dtype=torch.float64)
+        closed = self.closed_form_jacobians(x_d, u_d)
+        return closed if closed is not None else self.autodiff_jacobians(x_d, u_d)
+
+    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """(A, B) in closed form, or ``None`` where the model has none (the default).
+
+        Optional, for speed: the autodiff path differentiates twice (∂f/∂x, then ψ's gradient
+        through it), which costs milliseconds per actor update, while a closed form is a handful
+        of scalar operations. An override must agree with :meth:`autodiff_jacobians`, the oracle
+        it is tested against, wherever it returns a value.
+        """
+        return None
+
+    def autodiff_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(A, B) by reverse-mode autodiff of :meth:`dynamics` (``torch.func.jacrev``, vmapped over
+        leading dimensions); works for any model."""
         jacobian = torch.func.jacrev(self.dynamics, argnums=(0, 1))
         for _ in range(x_d.dim() - 1):
             jacobian = torch.func.vmap(jacobian)

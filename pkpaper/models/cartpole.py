@@ -45,3 +45,26 @@ class CartPoleModel(PartialModel):
         theta_acc = (g * sin - cos * temp) / (l * (4.0 / 3.0 - m_p * cos**2 / total))
         x_acc = temp - m_p * l * theta_acc * cos / total
         return torch.stack([x_dot, x_acc, theta_dot, theta_acc], dim=-1)
+
+    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+        """At the upright rest (θ = θ̇ = 0, u = 0, any x and ẋ), with M = m_c + m_p and
+        D = l (4/3 − m_p/M), the θ̇² term and every derivative of the denominator vanish:
+
+            ∂θ̈/∂θ = g/D,  ∂θ̈/∂u = −1/(M D),  ∂ẍ/∂θ = −m_p l g/(M D),  ∂ẍ/∂u = 1/M + m_p l/(M² D).
+
+        Elsewhere ``None`` (autodiff)."""
+        if x_d.dim() != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
+            return None
+        g = self.parameter("gravity")
+        m_c, m_p, l = self.parameter("masscart"), self.parameter("masspole"), self.parameter("length")
+        total = m_c + m_p
+        denominator = l * (4.0 / 3.0 - m_p / total)
+        zero, one = torch.zeros((), dtype=torch.float64), torch.ones((), dtype=torch.float64)
+        A = torch.stack([
+            torch.stack([zero, one, zero, zero]),
+            torch.stack([zero, zero, -m_p * l * g / (total * denominator), zero]),
+            torch.stack([zero, zero, zero, one]),
+            torch.stack([zero, zero, g / denominator, zero]),
+        ])
+        B = torch.stack([zero, 1 / total + m_p * l / (total**2 * denominator), zero, -1 / (total * denominator)])[:, None]
+        return A, B

@@ -1,0 +1,107 @@
+"""Where the PK actor's time goes: one K(ψ) forward and backward split into its parts, per task.
+
+For each task of ``pkpaper.tasks`` (its initial ψ): the linearisation by the model's closed form
+and by autodiff (``torch.func.jacrev``), forward alone and forward + backward to ψ; the DARE forward
+with its certification (no graph) at a new ψ; the whole K(ψ) forward + backward as an actor
+update pays it: after the critic's no-grad solve at the same ψ (a hit of ``pkpaper.dlqr``'s memo of
+recent solutions, the case in training), at a new ψ, and on the autodiff path at a new ψ (the code
+before closed-form Jacobians and the memo); and the cached no-grad gain that acting uses. Medians over REPEATS calls, one torch thread. The
+kernel NumPy's BLAS runs (threadpoolctl) and OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE are recorded,
+since the DARE's NumPy core depends on them. Usage::
+
+    python benchmarks/pk_profile.py [--repeats 300]
+
+writes benchmarks/results/pk_profile.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pkpaper.dlqr import lqr_gain
+from pkpaper.runner import blas_info
+from pkpaper.tasks import TASKS
+
+RESULTS = Path(__file__).resolve().parent / "results" / "pk_profile.csv"
+
+
+def median_ms(call, repeats: int, before=lambda: None) -> float:
+    """Median wall time of `call` in ms; `before` runs untimed ahead of each call."""
+    for _ in range(5):
+        before()
+        call()
+    times = []
+    for _ in range(repeats):
+        before()
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def parts(controller, repeats: int) -> dict[str, float]:
+    model = controller.model
+    x_d, u_d = controller.x_d, controller.u_d
+
+    def new_psi():
+        # as after an actor step, so that pkpaper.dlqr's memo of recent solutions does not apply
+        with torch.no_grad():
+            for p in model.parameters():
+                p.add_(1e-7)
+
+    def backward(outputs):
+        sum(o.sum() for o in outputs).backward()
+        model.zero_grad()
+
+    def discretised(A, B):
+        return (A, B) if model.discrete else model.discretize(A, B, controller.tau)
+
+    def gain_backward(linearize):
+        K, _ = lqr_gain(*discretised(*linearize(x_d, u_d)), controller.Q, controller.R)
+        backward([K])
+
+    def solve_no_grad():
+        with torch.no_grad():
+            A, B = controller.linear_model()
+            lqr_gain(A, B, controller.Q, controller.R)
+
+    closed = model.closed_form_jacobians(x_d, u_d) is not None
+    row = {"closed_form": closed}
+    if closed:
+        row["linearize_closed_form_forward"] = median_ms(lambda: model.closed_form_jacobians(x_d, u_d), repeats)
+        row["linearize_closed_form_forward_backward"] = median_ms(
+            lambda: backward(model.closed_form_jacobians(x_d, u_d)), repeats)
+    row["linearize_autodiff_forward"] = median_ms(lambda: model.autodiff_jacobians(x_d, u_d), repeats)
+    row["linearize_autodiff_forward_backward"] = median_ms(lambda: backward(model.autodiff_jacobians(x_d, u_d)), repeats)
+    row["gain_no_grad_solve"] = median_ms(solve_no_grad, repeats, new_psi)
+    row["gain_forward_backward_memo_hit"] = median_ms(lambda: gain_backward(model.linearize), repeats, solve_no_grad)
+    row["gain_forward_backward_new_psi"] = median_ms(lambda: gain_backward(model.linearize), repeats, new_psi)
+    row["gain_forward_backward_autodiff_new_psi"] = median_ms(lambda: gain_backward(model.autodiff_jacobians), repeats,
+                                                              new_psi)
+    with torch.no_grad():
+        controller.gain()
+        row["gain_cached_no_grad"] = median_ms(controller.gain, repeats)
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=300)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    rows = [{"task": env_id, **parts(task.controller(), args.repeats)} for env_id, task in TASKS.items()]
+    table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(RESULTS, index=False, float_format="%.4f")
+    with pd.option_context("display.width", 200):
+        print(table.set_index("task").T.to_string())
+
+
+if __name__ == "__main__":
+    main()
