@@ -9,6 +9,8 @@ Actor contract (shapes for a batch of B observations of dimension d, actions of 
   ``actor.log_prob(dist, act)`` sums over the action dimension. Actions are not squashed;
   the environment clips them (Spinning Up's VPG/PPO convention).
 
+Every actor also offers ``actor.diagnostics(obs) -> dict`` for logging (see :func:`_diagnostics`).
+
 Every actor accepts an optional ``prior``: a module mapping observations to a baseline action
 in environment units (the PK controller û of paper eq. 16). With a prior, the network is the
 residual δu of paper eq. 18, and the last layer of its mean head starts at zero, so the initial
@@ -41,6 +43,18 @@ def _zero_(layer: nn.Linear) -> None:
     nn.init.zeros_(layer.bias)
 
 
+def _diagnostics(residual: torch.Tensor, prior: torch.Tensor | None, std: torch.Tensor | None) -> dict[str, float]:
+    """What an actor does on a batch of probe states, in the units its mean is formed in:
+    ``residual_rms`` and ``residual_mean`` of the network's output (δu of a PK actor, the whole
+    mean of a plain one), ``prior_rms`` of the prior's contribution û, ``std_mean`` of σ."""
+    row = {"residual_rms": float(residual.pow(2).mean().sqrt()), "residual_mean": float(residual.mean())}
+    if prior is not None:
+        row["prior_rms"] = float(prior.pow(2).mean().sqrt())
+    if std is not None:
+        row["std_mean"] = float(std.mean())
+    return row
+
+
 def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
     if not bool(torch.isfinite(act).all()):
         raise FloatingPointError(f"{who} produced a non-finite action {act.detach().flatten()[:8].tolist()}")
@@ -69,6 +83,12 @@ class DeterministicActor(nn.Module):
         if self.prior is not None:
             z = z + self.prior(obs) / self.act_limit
         return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
+
+    @torch.no_grad()
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """:func:`_diagnostics` in pre-tanh units (multiples of a_max)."""
+        prior = self.prior(obs) / self.act_limit if self.prior is not None else None
+        return _diagnostics(self.net(obs), prior, None)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -102,6 +122,14 @@ class SquashedGaussianActor(nn.Module):
         act = _check_finite(self.act_limit * torch.tanh(u), type(self).__name__)
         return act, logp
 
+    @torch.no_grad()
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """:func:`_diagnostics` in pre-tanh units (multiples of a_max); σ of the pre-tanh Gaussian."""
+        features = self.trunk(obs)
+        prior = self.prior(obs) / self.act_limit if self.prior is not None else None
+        std = self.log_std_layer(features).clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+        return _diagnostics(self.mu_layer(features), prior, std)
+
 
 class GaussianActor(nn.Module):
     """Diagonal Gaussian policy of VPG/PPO: mean = net(obs) + prior(obs), state-independent log σ."""
@@ -127,6 +155,12 @@ class GaussianActor(nn.Module):
     @staticmethod
     def log_prob(dist: Normal, act: torch.Tensor) -> torch.Tensor:
         return dist.log_prob(act).sum(-1)
+
+    @torch.no_grad()
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """:func:`_diagnostics` in environment action units."""
+        prior = self.prior(obs) if self.prior is not None else None
+        return _diagnostics(self.net(obs), prior, self.log_std.exp())
 
 
 class QCritic(nn.Module):

@@ -50,6 +50,13 @@ def plot_curve(ax: plt.Axes, curve, name: str, ceiling: float | None = None, **k
     ax.fill_between(curve["step"], curve["mean"] - curve["std"], upper, color=color, alpha=0.2, lw=0)
 
 
+def plot_interval_curve(ax: plt.Axes, curve, name: str, **kwargs) -> None:
+    """IQM against steps with its 95 % interval as a band; `curve` has columns step, iqm, low, high."""
+    color = COLORS.get(name)
+    ax.plot(curve["step"], curve["iqm"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
+    ax.fill_between(curve["step"], curve["low"], curve["high"], color=color, alpha=0.2, lw=0)
+
+
 def reference_line(ax: plt.Axes, value: float, name: str) -> None:
     """A horizontal reference (e.g. the LQR's mean return), drawn dashed in the LQR colour."""
     ax.axhline(value, color=COLORS["LQR"], ls="--", lw=1.2, label=name)

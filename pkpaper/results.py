@@ -59,6 +59,15 @@ def eval_curves(logs: pd.DataFrame) -> pd.DataFrame:
             .reset_index())
 
 
+def iqm_curves(logs: pd.DataFrame, column: str = "return") -> pd.DataFrame:
+    """Per algorithm and evaluation step: the IQM of `column` over seeds with its 95 % bootstrap
+    interval (:func:`iqm`) and the number of seeds; columns algo, step, iqm, low, high, seeds."""
+    evals = logs[logs["kind"] == "eval"]
+    rows = [{"algo": algo, "step": step, **dict(zip(("iqm", "low", "high"), iqm(group[column]))), "seeds": len(group)}
+            for (algo, step), group in evals.groupby(["algo", "step"])]
+    return pd.DataFrame(rows)
+
+
 def steps_to_threshold(logs: pd.DataFrame, threshold: float) -> pd.DataFrame:
     """Per run: the first evaluation step whose return reaches `threshold` (NaN if none does), and
     the first (step 0) and last evaluation returns."""

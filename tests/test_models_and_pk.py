@@ -199,6 +199,38 @@ def test_actor_mean_equals_python_control_lqr(head):
     np.testing.assert_allclose(action.detach().numpy(), expected, rtol=1e-8, atol=1e-10)
 
 
+@pytest.mark.parametrize("head", ["deterministic", "squashed", "gaussian"])
+def test_diagnostics_measure_the_residual_against_the_actions_taken(head):
+    """δu recovered from the actions themselves (atanh of the squashed mean minus the LQR term)."""
+    torch.manual_seed(0)
+    model = CartPoleModel(**CARTPOLE_TRUE)
+    controller = cartpole_controller(model)
+    obs = torch.randn(32, 4, dtype=torch.float64) * 0.05
+    with torch.no_grad():
+        prior = controller(obs)
+    if head == "deterministic":
+        actor = PKDeterministicActor(controller, 4, 1, act_limit=2.0).double()
+        mean = lambda: 2.0 * torch.atanh(actor(obs) / 2.0)  # noqa: E731
+    elif head == "squashed":
+        actor = PKSquashedGaussianActor(controller, 4, 1, act_limit=2.0).double()
+        mean = lambda: 2.0 * torch.atanh(actor(obs, deterministic=True, with_logprob=False)[0] / 2.0)  # noqa: E731
+    else:
+        actor = PKGaussianActor(controller, 4, 1).double()
+        mean = lambda: actor.mean(obs)  # noqa: E731
+    assert actor.diagnostics(obs)["residual_rms"] == 0
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+        residual = mean() - controller(obs)
+        prior = controller(obs)
+    scale = 1.0 if head == "gaussian" else 2.0  # squashed heads report pre-tanh units, multiples of a_max
+    found = actor.diagnostics(obs)
+    assert found["residual_rms"] == pytest.approx(float(residual.pow(2).mean().sqrt()) / scale, rel=1e-6)
+    assert found["residual_mean"] == pytest.approx(float(residual.mean()) / scale, rel=1e-6, abs=1e-12)
+    assert found["prior_rms"] == pytest.approx(float(prior.pow(2).mean().sqrt()) / scale, rel=1e-6)
+    assert ("std_mean" in found) == (head != "deterministic")
+
+
 def test_gradients_reach_psi_but_not_known_parameters():
     model = CartPoleModel(0.5, 0.3, 0.9)
     actor = PKSquashedGaussianActor(cartpole_controller(model), 4, 1, act_limit=1.0)

@@ -52,6 +52,9 @@ def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
     assert {"torch", "gymnasium", "mujoco"} <= set(record["versions"])
     log = load_log(job, tmp_path)
     assert {"psi_masscart", "psi_masspole", "psi_length"} <= set(log.columns)
+    # diagnostics on the probe states: the untrained PK actor is its prior, δu = 0
+    first = log[log["kind"] == "eval"].iloc[0]
+    assert first["residual_rms"] == 0 and first["prior_rms"] > 0
     # the saved actor reproduces the last evaluation
     agent = load_agent(job, tmp_path)
     env = job.make_env()

@@ -35,6 +35,10 @@ def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episo
     return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)), "completed": float(np.mean(completed))}
 
 
+PROBES = 64
+"""Probe states per run for the evaluation rows' diagnostics."""
+
+
 class RunLog:
     """Rows of the tidy training log of one run.
 
@@ -42,7 +46,10 @@ class RunLog:
     evaluation), ``return``, ``length`` (of the episode; for evaluations the mean over episodes),
     ``completed`` (evaluations only: share of episodes that reached the time limit without
     terminating, see :func:`evaluate_policy`), ``wall_time`` (seconds since the log was created)
-    and, if `psi` is given, the physical values of ψ as ``psi_<name>``.
+    and, if `psi` is given, the physical values of ψ as ``psi_<name>``. Evaluation rows also carry
+    the agent's ``diagnostics`` on :data:`PROBES` probe states, fixed per run (the evaluation
+    environment's initial states for seeds ``seed + 20_000`` onwards): ``residual_rms``,
+    ``residual_mean``, ``prior_rms`` (PK actors), ``std_mean`` (stochastic actors), ``alpha`` (SAC).
 
     Evaluations run `agent`'s deterministic policy on `eval_env`, always from the same seeds
     (``seed + 10_000`` onwards), so the evaluation curves of two algorithms see the same initial states.
@@ -52,6 +59,8 @@ class RunLog:
         self.agent = agent
         self.eval_env, self.eval_episodes, self.eval_seed = eval_env, eval_episodes, seed + 10_000
         self.psi = psi
+        probes = [eval_env.reset(seed=seed + 20_000 + i)[0] for i in range(PROBES)]
+        self.probes = torch.as_tensor(np.stack(probes), dtype=torch.float32)
         self.rows: list[dict] = []
         self.start = time.perf_counter()
 
@@ -62,6 +71,7 @@ class RunLog:
         """Evaluate, log, and return the mean evaluation return."""
         result = evaluate_policy(self._deterministic, self.eval_env, self.eval_episodes, self.eval_seed)
         self._add(step, "eval", result["return"], result["length"], result["completed"])
+        self.rows[-1].update(self.agent.diagnostics(self.probes))
         return result["return"]
 
     def _deterministic(self, obs: np.ndarray) -> np.ndarray:

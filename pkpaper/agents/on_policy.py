@@ -124,6 +124,10 @@ class OnPolicyAgent:
             a = dist.sample()
             return a.numpy(), float(self.critic(o)), float(self.actor.log_prob(dist, a))
 
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """The actor's :meth:`~pkpaper.networks.GaussianActor.diagnostics`."""
+        return self.actor.diagnostics(obs)
+
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """The action sent to the environment: the mean (deterministic) or a sample, clipped to the box."""
         with torch.no_grad():

@@ -55,6 +55,10 @@ class SAC:
             action, _ = self.actor(torch.as_tensor(obs, dtype=torch.float32), deterministic, with_logprob=False)
         return action.numpy()
 
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """The actor's :meth:`~pkpaper.networks.SquashedGaussianActor.diagnostics` and α."""
+        return {**self.actor.diagnostics(obs), "alpha": float(self.log_alpha.exp())}
+
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
         alpha = self.log_alpha.exp().detach()

@@ -55,6 +55,10 @@ class TD3:
             action = action + self.config.act_noise * self.act_limit * self.noise_rng.standard_normal(action.shape)
         return np.clip(action, -self.act_limit, self.act_limit).astype(np.float32)
 
+    def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
+        """The actor's :meth:`~pkpaper.networks.DeterministicActor.diagnostics`."""
+        return self.actor.diagnostics(obs)
+
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
         o, a, r, o2, d = batch["obs"], batch["act"], batch["rew"], batch["next_obs"], batch["done"]

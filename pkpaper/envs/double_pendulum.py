@@ -66,7 +66,8 @@ class InvertedDoublePendulumQuadraticEnv(InvertedDoublePendulumEnv):
     benchmarks/lqr_baselines.py``; the exact-ψ LQR balances 16 of them on every protocol. Zero
     force costs −1.4 × 10⁴ on the charged protocol, against the exact LQR's −3.0 × 10³.
 
-    ``horizon`` must equal the ``max_episode_steps`` of the time limit (1000 in the registration).
+    ``horizon`` must equal the ``max_episode_steps`` of the time limit (1000 in the registration):
+    pass both when changing either.
 
     Initial states. Positions are drawn U(±position_noise) and velocities N(0, velocity_noise²), as in
     gymnasium (both 0.1 there); the paper widens this range so that LQR struggles. ``reset(options=
