@@ -23,7 +23,10 @@ def test_quick_mode_trains_every_figure_and_writes_its_summaries(quick):
                     "pkpaper__MecanumTrack-v0/pk-sac/seed0.csv"]
     assert pd.read_csv(quick / "cartpole_lqr.csv")["return"].mean() < 200  # the wrong-ψ LQR fails
     table = pd.read_csv(quick / "idp_cost_table.csv")
-    assert set(table["policy"]) == {"LQR", "PK-TD3"} and len(table) == 6
+    assert set(table["policy"]) == {"LQR", "LQR (rail-aware)", "PK-TD3"} and len(table) == 9
+    idp = pd.read_csv(quick / "runs" / "pkpaper__InvertedDoublePendulumQuadratic-v0" / "pk-td3" / "seed0.csv")
+    evals = idp[idp["kind"] == "eval"]
+    assert evals["completed"].between(0, 1).all() and (evals["length"] <= 1000).all()  # the balance rate is logged
     tracking = pd.read_csv(quick / "mecanum_tracking.csv")
     assert set(tracking["policy"]) == {"LQR", "PK-SAC"} and set(tracking["start"]) == {"upper", "lower"}
     steps = pd.read_csv(quick / "mecanum_trajectories.csv")

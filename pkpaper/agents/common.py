@@ -47,7 +47,7 @@ class RunLog:
     ``completed`` (evaluations only: share of episodes that reached the time limit without
     terminating, see :func:`evaluate_policy`), ``wall_time`` (seconds since the log was created)
     and, if `psi` is given, the physical values of ψ as ``psi_<name>``. Evaluation rows also carry
-    the agent's ``diagnostics`` on :data:`PROBES` probe states, fixed per run (the evaluation
+    the agent's ``diagnostics`` (where it has that method) on :data:`PROBES` probe states, fixed per run (the evaluation
     environment's initial states for seeds ``seed + 20_000`` onwards): ``residual_rms``,
     ``residual_mean``, ``prior_rms`` (PK actors), ``std_mean`` (stochastic actors), ``alpha`` (SAC).
 
@@ -71,7 +71,8 @@ class RunLog:
         """Evaluate, log, and return the mean evaluation return."""
         result = evaluate_policy(self._deterministic, self.eval_env, self.eval_episodes, self.eval_seed)
         self._add(step, "eval", result["return"], result["length"], result["completed"])
-        self.rows[-1].update(self.agent.diagnostics(self.probes))
+        if hasattr(self.agent, "diagnostics"):
+            self.rows[-1].update(self.agent.diagnostics(self.probes))
         return result["return"]
 
     def _deterministic(self, obs: np.ndarray) -> np.ndarray:
