@@ -96,21 +96,6 @@ class PKSACActor(SACActor):
         return mean + self.controller_prior(obs), log_std, kwargs
 
 
-class PKSACPolicy(SACPolicy):
-    """SB3 SAC policy whose actor is :class:`PKSACActor`; pass ``policy_kwargs={"controller": …}``."""
-
-    def __init__(self, *args, controller: PKController, **kwargs):
-        _controller_before_init(self, controller)
-        super().__init__(*args, **kwargs)
-
-    def make_actor(self, features_extractor=None) -> PKSACActor:
-        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return PKSACActor(**actor_kwargs, controller=self._pk_template).to(self.device)
-
-    def _get_constructor_parameters(self) -> dict:
-        return {**super()._get_constructor_parameters(), "controller": self._pk_template}
-
-
 class PKTD3Actor(TD3Actor):
     """SB3's TD3 actor a = tanh(δu(x) + û(x)) (rescaled); δu's last layer starts at zero."""
 
@@ -131,19 +116,34 @@ class PKTD3Actor(TD3Actor):
         return torch.tanh(self.mu[:-1](features) + self.controller_prior(obs))
 
 
-class PKTD3Policy(TD3Policy):
-    """SB3 TD3 policy whose actor and target actor are :class:`PKTD3Actor`\\ s (each with its own ψ)."""
+class _PKOffPolicyMixin:
+    """What SB3's SAC and TD3 policies need to build PK actors: the controller kept for
+    ``make_actor`` (every actor, TD3's target included, gets its own copy) and saved with the policy."""
+
+    actor_class: type
 
     def __init__(self, *args, controller: PKController, **kwargs):
         _controller_before_init(self, controller)
         super().__init__(*args, **kwargs)
 
-    def make_actor(self, features_extractor=None) -> PKTD3Actor:
+    def make_actor(self, features_extractor=None):
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return PKTD3Actor(**actor_kwargs, controller=self._pk_template).to(self.device)
+        return self.actor_class(**actor_kwargs, controller=self._pk_template).to(self.device)
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "controller": self._pk_template}
+
+
+class PKSACPolicy(_PKOffPolicyMixin, SACPolicy):
+    """SB3 SAC policy whose actor is :class:`PKSACActor`; pass ``policy_kwargs={"controller": …}``."""
+
+    actor_class = PKSACActor
+
+
+class PKTD3Policy(_PKOffPolicyMixin, TD3Policy):
+    """SB3 TD3 policy whose actor and target actor are :class:`PKTD3Actor`\\ s (each with its own ψ)."""
+
+    actor_class = PKTD3Actor
 
 
 class PKActorCriticPolicy(ActorCriticPolicy):
