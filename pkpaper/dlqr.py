@@ -176,9 +176,10 @@ def _validate_inputs(A, B, Q, R, batch_shape) -> None:
 def _solve_forward(A, B, Q, R, solver, batch_shape) -> np.ndarray:
     """Solve and certify a flattened batch (N, ...) in float64, remembering the last few solutions.
 
-    A PK actor asks for the same K(ψ) twice per update, once without a graph (the critic's target
+    A PK-SAC update asks for the same K(ψ) twice, once without a graph (the critic's target
     actions) and once with one (the actor loss), so a solution is kept for inputs that are equal
     byte for byte to one of the last :data:`_MEMO_SIZE` calls; it was certified when it was made.
+    (PK-TD3's target actor has its own, lagging ψ, so there the memo rarely answers.)
     """
     key = (solver, A.shape, B.shape, A.tobytes(), B.tobytes(), Q.tobytes(), R.tobytes())
     if key in _memo:
