@@ -1,5 +1,6 @@
 # `make figures` redraws every figure and table from data/; `make reproduce` reruns the experiments
-# behind them into data/ (resumable: finished runs are kept); `make test` runs the test suite and
+# behind the paper's artifacts into data/ and `make studies` those of the studies beyond the paper
+# (both resumable: finished runs are kept); `make test` runs the test suite and
 # checks the notebooks' stored outputs with nbval. All build .venv from environment.txt first.
 PYTHON ?= python3
 VENV   := .venv
@@ -8,7 +9,7 @@ STAMP  := $(VENV)/.installed
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 export PYTHONHASHSEED := 0
 
-.PHONY: setup figures reproduce test test-ray benchmarks clean
+.PHONY: setup figures reproduce studies test test-ray benchmarks clean
 
 setup: $(STAMP)
 
@@ -29,6 +30,9 @@ figures: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
+
+studies: $(STAMP)
+	$(BIN)/python -m pkpaper reproduce pk_ablation
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg

@@ -66,8 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     _add_backend_options(many)
     _add_run_options(many)
 
-    reproduce = commands.add_parser("reproduce", help="rerun the paper's experiments into data/ (resumable)")
-    reproduce.add_argument("experiments", nargs="*", help="names (default: all)")
+    reproduce = commands.add_parser("reproduce", help="rerun the paper's experiments (or named studies) into data/ (resumable)")
+    reproduce.add_argument("experiments", nargs="*",
+                           help="names (default: the paper's artifacts; the studies, e.g. pk_ablation, by name)")
     reproduce.add_argument("--quick", action="store_true", help="1 seed, short budgets, into a scratch folder")
     reproduce.add_argument("--out", type=Path, default=None, help="output folder (default data/, or scratch/ if --quick)")
     _add_backend_options(reproduce)
@@ -76,10 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command != "train" and args.address is not None and args.backend != "ray":
         parser.error("--address needs --backend ray")
     if args.command == "reproduce":
-        from pkpaper.experiments import EXPERIMENTS, reproduce as run_experiments
-        unknown = set(args.experiments) - set(EXPERIMENTS)
+        from pkpaper.experiments import EXPERIMENTS, STUDIES, reproduce as run_experiments
+        unknown = set(args.experiments) - set(EXPERIMENTS + STUDIES)
         if unknown:
-            parser.error(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS)}")
+            parser.error(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS + STUDIES)}")
         try:
             run_experiments(args.experiments or list(EXPERIMENTS), quick=args.quick, out=args.out, workers=args.workers,
                             backend=args.backend, address=args.address)

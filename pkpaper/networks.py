@@ -9,7 +9,10 @@ Actor contract (shapes for a batch of B observations of dimension d, actions of 
   ``actor.log_prob(dist, act)`` sums over the action dimension. Actions are not squashed;
   the environment clips them (Spinning Up's VPG/PPO convention).
 
-Every actor also offers ``actor.diagnostics(obs) -> dict`` for logging (see :func:`_diagnostics`).
+Every actor also offers ``actor.diagnostics(obs) -> dict`` for logging (see :func:`_diagnostics`),
+``actor.residual(obs)``, the network's contribution to the mean (δu of a PK actor), and
+``actor.residual_parameters()``, the parameters only that contribution depends on (see
+:mod:`pkpaper.agents.recipe`).
 
 Every actor accepts an optional ``prior``: a module mapping observations to a baseline action
 in environment units (the PK controller û of paper eq. 16). With a prior, the network is the
@@ -84,11 +87,18 @@ class DeterministicActor(nn.Module):
             z = z + self.prior(obs) / self.act_limit
         return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
 
+    def residual(self, obs: torch.Tensor) -> torch.Tensor:
+        """δu in pre-tanh units (multiples of a_max)."""
+        return self.net(obs)
+
+    def residual_parameters(self) -> list[nn.Parameter]:
+        return list(self.net.parameters())
+
     @torch.no_grad()
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in pre-tanh units (multiples of a_max)."""
         prior = self.prior(obs) / self.act_limit if self.prior is not None else None
-        return _diagnostics(self.net(obs), prior, None)
+        return _diagnostics(self.residual(obs), prior, None)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -101,6 +111,7 @@ class SquashedGaussianActor(nn.Module):
         self.mu_layer = nn.Linear(hidden[-1], act_dim)
         self.log_std_layer = nn.Linear(hidden[-1], act_dim)
         self.act_limit = float(act_limit)
+        self.log_std_max = LOG_STD_MAX
         self.prior = prior
         if prior is not None:
             _zero_(self.mu_layer)
@@ -110,7 +121,7 @@ class SquashedGaussianActor(nn.Module):
         mu = self.mu_layer(features)
         if self.prior is not None:
             mu = mu + self.prior(obs) / self.act_limit
-        log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, LOG_STD_MAX)
+        log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max)
         std = log_std.exp()
         u = mu if deterministic else mu + std * torch.randn_like(mu)
         logp = None
@@ -122,12 +133,31 @@ class SquashedGaussianActor(nn.Module):
         act = _check_finite(self.act_limit * torch.tanh(u), type(self).__name__)
         return act, logp
 
+    def residual(self, obs: torch.Tensor) -> torch.Tensor:
+        """δμ in pre-tanh units (multiples of a_max)."""
+        return self.mu_layer(self.trunk(obs))
+
+    def residual_parameters(self) -> list[nn.Parameter]:
+        """The mean head's last layer: with it fixed at zero δμ is zero, while the trunk still
+        serves log σ."""
+        return list(self.mu_layer.parameters())
+
+    @torch.no_grad()
+    def set_std(self, std: float) -> None:
+        """Make σ (pre-tanh) `std` in every state and its upper bound: learning may shrink σ, not
+        widen it. (A bound rather than a start: started at 0.02 without a bound, PK-SAC's σ was back
+        at 0.96 after its first 50 updates on CartPole, seeds 0 and 1.) The bound is not part of the
+        state dict."""
+        nn.init.zeros_(self.log_std_layer.weight)
+        nn.init.constant_(self.log_std_layer.bias, math.log(std))
+        self.log_std_max = math.log(std)
+
     @torch.no_grad()
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in pre-tanh units (multiples of a_max); σ of the pre-tanh Gaussian."""
         features = self.trunk(obs)
         prior = self.prior(obs) / self.act_limit if self.prior is not None else None
-        std = self.log_std_layer(features).clamp(LOG_STD_MIN, LOG_STD_MAX).exp()
+        std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max).exp()
         return _diagnostics(self.mu_layer(features), prior, std)
 
 
@@ -156,11 +186,23 @@ class GaussianActor(nn.Module):
     def log_prob(dist: Normal, act: torch.Tensor) -> torch.Tensor:
         return dist.log_prob(act).sum(-1)
 
+    def residual(self, obs: torch.Tensor) -> torch.Tensor:
+        """δμ in environment action units."""
+        return self.net(obs)
+
+    def residual_parameters(self) -> list[nn.Parameter]:
+        return list(self.net.parameters())
+
+    @torch.no_grad()
+    def set_std(self, std: float) -> None:
+        """Make σ the constant `std`, to be learned from there."""
+        self.log_std.fill_(math.log(std))
+
     @torch.no_grad()
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in environment action units."""
         prior = self.prior(obs) if self.prior is not None else None
-        return _diagnostics(self.net(obs), prior, self.log_std.exp())
+        return _diagnostics(self.residual(obs), prior, self.log_std.exp())
 
 
 class QCritic(nn.Module):

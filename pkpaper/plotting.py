@@ -15,9 +15,12 @@ COLORS = {
     "PK-TD3": "#1f5fa8", "TD3": "#8fb4de",
     "PK-PG": "#1e8449", "PG": "#93c9a0",
     "PK-PPO": "#7d3c98", "PPO": "#c9a6d6",
+    "PK-SAC (as printed)": "#e08e0b", "PK-TD3 (as printed)": "#17a2a8", "PK-PG (as printed)": "#8a8a1e",
+    "PK-PPO (as printed)": "#b0578a",
     "LQR": "#333333",
 }
-"""A PK method and its base algorithm share a hue: dark for PK, light for the baseline."""
+"""A PK method and its base algorithm share a hue: dark for PK, light for the baseline; a PK method
+as printed (without the recipe) has a hue of its own."""
 
 
 def use_style() -> None:
@@ -50,9 +53,10 @@ def plot_curve(ax: plt.Axes, curve, name: str, ceiling: float | None = None, **k
     ax.fill_between(curve["step"], curve["mean"] - curve["std"], upper, color=color, alpha=0.2, lw=0)
 
 
-def plot_interval_curve(ax: plt.Axes, curve, name: str, **kwargs) -> None:
-    """IQM against steps with its 95 % interval as a band; `curve` has columns step, iqm, low, high."""
-    color = COLORS.get(name)
+def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None, **kwargs) -> None:
+    """IQM against steps with its 95 % interval as a band; `curve` has columns step, iqm, low, high.
+    The colour is `color`, else the :data:`COLORS` entry of `name`."""
+    color = color or COLORS.get(name)
     ax.plot(curve["step"], curve["iqm"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
     ax.fill_between(curve["step"], curve["low"], curve["high"], color=color, alpha=0.2, lw=0)
 

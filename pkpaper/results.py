@@ -13,12 +13,22 @@ from scipy import stats
 
 from pkpaper.experiments import DATA, runs_folder
 from pkpaper.plotting import FIGURES
-from pkpaper.runner import Job, load_log
+from pkpaper.runner import ALGORITHMS, Job, load_log
+
+VARIANT_LABELS = {"paper": "as printed"}
+"""Display names of job variants (others are shown as they are named)."""
 
 
-def label(algo: str) -> str:
-    """Display name of an algorithm: ``pk-sac`` → ``PK-SAC``, ``pg`` → ``PG``."""
-    return algo.upper()
+def label(name: str) -> str:
+    """Display name of a run's :attr:`~pkpaper.runner.Job.name`: ``pk-sac`` → ``PK-SAC``, ``pg`` → ``PG``,
+    ``pk-sac-paper`` → ``PK-SAC (as printed)``."""
+    for algo in sorted(ALGORITHMS, key=len, reverse=True):
+        if name == algo:
+            return algo.upper()
+        if name.startswith(algo + "-"):
+            variant = name.removeprefix(algo + "-")
+            return f"{algo.upper()} ({VARIANT_LABELS.get(variant, variant)})"
+    raise ValueError(f"{name!r} is not an algorithm of pkpaper.runner.ALGORITHMS, with or without a variant")
 
 
 def load_runs(jobs: list[Job], out: Path = DATA) -> pd.DataFrame:

@@ -5,7 +5,8 @@ A run builds its agent from the algorithm name alone — ``sac``, ``td3``, ``pg`
 default MLP actor, ``pk-sac``, ``pk-td3``, ``pk-pg``, ``pk-ppo`` with the PK actor of the
 environment's :class:`~pkpaper.tasks.Task` — so a PK agent and its baseline differ only in the actor.
 
-Files of a job under ``out/<env>/<algo>/`` (``<env>`` is the id with "/" replaced by "__"):
+Files of a job under ``out/<env>/<name>/`` (``<env>`` is the id with "/" replaced by "__", ``<name>``
+the algorithm, or ``<algo>-<variant>`` for a named variant such as ``pk-sac-paper``):
 
 * ``seed<S>.csv`` — the tidy log (:class:`~pkpaper.agents.common.RunLog`); written last, atomically,
   so its presence means the run finished;
@@ -68,6 +69,9 @@ class Job:
         eval_episodes: episodes per evaluation.
         env_kwargs: keyword arguments of ``gymnasium.make``; ``None`` takes the task's
             :attr:`~pkpaper.tasks.Task.env_kwargs` (the paper's setting) for every algorithm alike.
+        variant: a name for this job's `config` (e.g. ``"paper"`` for
+            :data:`~pkpaper.agents.recipe.PAPER_AS_PRINTED`): its files go to ``<algo>-<variant>/`` so that
+            variants of one algorithm live side by side; empty for the algorithm's defaults.
     """
 
     env_id: str
@@ -78,6 +82,7 @@ class Job:
     eval_every: int = 1000
     eval_episodes: int = 5
     env_kwargs: dict | None = None
+    variant: str = ""
 
     def __post_init__(self):
         if self.algo not in ALGORITHMS:
@@ -87,6 +92,8 @@ class Job:
         if self.algo.startswith("pk-") and self.env_id not in TASKS:
             raise ValueError(f"{self.algo} needs a partial model; pkpaper has one for {', '.join(TASKS)}, not for "
                              f"{self.env_id!r} (for your own system build the PK actor in Python, see the README)")
+        if self.variant and not self.variant.replace("-", "").isalnum():
+            raise ValueError(f"variant must be letters, digits and '-', got {self.variant!r}")
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"seed must be an integer in [0, 2**32), got {self.seed} (numpy and gymnasium seeds are unsigned)")
         if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1:
@@ -100,6 +107,11 @@ class Job:
     @property
     def base_algo(self) -> str:
         return self.algo.removeprefix("pk-")
+
+    @property
+    def name(self) -> str:
+        """The algorithm, suffixed with the variant if there is one: the run's folder and log label."""
+        return f"{self.algo}-{self.variant}" if self.variant else self.algo
 
     @property
     def is_pk(self) -> bool:
@@ -117,7 +129,7 @@ class Job:
 
     def stem(self, out: Path) -> Path:
         """``out/<env>/<algo>/seed<S>``, the path of this job's files without suffix."""
-        return Path(out) / self.env_id.replace("/", "__") / self.algo / f"seed{self.seed}"
+        return Path(out) / self.env_id.replace("/", "__") / self.name / f"seed{self.seed}"
 
     def done(self, out: Path) -> bool:
         return self.stem(out).with_suffix(".csv").exists()
@@ -189,10 +201,12 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
                 eval_episodes=job.eval_episodes, psi=psi, progress=progress)
     wall = time.perf_counter() - start
     log.insert(0, "seed", job.seed)
-    log.insert(0, "algo", job.algo)
+    log.insert(0, "algo", job.name)
     log.insert(0, "env", job.env_id)
     record = {"job": dataclasses.asdict(job), "hyperparameters": dataclasses.asdict(agent.config),
               "wall_time_s": round(wall, 1), **origin}
+    if getattr(agent, "exploration_calibration", None) is not None:
+        record["exploration_calibration"] = agent.exploration_calibration
     stem = job.stem(out)
     _atomic_write(stem.with_suffix(".pt"), lambda p: torch.save(agent.actor.state_dict(), p))
     _atomic_write(stem.with_suffix(".json"), lambda p: p.write_text(json.dumps(record, indent=2, default=list) + "\n"))
@@ -214,10 +228,11 @@ def load_agent(job: Job, out: Path):
 
 
 def load_log(job: Job, out: Path) -> pd.DataFrame:
+    """The tidy log of a finished `job`, its ``algo`` column holding :attr:`Job.name`."""
     csv = job.stem(out).with_suffix(".csv")
     if not csv.exists():
         raise FileNotFoundError(f"missing result {csv}: run the experiment first (make reproduce)")
-    return pd.read_csv(csv)
+    return pd.read_csv(csv).assign(algo=job.name)
 
 
 BACKENDS = ("pool", "ray")

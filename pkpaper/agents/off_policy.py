@@ -18,11 +18,13 @@ from tqdm.auto import tqdm
 
 from pkpaper.agents.common import RunLog
 from pkpaper.agents.replay import ReplayBuffer
+from pkpaper.agents.recipe import RecipeConfig, apply_calibration
 
 
 @dataclass
-class OffPolicyConfig:
-    """Hyperparameters common to SAC and TD3 (Spinning Up defaults)."""
+class OffPolicyConfig(RecipeConfig):
+    """Hyperparameters common to SAC and TD3 (Spinning Up defaults) and, for PK actors, the
+    recipe's (:class:`~pkpaper.agents.recipe.RecipeConfig`)."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -49,8 +51,10 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
                      eval_episodes: int = 5, psi: Callable[[], dict] | None = None, progress: bool = True) -> pd.DataFrame:
     """Run `agent` for `total_steps` environment steps; return the tidy log.
 
-    The first ``config.start_steps`` actions are uniform random (Spinning Up's warm-up; 0 for PK
-    agents, whose point is to act well from the first step). Every ``update_every`` steps after
+    For a PK agent with ``config.calibrate_exploration``, its exploration scale is first set by
+    :func:`~pkpaper.agents.recipe.apply_calibration` on `eval_env`. The first ``config.start_steps``
+    actions are uniform random (Spinning Up's warm-up; 0 for PK agents, whose point is to act well
+    from the first step). Every ``update_every`` steps after
     ``update_after``, ``update_every`` gradient updates are made. A deterministic evaluation runs
     at step 0 and every `eval_every` steps on `eval_env` (seeded apart from the training env).
 
@@ -60,6 +64,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     rng = np.random.default_rng(seed)
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
+    apply_calibration(agent, eval_env, seed)
     log = RunLog(agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)

@@ -26,11 +26,13 @@ from tqdm.auto import tqdm
 
 from pkpaper.agents.common import RunLog
 from pkpaper.networks import GaussianActor, VCritic
+from pkpaper.agents.recipe import RecipeConfig, RestoringForce, apply_calibration, trainable_parameters
 
 
 @dataclass
-class OnPolicyConfig:
-    """Hyperparameters common to VPG and PPO (Spinning Up defaults)."""
+class OnPolicyConfig(RecipeConfig):
+    """Hyperparameters common to VPG and PPO (Spinning Up defaults) and, for PK actors, the
+    recipe's (:class:`~pkpaper.agents.recipe.RecipeConfig`)."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -111,7 +113,8 @@ class OnPolicyAgent:
         self.config = config
         self.actor = actor if actor is not None else GaussianActor(obs_dim, act_dim, config.hidden)
         self.critic = VCritic(obs_dim, config.hidden)
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.pi_lr)
+        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.pi_lr))
+        self.restoring_force = RestoringForce(self.actor, config)
         self.vf_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.vf_lr)
         self.act_low = np.asarray(act_low, dtype=np.float32)
         self.act_high = np.asarray(act_high, dtype=np.float32)
@@ -127,6 +130,15 @@ class OnPolicyAgent:
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """The actor's :meth:`~pkpaper.networks.GaussianActor.diagnostics`."""
         return self.actor.diagnostics(obs)
+
+    def set_exploration(self, sigma: float) -> None:
+        """Start the policy's σ at `sigma` (action units)."""
+        self.actor.set_std(sigma)
+
+    def policy_loss(self, loss_pi: torch.Tensor, data: dict[str, torch.Tensor]) -> torch.Tensor:
+        """`loss_pi` plus the recipe's restoring force, relative to the batch's mean |Â|."""
+        penalty = self.restoring_force(data["obs"], data["adv"].abs().mean())
+        return loss_pi if penalty is None else loss_pi + penalty
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """The action sent to the environment: the mean (deterministic) or a sample, clipped to the box."""
@@ -162,6 +174,7 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
                     progress: bool = True) -> pd.DataFrame:
     """Run `agent` for `total_steps` environment steps (whole epochs are completed); return the tidy log.
 
+    A PK agent's initial σ is first set as in :func:`~pkpaper.agents.off_policy.train_off_policy`.
     Each epoch collects ``config.steps_per_epoch`` steps with the current stochastic policy, then
     updates the policy and the value function once. A deterministic evaluation (the mean action)
     runs at step 0 and at every multiple of `eval_every`, as in
@@ -171,6 +184,7 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
     env.action_space.seed(seed)
     epoch_steps = config.steps_per_epoch
     buffer = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0], epoch_steps, config.gamma, config.lam)
+    apply_calibration(agent, eval_env, seed)
     log = RunLog(agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)

@@ -42,6 +42,6 @@ class PPO(OnPolicyAgent):
             if kl > 1.5 * c.target_kl:
                 break
             self.pi_optimizer.zero_grad()
-            loss_pi.backward()
+            self.policy_loss(loss_pi, data).backward()
             self.pi_optimizer.step()
         return {"loss_pi": float(loss_pi.detach()), "kl": kl, "pi_iters": iteration}

@@ -13,6 +13,7 @@ from torch import nn
 
 from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import QCritic, SquashedGaussianActor
+from pkpaper.agents.recipe import RestoringForce, trainable_parameters
 
 
 @dataclass
@@ -38,14 +39,16 @@ class SAC:
     def __init__(self, obs_dim: int, act_dim: int, act_limit: float, config: SACConfig | None = None,
                  actor: nn.Module | None = None):
         self.config = config = config or SACConfig()
+        self.act_limit = float(act_limit)
         self.actor = actor if actor is not None else SquashedGaussianActor(obs_dim, act_dim, act_limit, config.hidden)
         self.q1, self.q2 = QCritic(obs_dim, act_dim, config.hidden), QCritic(obs_dim, act_dim, config.hidden)
         self.q1_targ, self.q2_targ = copy.deepcopy(self.q1), copy.deepcopy(self.q2)
         for p in itertools.chain(self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.lr))
         self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.restoring_force = RestoringForce(self.actor, config)
         self.log_alpha = torch.tensor(float(np.log(config.alpha)), requires_grad=config.autotune_alpha)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr) if config.autotune_alpha else None
         self.target_entropy = -float(act_dim)
@@ -57,7 +60,12 @@ class SAC:
 
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """The actor's :meth:`~pkpaper.networks.SquashedGaussianActor.diagnostics` and α."""
-        return {**self.actor.diagnostics(obs), "alpha": float(self.log_alpha.exp())}
+        return {**self.actor.diagnostics(obs), "alpha": float(self.log_alpha.detach().exp())}
+
+    def set_exploration(self, sigma: float) -> None:
+        """Explore with σ = `sigma` (action units, pre-tanh) at most
+        (:meth:`~pkpaper.networks.SquashedGaussianActor.set_std`); α stays as configured."""
+        self.actor.set_std(sigma / self.act_limit)
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
@@ -79,7 +87,11 @@ class SAC:
         for p in self.q_params:
             p.requires_grad_(False)
         pi, logp = self.actor(o)
-        loss_pi = (alpha * logp - torch.min(self.q1(o, pi), self.q2(o, pi))).mean()
+        q_pi = torch.min(self.q1(o, pi), self.q2(o, pi))
+        loss_pi = (alpha * logp - q_pi).mean()
+        penalty = self.restoring_force(o, q_pi.abs().mean())
+        if penalty is not None:
+            loss_pi = loss_pi + penalty
         self.pi_optimizer.zero_grad()
         loss_pi.backward()
         self.pi_optimizer.step()

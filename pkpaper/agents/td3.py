@@ -13,6 +13,7 @@ from torch import nn
 
 from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import DeterministicActor, QCritic
+from pkpaper.agents.recipe import RestoringForce, trainable_parameters
 
 
 @dataclass
@@ -43,21 +44,28 @@ class TD3:
         for p in itertools.chain(self.actor_targ.parameters(), self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.lr))
         self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.restoring_force = RestoringForce(self.actor, config)
         self.noise_rng = np.random.default_rng(seed)
+        self.act_noise = config.act_noise
         self.updates = 0
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         with torch.no_grad():
             action = self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
         if not deterministic:
-            action = action + self.config.act_noise * self.act_limit * self.noise_rng.standard_normal(action.shape)
+            action = action + self.act_noise * self.act_limit * self.noise_rng.standard_normal(action.shape)
         return np.clip(action, -self.act_limit, self.act_limit).astype(np.float32)
 
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
-        """The actor's :meth:`~pkpaper.networks.DeterministicActor.diagnostics`."""
-        return self.actor.diagnostics(obs)
+        """The actor's :meth:`~pkpaper.networks.DeterministicActor.diagnostics` and the exploration
+        noise's std ``act_noise`` (fraction of a_max)."""
+        return {**self.actor.diagnostics(obs), "act_noise": self.act_noise}
+
+    def set_exploration(self, sigma: float) -> None:
+        """Explore with Gaussian noise of std `sigma` (action units) instead of ``config.act_noise``."""
+        self.act_noise = sigma / self.act_limit
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
@@ -77,7 +85,11 @@ class TD3:
         if self.updates % c.policy_delay == 0:
             for p in self.q_params:
                 p.requires_grad_(False)
-            loss_pi = -self.q1(o, self.actor(o)).mean()
+            q_pi = self.q1(o, self.actor(o))
+            loss_pi = -q_pi.mean()
+            penalty = self.restoring_force(o, q_pi.abs().mean())
+            if penalty is not None:
+                loss_pi = loss_pi + penalty
             self.pi_optimizer.zero_grad()
             loss_pi.backward()
             self.pi_optimizer.step()

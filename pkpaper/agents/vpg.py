@@ -17,7 +17,7 @@ class VPGConfig(OnPolicyConfig):
 
 
 class VPG(OnPolicyAgent):
-    """One Adam step per epoch on −E[log π(a|s) Â] (see :class:`OnPolicyAgent` for the arguments)."""
+    """One Adam step per epoch on −E[log π(a|s) Â] (plus the recipe's restoring force; see :class:`OnPolicyAgent` for the arguments)."""
 
     def __init__(self, obs_dim: int, act_dim: int, act_low, act_high, config: VPGConfig | None = None,
                  actor: nn.Module | None = None):
@@ -26,7 +26,7 @@ class VPG(OnPolicyAgent):
     def update_policy(self, data: dict[str, torch.Tensor]) -> dict[str, float]:
         dist = self.actor.distribution(data["obs"])
         logp = self.actor.log_prob(dist, data["act"])
-        loss_pi = -(logp * data["adv"]).mean()
+        loss_pi = self.policy_loss(-(logp * data["adv"]).mean(), data)
         self.pi_optimizer.zero_grad()
         loss_pi.backward()
         self.pi_optimizer.step()

@@ -1,4 +1,5 @@
-"""The paper's experiments, their budgets, and the single entry point ``python -m pkpaper reproduce``.
+"""The paper's experiments, the studies beyond it, their budgets, and the single entry point
+``python -m pkpaper reproduce``.
 
 Each :class:`Experiment` names the training runs it needs (:class:`~pkpaper.runner.Job`\\ s) and a
 ``summarise`` step that turns finished runs into the tables the notebooks draw. All selected
@@ -12,6 +13,11 @@ Output, under ``data/`` (or a scratch folder in quick mode):
 * the summaries written by each experiment (see the experiment modules);
 * ``reproduce_log.csv`` — one row per invocation and experiment: runs trained, wall time, commit.
 
+The paper's artifacts (:data:`EXPERIMENTS`, ``make reproduce``) train each PK agent twice: with the
+package's recipe (:mod:`pkpaper.agents.recipe`, the default) and as printed (variant ``paper``,
+:data:`~pkpaper.agents.recipe.PAPER_AS_PRINTED`; see :func:`with_paper_variants`). The studies
+(:data:`STUDIES`, ``make studies``) have their own budget.
+
 Quick mode (``--quick`` or :func:`reproduce(quick=True) <reproduce>`): one seed, a few thousand
 steps, a subset of algorithms, never into ``data/``; ``make test`` runs it end to end.
 """
@@ -20,13 +26,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
 
 from pkpaper.plotting import ROOT
+from pkpaper.agents.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, provenance, sweep
 
 DATA = ROOT / "data"
@@ -47,6 +54,16 @@ class Experiment:
     summarise: Callable[[Path, bool], None]
 
 
+PAPER_VARIANT = "paper"
+"""The variant name of the PK runs as printed."""
+
+
+def with_paper_variants(jobs: list[Job]) -> list[Job]:
+    """`jobs` followed by each PK job's twin as printed (variant :data:`PAPER_VARIANT`)."""
+    return jobs + [replace(job, config={**job.config, **PAPER_AS_PRINTED}, variant=PAPER_VARIANT)
+                   for job in jobs if job.is_pk]
+
+
 _STEP_COST = {"sac": 1.0, "td3": 0.6, "pg": 0.1, "ppo": 0.2, "pk-sac": 2.3, "pk-td3": 1.4, "pk-pg": 0.2, "pk-ppo": 0.4}
 
 
@@ -55,17 +72,18 @@ def _estimated_cost(job: Job) -> float:
 
 
 def _experiments() -> dict[str, Experiment]:
-    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking
-    return {
-        "cartpole_curves": Experiment(cartpole_curves.jobs, cartpole_curves.summarise),
-        "idp_curves": Experiment(idp_curves.jobs, idp_curves.summarise),
-        "idp_cost_table": Experiment(idp_cost_table.jobs, idp_cost_table.summarise),
-        "mecanum_tracking": Experiment(mecanum_tracking.jobs, mecanum_tracking.summarise),
-    }
+    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking, pk_ablation
+    modules = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
+               "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation}
+    return {name: Experiment(module.jobs, module.summarise) for name, module in modules.items()}
 
 
 EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_tracking")
-"""Names accepted by :func:`reproduce`, in the order their summaries are written."""
+"""The paper's artifacts: the default of :func:`reproduce` (``make reproduce``), in the order their
+summaries are written."""
+
+STUDIES = ("pk_ablation",)
+"""Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`."""
 
 
 def _unique(jobs) -> list[Job]:
@@ -91,7 +109,7 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
     experiments = _experiments()
     unknown = set(names) - set(experiments)
     if unknown:
-        raise ValueError(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS)}")
+        raise ValueError(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS + STUDIES)}")
     out = Path(out) if out is not None else (SCRATCH if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
         raise ValueError("quick mode never writes into data/: pass another --out")

@@ -4,7 +4,8 @@ SAC, TD3, PG and their PK variants, 5 seeds, on ``pkpaper/CartPoleContinuous-v0`
 start from the deliberately wrong ψ of :data:`pkpaper.tasks.TASKS` (the LQR designed on it survives
 ≈ 100 steps). Budgets: 20 000 steps for the off-policy agents (SAC/TD3 keep Spinning Up's 10 000
 random warm-up steps, PK agents none), 100 000 for the policy-gradient pair, whose epochs are
-4 000 steps. Deterministic evaluation: 5 episodes every 500 steps (every epoch for PG).
+4 000 steps. Deterministic evaluation: 5 episodes every 500 steps (every epoch for PG). Each PK agent
+runs with the recipe (:mod:`pkpaper.agents.recipe`) and as printed (variant ``paper``).
 
 Summary: ``cartpole_lqr.csv``, the LQR on the wrong ψ over 20 evaluation episodes (the figure's
 horizontal reference line).
@@ -15,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pkpaper.envs import CARTPOLE
+from pkpaper.experiments import with_paper_variants
 from pkpaper.lqr import LQRPolicy, evaluate
 from pkpaper.runner import Job
 from pkpaper.tasks import TASKS
@@ -31,8 +33,8 @@ LQR_EPISODES = 20
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(CARTPOLE, algo, 0, QUICK_STEPS, eval_every=500, eval_episodes=2) for algo in QUICK_ALGORITHMS]
-    return [Job(CARTPOLE, algo, seed, STEPS[algo], eval_every=4000 if algo.endswith("pg") else 500, eval_episodes=5)
-            for algo in ALGORITHMS for seed in SEEDS]
+    return with_paper_variants([Job(CARTPOLE, algo, seed, STEPS[algo], eval_every=4000 if algo.endswith("pg") else 500,
+                                    eval_episodes=5) for algo in ALGORITHMS for seed in SEEDS])
 
 
 def summarise(out: Path, quick: bool) -> None:

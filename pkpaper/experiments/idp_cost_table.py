@@ -31,6 +31,7 @@ from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.envs.double_pendulum import tilted_start
 from pkpaper.experiments import idp_curves, runs_folder
 from pkpaper.lqr import LQRPolicy, evaluate
+from pkpaper.results import label
 from pkpaper.runner import Job, load_agent
 from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 
@@ -64,6 +65,6 @@ def summarise(out: Path, quick: bool) -> None:
                 (RAIL_AWARE_LQR, None, LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1))]
     for job in jobs(quick):
         agent = load_agent(job, runs_folder(out))
-        policies.append((job.algo.upper(), job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
+        policies.append((label(job.name), job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
     rows = [row for name, seed, policy in policies for row in episodes(policy, name, seed, task.env_kwargs)]
     pd.DataFrame(rows).to_csv(Path(out) / "idp_cost_table.csv", index=False, float_format="%.6g")

@@ -8,7 +8,8 @@ default "charged" protocol (a fall, y_tip ≤ 1, ends the episode and costs 11.5
 see :class:`~pkpaper.envs.double_pendulum.InvertedDoublePendulumQuadraticEnv`). Deterministic
 evaluation: 3 episodes of up to 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3); the
 logs record each evaluation's mean return, mean length and balance rate (``completed``: the share
-of episodes that balanced the whole horizon).
+of episodes that balanced the whole horizon). The PK agents run with the recipe (:mod:`pkpaper.agents.recipe`,
+its constants chosen on CartPole and used here unchanged) and as printed (variant ``paper``).
 
 Summary: ``idp_lqr.csv``, the exact-parameter LQR over 20 evaluation episodes from the same
 distribution (the figure's reference line; with ``fell`` per episode for its balance rate).
@@ -19,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pkpaper.envs import DOUBLE_PENDULUM
+from pkpaper.experiments import with_paper_variants
 from pkpaper.lqr import LQRPolicy, evaluate
 from pkpaper.runner import Job
 from pkpaper.tasks import TASKS
@@ -34,8 +36,8 @@ LQR_EPISODES = 20
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(DOUBLE_PENDULUM, algo, 0, QUICK_STEPS, eval_every=500, eval_episodes=1) for algo in QUICK_ALGORITHMS]
-    return [Job(DOUBLE_PENDULUM, algo, seed, STEPS[algo], eval_every=EVAL_EVERY[algo], eval_episodes=3)
-            for algo in ALGORITHMS for seed in SEEDS]
+    return with_paper_variants([Job(DOUBLE_PENDULUM, algo, seed, STEPS[algo], eval_every=EVAL_EVERY[algo],
+                                    eval_episodes=3) for algo in ALGORITHMS for seed in SEEDS])
 
 
 def summarise(out: Path, quick: bool) -> None:

@@ -1,0 +1,149 @@
+"""The PK training recipe: which parameters its penalties reach, that switched off it leaves the stock
+algorithm, exploration calibration against rollouts, the freezing switches, and the ablation's quick mode."""
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from pkpaper.agents import PPO, SAC, TD3, VPG, PPOConfig, SACConfig, TD3Config, VPGConfig, evaluate_policy, train_off_policy
+from pkpaper.envs import CARTPOLE
+from pkpaper.experiments import reproduce
+from pkpaper.experiments import pk_ablation
+from pkpaper.lqr import LQRPolicy
+from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
+from pkpaper.agents.recipe import (EXPLORATION_GRID, PAPER_AS_PRINTED, RestoringForce, calibrate_exploration,
+                            trainable_parameters)
+from pkpaper.tasks import TASKS
+
+OBS = torch.as_tensor(np.random.default_rng(0).normal(0, 0.1, (32, 4)), dtype=torch.float32)
+
+
+def pk_sac(**config):
+    torch.manual_seed(0)
+    actor = PKSquashedGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
+    with torch.no_grad():  # a residual that is not zero, as after some updates
+        actor.mu_layer.weight.normal_(0, 0.1)
+    return SAC(4, 1, 1.0, SACConfig(**config), actor=actor)
+
+
+def gradients(actor, loss):
+    actor.zero_grad()
+    loss.backward()
+    named = dict(actor.named_parameters())
+    return {name: p.grad is not None and bool(p.grad.abs().sum() > 0) for name, p in named.items()}
+
+
+def test_residual_penalty_reaches_the_residual_only():
+    agent = pk_sac(residual_penalty=1.0, psi_penalty=0.0)
+    reached = gradients(agent.actor, agent.restoring_force(OBS, torch.tensor(5.0)))
+    assert reached["mu_layer.weight"] and reached["trunk.0.weight"]
+    assert not any(reached[name] for name in reached if name.startswith(("prior.", "log_std_layer.")))
+
+
+def test_psi_penalty_pulls_log_psi_back_to_its_start_and_reaches_nothing_else():
+    agent = pk_sac(residual_penalty=0.0, psi_penalty=0.5)
+    log_psi = agent.actor.prior.model.log_psi
+    assert float(agent.restoring_force(OBS, torch.tensor(2.0)).detach()) == 0.0  # at ψ₀
+    with torch.no_grad():
+        log_psi["length"] += 0.3
+    penalty = agent.restoring_force(OBS, torch.tensor(2.0))
+    assert float(penalty.detach()) == pytest.approx(2.0 * 0.5 * 0.3**2, rel=1e-6)
+    reached = gradients(agent.actor, penalty)
+    assert reached["prior.model.log_psi.length"]
+    assert not any(reached[name] for name in reached if name != "prior.model.log_psi.length")
+
+
+def test_switched_off_the_recipe_leaves_the_stock_algorithm():
+    for agent in (pk_sac(**PAPER_AS_PRINTED),
+                  TD3(4, 1, 1.0, TD3Config(**PAPER_AS_PRINTED), actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)),
+                  VPG(4, 1, -1, 1, VPGConfig(**PAPER_AS_PRINTED), actor=PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1))):
+        assert agent.restoring_force(OBS, torch.tensor(1.0)) is None
+        optimised = [p for group in agent.pi_optimizer.param_groups for p in group["params"]]
+        assert len(optimised) == len(list(agent.actor.parameters()))
+        assert all(a is b for a, b in zip(optimised, agent.actor.parameters()))
+    # and no calibration: TD3 keeps its stock noise, SAC its initialised σ head
+    td3 = TD3(4, 1, 1.0, TD3Config(**PAPER_AS_PRINTED, start_steps=0, update_after=10**6),
+              actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0))
+    log = train_off_policy(td3, gym.make(CARTPOLE), gym.make(CARTPOLE), 10, seed=0, eval_every=10, eval_episodes=1,
+                           progress=False)
+    assert td3.act_noise == 0.1 and set(log["act_noise"].dropna()) == {0.1}
+    assert not hasattr(td3, "exploration_calibration")
+
+
+def test_the_recipe_is_ignored_without_a_prior_and_freezing_needs_one():
+    sac = SAC(4, 1, 1.0, SACConfig())
+    assert sac.restoring_force(OBS, torch.tensor(1.0)) is None
+    with pytest.raises(ValueError, match="need a PK actor"):
+        TD3(4, 1, 1.0, TD3Config(freeze_psi=True))
+
+
+def test_calibration_picks_the_largest_scale_that_keeps_the_return():
+    env = gym.make(CARTPOLE)
+    act = LQRPolicy(TASKS[CARTPOLE].controller(TASKS[CARTPOLE].true_psi), -1, 1)  # an LQR that balances
+    result = calibrate_exploration(act, env, keep=0.9, seed=7)
+    assert result["prior_return"] == evaluate_policy(act, env, 5, 7)["return"] == 500
+    floor, gap = result["random_return"], result["prior_return"] - result["random_return"]
+    assert floor < 60
+    tried = list(result["returns"])
+    assert tried == list(EXPLORATION_GRID[:len(tried)]) and tried[-1] == result["fraction"]
+    assert result["returns"][result["fraction"]] - floor >= 0.9 * gap
+    assert all(result["returns"][f] - floor < 0.9 * gap for f in tried[:-1])
+    # a policy no better than random tolerates the largest noise
+    assert calibrate_exploration(lambda obs: np.ones(1, np.float32), env, 0.9, seed=7)["fraction"] == EXPLORATION_GRID[0]
+    with pytest.raises(ValueError, match="exploration_keep"):
+        calibrate_exploration(act, env, keep=1.5, seed=7)
+
+
+def test_set_exploration_in_each_agent():
+    sac = pk_sac()
+    sac.set_exploration(0.05)
+    _, logp = sac.actor(OBS)
+    std = sac.actor.log_std_layer(sac.actor.trunk(OBS)).exp()
+    np.testing.assert_allclose(std.detach().numpy(), 0.05, rtol=1e-6)
+    with torch.no_grad():  # learning may shrink σ, never widen it
+        sac.actor.log_std_layer.bias += 1.0
+    assert float(sac.actor.diagnostics(OBS)["std_mean"]) == pytest.approx(0.05)
+    sac.actor.log_std_layer.bias.data -= 2.0
+    assert float(sac.actor.diagnostics(OBS)["std_mean"]) == pytest.approx(0.05 / np.e**1, rel=1e-5)
+    td3 = TD3(4, 1, 2.0, TD3Config())
+    td3.set_exploration(0.1)
+    assert td3.act_noise == pytest.approx(0.05)
+    ppo = PPO(4, 1, -1, 1, PPOConfig(), actor=PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1))
+    ppo.set_exploration(0.02)
+    assert float(ppo.actor.log_std.detach().exp()) == pytest.approx(0.02)
+
+
+def test_freezing_keeps_one_part_fixed_through_training():
+    def train(**config):
+        torch.manual_seed(0)
+        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
+        agent = TD3(4, 1, 1.0, TD3Config(start_steps=0, update_after=50, update_every=50, batch_size=32, **config),
+                    actor=actor)
+        psi = dict(actor.prior.model.psi())
+        train_off_policy(agent, gym.make(CARTPOLE), gym.make(CARTPOLE), 300, seed=0, eval_every=300,
+                         eval_episodes=1, progress=False)
+        return psi, actor
+    psi, actor = train(freeze_psi=True)
+    assert actor.prior.model.psi() == psi and float(actor.residual(OBS).detach().abs().max()) > 0
+    psi, actor = train(freeze_residual=True)
+    assert actor.prior.model.psi() != psi and float(actor.residual(OBS).detach().abs().max()) == 0
+    (group,) = trainable_parameters(actor, TD3Config(freeze_residual=True), 1e-3)
+    assert len(group["params"]) == len(actor.prior.model.log_psi) and group["lr"] == 1e-3
+    rest, psi_group = trainable_parameters(actor, TD3Config(psi_lr=0.01), 1e-3)
+    assert [p is q for p, q in zip(psi_group["params"], actor.prior.parameters())] == [True] * 3
+    assert psi_group["lr"] == 0.01 and rest["lr"] == 1e-3 and len(rest["params"]) == len(actor.residual_parameters())
+
+
+def test_ablation_quick_mode_end_to_end(tmp_path):
+    reproduce(["pk_ablation"], quick=True, out=tmp_path, workers=2, progress=False)
+    table = pd.read_csv(tmp_path / "pk_ablation.csv")
+    assert set(table["variant"]) == set(pk_ablation.QUICK_VARIANTS) and len(table) == 2
+    by_variant = table.set_index("variant")
+    assert by_variant.loc["paper", "prior_return"] == by_variant.loc["recipe", "prior_return"]  # same prior
+    assert np.isnan(by_variant.loc["paper", "exploration"]) and by_variant.loc["recipe", "exploration"] in EXPLORATION_GRID
+    logs = {v: pd.read_csv(tmp_path / "runs" / "pkpaper__CartPoleContinuous-v0" / f"pk-td3-{v}" / "seed0.csv")
+            for v in pk_ablation.QUICK_VARIANTS}
+    assert set(logs["paper"]["algo"]) == {"pk-td3-paper"}
+    assert logs["paper"]["act_noise"].dropna().eq(0.1).all()
