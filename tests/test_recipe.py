@@ -143,7 +143,7 @@ def test_ablation_quick_mode_end_to_end(tmp_path):
     by_variant = table.set_index("variant")
     assert by_variant.loc["paper", "prior_return"] == by_variant.loc["recipe", "prior_return"]  # same prior
     assert np.isnan(by_variant.loc["paper", "exploration"]) and by_variant.loc["recipe", "exploration"] in EXPLORATION_GRID
-    logs = {v: pd.read_csv(tmp_path / "runs" / "pkpaper__CartPoleContinuous-v0" / f"pk-td3-{v}" / "seed0.csv")
+    logs = {v: pd.read_csv(tmp_path / "runs" / "pkpaper__CartPoleContinuous-v0" / f"pk-td3-ablation-{v}" / "seed0.csv")
             for v in pk_ablation.QUICK_VARIANTS}
-    assert set(logs["paper"]["algo"]) == {"pk-td3-paper"}
+    assert set(logs["paper"]["algo"]) == {"pk-td3-ablation-paper"}
     assert logs["paper"]["act_noise"].dropna().eq(0.1).all()

@@ -43,6 +43,10 @@ LABELS = {"paper": "paper as printed", "psi-only": "ψ only", "residual-only": "
           "recipe-no-calibration": "recipe − calibration"}
 """Display names of the variants."""
 
+PREFIX = "ablation-"
+"""Job variants are ``ablation-<variant>``, so that these runs live apart from the curves' (e.g.
+``pk-sac-ablation-paper/`` beside ``cartpole_curves``' 20 000-step ``pk-sac-paper/``)."""
+
 ALGORITHMS = ("pk-sac", "pk-td3", "pk-pg")
 SEEDS = (0, 1, 2, 3, 4)
 STEPS = {"pk-sac": 5_000, "pk-td3": 5_000, "pk-pg": 40_000}
@@ -54,9 +58,9 @@ QUICK_VARIANTS, QUICK_ALGORITHMS, QUICK_STEPS = ("paper", "recipe"), ("pk-td3",)
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(CARTPOLE, algo, 0, QUICK_STEPS, config=VARIANTS[variant], eval_every=500, eval_episodes=2,
-                    variant=variant) for variant in QUICK_VARIANTS for algo in QUICK_ALGORITHMS]
+                    variant=PREFIX + variant) for variant in QUICK_VARIANTS for algo in QUICK_ALGORITHMS]
     return [Job(CARTPOLE, algo, seed, STEPS[algo], config=config, eval_every=EVAL_EVERY[algo], eval_episodes=5,
-                variant=variant) for variant, config in VARIANTS.items() for algo in ALGORITHMS for seed in SEEDS]
+                variant=PREFIX + variant) for variant, config in VARIANTS.items() for algo in ALGORITHMS for seed in SEEDS]
 
 
 def per_run(job: Job, out: Path) -> dict:
@@ -66,7 +70,7 @@ def per_run(job: Job, out: Path) -> dict:
     reached = evals.loc[evals["return"] >= THRESHOLD, "step"]
     record = json.loads(job.stem(runs_folder(out)).with_suffix(".json").read_text())
     calibration = record.get("exploration_calibration")
-    return {"variant": job.variant, "algo": job.algo, "seed": job.seed, "prior_return": prior,
+    return {"variant": job.variant.removeprefix(PREFIX), "algo": job.algo, "seed": job.seed, "prior_return": prior,
             "steps_to_threshold": float(reached.iloc[0]) if len(reached) else np.nan,
             "min_return": float(evals["return"].iloc[1:].min()), "final_return": float(evals["return"].iloc[-1]),
             "mean_return": float(evals["return"].mean()),
