@@ -39,7 +39,7 @@ def main() -> None:
         with torch.no_grad():
             prior_only = evaluate_policy(
                 lambda o: limit * np.tanh(prior(torch.as_tensor(o, dtype=torch.float32)).numpy() / limit), env, EPISODES, SEED)
-        rows.append({"algo": job.algo, "seed": job.seed, **agent.diagnostics(probes), **prior.model.psi(),
+        rows.append({"algo": job.name, "seed": job.seed, **agent.diagnostics(probes), **prior.model.psi(),
                      "policy_return": policy["return"], "policy_balanced": policy["completed"],
                      "prior_only_return": prior_only["return"], "prior_only_balanced": prior_only["completed"]})
     table = pd.DataFrame(rows)

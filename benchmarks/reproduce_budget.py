@@ -24,7 +24,8 @@ def main() -> None:
     rows = []
     for path in sorted(runs_folder(DATA).glob("*/*/seed*.json")):
         record = json.loads(path.read_text())
-        rows.append({"env": record["job"]["env_id"], "algo": record["job"]["algo"], "steps": record["job"]["steps"],
+        # the run's folder is its Job.name: the algorithm, or <algo>-<variant> (e.g. pk-sac-paper)
+        rows.append({"env": record["job"]["env_id"], "algo": path.parent.name, "steps": record["job"]["steps"],
                      "wall_s": record["wall_time_s"], "commit": record["commit"][:7]})
     runs = pd.DataFrame(rows)
     table = runs.groupby(["env", "algo"]).agg(runs=("wall_s", "size"), steps=("steps", "first"),

@@ -113,3 +113,31 @@ def test_short_ppo_run_learns_on_cartpole(tmp_path):
     log = pd.read_csv(run(job, tmp_path, progress=False))
     evals = log.query("kind == 'eval'")["return"].to_numpy()
     assert evals[-1] > evals[0] + 200, evals
+
+
+def test_variants_live_apart_and_are_labelled(tmp_path):
+    from pkpaper.agents import PAPER_AS_PRINTED
+    from pkpaper.experiments import with_paper_variants
+    from pkpaper.results import label
+
+    job = short_job("pk-td3", steps=200)
+    jobs = with_paper_variants([job, short_job("td3", steps=200)])
+    assert len(jobs) == 3 and jobs[2].variant == "paper" and jobs[2].hyperparameters().calibrate_exploration is False
+    assert {k: getattr(jobs[2].hyperparameters(), k) for k in PAPER_AS_PRINTED} == PAPER_AS_PRINTED
+    assert jobs[0].stem(tmp_path).parent.name == "pk-td3" and jobs[2].stem(tmp_path).parent.name == "pk-td3-paper"
+    run(jobs[2], tmp_path, progress=False)
+    assert not jobs[0].done(tmp_path) and set(load_log(jobs[2], tmp_path)["algo"]) == {"pk-td3-paper"}
+    assert [label(n) for n in ("pk-td3", "pk-td3-paper", "sac", "pk-pg-ablation-recipe")] == [
+        "PK-TD3", "PK-TD3 (as printed)", "SAC", "PK-PG (ablation-recipe)"]
+    with pytest.raises(ValueError, match="not an algorithm"):
+        label("dqn")
+    with pytest.raises(ValueError, match="variant must be"):
+        Job(CARTPOLE, "pk-td3", 0, 10, variant="a/b")
+
+
+def test_recipe_runs_record_their_calibration(tmp_path):
+    record = json.loads(run(short_job("pk-td3", steps=200), tmp_path, progress=False).with_suffix(".json").read_text())
+    calibration = record["exploration_calibration"]
+    assert record["hyperparameters"]["act_noise"] == 0.1  # the config keeps the stock value; the agent uses σ
+    log = pd.read_csv(tmp_path / "pkpaper__CartPoleContinuous-v0" / "pk-td3" / "seed0.csv")
+    assert set(log["act_noise"].dropna()) == {calibration["fraction"]}
