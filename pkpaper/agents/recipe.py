@@ -2,9 +2,10 @@
 
 The paper trains the PK actor with its algorithm's stock settings (§V-A). Measured on CartPole
 (``notebooks/05_pk_ablation.ipynb``), that lets the residual δu override the prior within the
-first actor updates: an untrained critic's one-signed ∂Q/∂a moves the zero-initialised last layer
-into a constant offset, and the default exploration noise (TD3's 0.1 a_max, SAC's initial σ ≈ 1)
-is larger than the prior tolerates. The recipe adds three parts, each a field of
+first actor updates (the zero-initialised residual becomes a near-constant offset: its mean on the
+probe states about equals its rms, and PK-TD3's reaches ~100× the prior's rms), and the default
+exploration noise (TD3's 0.1 a_max, SAC's initial σ ≈ 1) is wider than the prior tolerates on the
+double pendulum (see :func:`calibrate_exploration`'s records in the runs' JSONs). The recipe adds three parts, each a field of
 :class:`RecipeConfig` (inherited by every agent's config), each off in :data:`PAPER_AS_PRINTED`:
 
 * ``residual_penalty`` β — a restoring force on δu: the actor loss gains β·s·mean(δu²);
