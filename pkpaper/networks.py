@@ -145,9 +145,8 @@ class SquashedGaussianActor(nn.Module):
     @torch.no_grad()
     def set_std(self, std: float) -> None:
         """Make σ (pre-tanh) `std` in every state and its upper bound: learning may shrink σ, not
-        widen it. (A bound rather than a start: started at 0.02 without a bound, PK-SAC's σ was back
-        at 0.96 after its first 50 updates on CartPole, seeds 0 and 1.) The bound is not part of the
-        state dict."""
+        widen it, so that SAC's entropy bonus cannot take exploration back beyond what the prior
+        tolerates. The bound is not part of the state dict."""
         nn.init.zeros_(self.log_std_layer.weight)
         nn.init.constant_(self.log_std_layer.bias, math.log(std))
         self.log_std_max = math.log(std)

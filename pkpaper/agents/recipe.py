@@ -113,7 +113,7 @@ class RestoringForce:
         self.actor = actor
         self.residual_weight = config.residual_penalty if has_prior(actor) else 0.0
         self.psi_weight = config.psi_penalty if has_prior(actor) else 0.0
-        self.log_psi = list(getattr(actor.prior, "model").log_psi.values()) if self.psi_weight else []
+        self.log_psi = list(actor.prior.model.log_psi.values()) if self.psi_weight else []
         self.log_psi0 = [p.detach().clone() for p in self.log_psi]
 
     def __call__(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
