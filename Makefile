@@ -32,7 +32,7 @@ reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
 
 studies: $(STAMP)
-	$(BIN)/python -m pkpaper reproduce pk_ablation
+	$(BIN)/python -m pkpaper reproduce pk_ablation model_knowledge
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg

@@ -72,6 +72,10 @@ class Job:
         variant: a name for this job's `config` (e.g. ``"paper"`` for
             :data:`~pkpaper.agents.recipe.PAPER_AS_PRINTED`): its files go to ``<algo>-<variant>/`` so that
             variants of one algorithm live side by side; empty for the algorithm's defaults.
+        model: PK only: a structurally different partial model, by its name in the task's
+            :attr:`~pkpaper.tasks.Task.alternative_models`; empty for the task's own model.
+        initial_psi: PK only: the ψ the model starts from; ``None`` for the task's
+            :attr:`~pkpaper.tasks.Task.initial_psi`. Give a job with either a `variant` name.
     """
 
     env_id: str
@@ -83,6 +87,8 @@ class Job:
     eval_episodes: int = 5
     env_kwargs: dict | None = None
     variant: str = ""
+    model: str = ""
+    initial_psi: dict | None = None
 
     def __post_init__(self):
         if self.algo not in ALGORITHMS:
@@ -92,6 +98,12 @@ class Job:
         if self.algo.startswith("pk-") and self.env_id not in TASKS:
             raise ValueError(f"{self.algo} needs a partial model; pkpaper has one for {', '.join(TASKS)}, not for "
                              f"{self.env_id!r} (for your own system build the PK actor in Python, see the README)")
+        if (self.model or self.initial_psi is not None) and not self.is_pk:
+            raise ValueError(f"{self.algo} has no partial model: model and initial_psi are for pk- algorithms")
+        if (self.model or self.initial_psi is not None) and not self.variant:
+            raise ValueError("a job with its own model or initial ψ needs a variant name (its runs' folder)")
+        if self.model or self.initial_psi is not None:
+            TASKS[self.env_id].with_knowledge(self.model, self.initial_psi)  # a ValueError if they do not fit
         if self.variant and not self.variant.replace("-", "").isalnum():
             raise ValueError(f"variant must be letters, digits and '-', got {self.variant!r}")
         if not 0 <= self.seed < 2**32:
@@ -112,6 +124,12 @@ class Job:
     def name(self) -> str:
         """The algorithm, suffixed with the variant if there is one: the run's folder and log label."""
         return f"{self.algo}-{self.variant}" if self.variant else self.algo
+
+    @property
+    def task(self):
+        """The :class:`~pkpaper.tasks.Task` a PK agent of this job is built from: the environment's,
+        with this job's `model` and `initial_psi`."""
+        return TASKS[self.env_id].with_knowledge(self.model, self.initial_psi)
 
     @property
     def is_pk(self) -> bool:
@@ -141,7 +159,7 @@ def build_agent(job: Job, env: gym.Env):
     low, high = env.action_space.low, env.action_space.high
     agent_class, _ = _BASE[job.base_algo]
     config = job.hyperparameters()
-    controller = TASKS[job.env_id].controller() if job.is_pk else None
+    controller = job.task.controller() if job.is_pk else None
     if job.base_algo in ("pg", "ppo"):
         actor = PKGaussianActor(controller, obs_dim, act_dim, hidden=config.hidden) if controller else None
         return agent_class(obs_dim, act_dim, low, high, config, actor=actor), controller and controller.model.psi

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -16,7 +17,8 @@ import torch
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
 from pkpaper.envs import mecanum
 from pkpaper.envs.cartpole import FORCE_SCALE
-from pkpaper.models import CartPoleModel, DoublePendulumModel, PartialModel, UnicycleModel
+from pkpaper.models import (CartPoleModel, DoublePendulumModel, LumpedMassDoublePendulumModel, PartialModel,
+                            ReactionlessCartPoleModel, UnicycleModel)
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
 from pkpaper.pk import PKController, PKTrackingController, identity
@@ -39,6 +41,8 @@ class Task:
             :class:`~pkpaper.pk.PKTrackingController` beyond the model, Q, R, τ and observation map
             (``reference``, ``grid``, ``schedule``, ``period``, ``error``); ``None`` regulates to
             the origin.
+        alternative_models: structurally wrong partial models of the same system, by name, for
+            the model-knowledge study (:meth:`with_knowledge`, :attr:`pkpaper.runner.Job.model`).
     """
 
     model: Callable[..., PartialModel]
@@ -51,6 +55,26 @@ class Task:
     obs_to_state: Callable = identity
     env_kwargs: dict = field(default_factory=dict)
     tracking: dict | None = None
+    alternative_models: dict[str, Callable[..., PartialModel]] = field(default_factory=dict)
+
+    def with_knowledge(self, model: str = "", initial_psi: dict | None = None) -> "Task":
+        """This task with the partial model named `model` in :attr:`alternative_models` (empty: the
+        task's own) and PK agents starting from `initial_psi` (``None``: :attr:`initial_psi`; an
+        alternative model needs it, since its ψ may differ)."""
+        if not model and initial_psi is None:
+            return self
+        if model and model not in self.alternative_models:
+            raise ValueError(f"no alternative model {model!r} for this task; "
+                             f"choose from {sorted(self.alternative_models) or 'none'}")
+        if model and initial_psi is None:
+            raise ValueError(f"the alternative model {model!r} needs its initial ψ (initial_psi)")
+        task = replace(self, model=self.alternative_models[model]) if model else self
+        psi = dict(self.initial_psi if initial_psi is None else initial_psi)
+        try:
+            task.model(**psi)
+        except TypeError as error:
+            raise ValueError(f"initial ψ {psi} does not fit the model {model or self.model.__name__}: {error}") from None
+        return replace(task, initial_psi=psi)
 
     def controller(self, psi: dict | None = None) -> PKController:
         """A PK controller whose model starts at `psi` (default: :attr:`initial_psi`)."""
@@ -104,6 +128,7 @@ TASKS: dict[str, Task] = {
         R=np.array([[0.01]]),
         tau=0.02,
         action_scale=FORCE_SCALE,
+        alternative_models={"reactionless": ReactionlessCartPoleModel},
     ),
     DOUBLE_PENDULUM: Task(
         model=DoublePendulumModel,
@@ -120,6 +145,8 @@ TASKS: dict[str, Task] = {
         action_scale=GEAR,
         obs_to_state=observation_to_state,
         env_kwargs={"position_noise": 0.1, "velocity_noise": 0.3},
+        alternative_models={"centre-mass": partial(LumpedMassDoublePendulumModel, 0.5),
+                            "tip-mass": partial(LumpedMassDoublePendulumModel, 1.0)},
     ),
     MECANUM: Task(
         model=UnicycleModel,
@@ -151,3 +178,4 @@ cart stays off the rail from starts where the task's own LQR hits it (``python
 benchmarks/lqr_baselines.py``). The weight is the smallest of 3, 10, 30, 100 with the highest
 balance share on the widened starts (evaluation seeds 10 000–10 019, exact parameters): 80 %,
 95 %, 95 %, 95 % (the task's own Q: 80 %)."""
+

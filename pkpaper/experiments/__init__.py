@@ -72,9 +72,10 @@ def _estimated_cost(job: Job) -> float:
 
 
 def _experiments() -> dict[str, Experiment]:
-    from pkpaper.experiments import cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking, pk_ablation
+    from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking, model_knowledge,
+                                     pk_ablation)
     modules = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
-               "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation}
+               "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation, "model_knowledge": model_knowledge}
     return {name: Experiment(module.jobs, module.summarise) for name, module in modules.items()}
 
 
@@ -82,7 +83,7 @@ EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_track
 """The paper's artifacts: the default of :func:`reproduce` (``make reproduce``), in the order their
 summaries are written."""
 
-STUDIES = ("pk_ablation",)
+STUDIES = ("pk_ablation", "model_knowledge")
 """Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`."""
 
 

@@ -68,3 +68,44 @@ class CartPoleModel(PartialModel):
         ])
         B = torch.stack([zero, 1 / total + m_p * l / (total**2 * denominator), zero, -1 / (total * denominator)])[:, None]
         return A, B
+
+
+class ReactionlessCartPoleModel(PartialModel):
+    """A structurally wrong model of the same cart-pole: the cart is an ideal acceleration source
+    that the pole does not load (the pole's reaction force is ignored), i.e. the limit m_p → 0 of
+    :class:`CartPoleModel`:
+
+        ẍ = u / m_c,   θ̈ = (g sin θ − ẍ cos θ) / (4/3 · l)
+
+    The pole's mass drops out, so ψ is ``masscart`` and ``length`` only. Same state, input and
+    known g as :class:`CartPoleModel`.
+    """
+
+    state_dim = 4
+    input_dim = 1
+
+    def __init__(self, masscart: float = 1.0, length: float = 0.5, gravity: float = 9.8):
+        super().__init__(known={"gravity": gravity}, unknown={"masscart": masscart, "length": length})
+
+    def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        g, m_c, l = self.parameter("gravity"), self.parameter("masscart"), self.parameter("length")
+        _, x_dot, theta, theta_dot = x.unbind(-1)
+        x_acc = u[..., 0] / m_c
+        theta_acc = (g * torch.sin(theta) - x_acc * torch.cos(theta)) / (4.0 / 3.0 * l)
+        return torch.stack([x_dot, x_acc, theta_dot, theta_acc], dim=-1)
+
+    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+        """At the upright rest (θ = θ̇ = 0, u = 0): ∂θ̈/∂θ = 3g/(4l), ∂θ̈/∂u = −3/(4 m_c l),
+        ∂ẍ/∂u = 1/m_c, every other entry of the acceleration rows zero. Elsewhere ``None``."""
+        if x_d.dim() != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
+            return None
+        g, m_c, l = self.parameter("gravity"), self.parameter("masscart"), self.parameter("length")
+        zero, one = torch.zeros((), dtype=torch.float64), torch.ones((), dtype=torch.float64)
+        A = torch.stack([
+            torch.stack([zero, one, zero, zero]),
+            torch.stack([zero, zero, zero, zero]),
+            torch.stack([zero, zero, zero, one]),
+            torch.stack([zero, zero, 3 * g / (4 * l), zero]),
+        ])
+        B = torch.stack([zero, 1 / m_c, zero, -3 / (4 * m_c * l)])[:, None]
+        return A, B

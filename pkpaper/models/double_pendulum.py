@@ -55,20 +55,24 @@ class DoublePendulumModel(PartialModel):
                      "length_pole1": length_pole1, "length_pole2": length_pole2},
         )
 
+    def mass_distribution(self, m1, m2, L1, L2) -> tuple:
+        """The coefficients of M(q) that depend on how the poles' mass is distributed: a, b and the
+        diagonal entries (m₁/3 + m₂) L₁² and m₂ L₂²/3 (uniform rods)."""
+        return (0.5 * m1 + m2) * L1, 0.5 * m2 * L2, (m1 / 3 + m2) * L1**2, m2 * L2**2 / 3
+
     def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         g = self.parameter("gravity")
         m0, m1, m2 = (self.parameter(k) for k in ("mass_cart", "mass_pole1", "mass_pole2"))
         L1, L2 = self.parameter("length_pole1"), self.parameter("length_pole2")
         _, th1, th2, x_dot, w1, w2 = x.unbind(-1)
-        a = (0.5 * m1 + m2) * L1
-        b = 0.5 * m2 * L2
+        a, b, inertia1, inertia2 = self.mass_distribution(m1, m2, L1, L2)
         c1, c2, c12 = torch.cos(th1), torch.cos(th2), torch.cos(th1 - th2)
         s1, s2, s12 = torch.sin(th1), torch.sin(th2), torch.sin(th1 - th2)
         total = (m0 + m1 + m2).expand_as(c1)
         mass_matrix = torch.stack([
             torch.stack([total, a * c1, b * c2], -1),
-            torch.stack([a * c1, ((m1 / 3 + m2) * L1**2).expand_as(c1), b * L1 * c12], -1),
-            torch.stack([b * c2, b * L1 * c12, (m2 * L2**2 / 3).expand_as(c1)], -1),
+            torch.stack([a * c1, inertia1.expand_as(c1), b * L1 * c12], -1),
+            torch.stack([b * c2, b * L1 * c12, inertia2.expand_as(c1)], -1),
         ], -2)
         forces = torch.stack([
             u[..., 0] + a * s1 * w1**2 + b * s2 * w2**2,
@@ -90,12 +94,12 @@ class DoublePendulumModel(PartialModel):
         g = self.parameter("gravity")
         m0, m1, m2 = (self.parameter(k) for k in ("mass_cart", "mass_pole1", "mass_pole2"))
         L1, L2 = self.parameter("length_pole1"), self.parameter("length_pole2")
-        a, b = (0.5 * m1 + m2) * L1, 0.5 * m2 * L2
+        a, b, inertia1, inertia2 = self.mass_distribution(m1, m2, L1, L2)
         zero = torch.zeros((), dtype=torch.float64)
         mass_matrix = torch.stack([
             torch.stack([m0 + m1 + m2, a, b]),
-            torch.stack([a, (m1 / 3 + m2) * L1**2, b * L1]),
-            torch.stack([b, b * L1, m2 * L2**2 / 3]),
+            torch.stack([a, inertia1, b * L1]),
+            torch.stack([b, b * L1, inertia2]),
         ])
         stiffness_and_input = torch.stack([
             torch.stack([zero, zero, zero, torch.ones((), dtype=torch.float64)]),
@@ -107,6 +111,31 @@ class DoublePendulumModel(PartialModel):
         A = torch.cat([torch.cat([zeros, eye], -1), torch.cat([response[:, :3], zeros], -1)], -2)
         B = torch.cat([torch.zeros(3, 1, dtype=torch.float64), response[:, 3:]], -2)
         return A, B
+
+
+class LumpedMassDoublePendulumModel(DoublePendulumModel):
+    """A structurally wrong model of the same system: each pole's mass lumped into a point at
+    `mass_position` × its length from its lower joint, on a massless rod (0.5: at the centre, so
+    each rod's own inertia m L²/12 is missing; 1.0: at the tip, the textbook double pendulum, which
+    also misplaces the centres of mass). Replaces :meth:`DoublePendulumModel.mass_distribution`:
+
+        a = (c m₁ + m₂) L₁,  b = c m₂ L₂,  M₁₁ = (c² m₁ + m₂) L₁²,  M₂₂ = c² m₂ L₂²   (c = mass_position).
+
+    Same ψ as :class:`DoublePendulumModel`; `mass_position` is known (a structural choice).
+    """
+
+    def __init__(self, mass_position: float, **psi: float):
+        if not 0 < mass_position <= 1:
+            raise ValueError(f"mass_position is a fraction of the pole's length in (0, 1], got {mass_position!r}")
+        super().__init__(**psi)
+        self.mass_position = float(mass_position)
+
+    def mass_distribution(self, m1, m2, L1, L2) -> tuple:
+        c = self.mass_position
+        return (c * m1 + m2) * L1, c * m2 * L2, (c**2 * m1 + m2) * L1**2, c**2 * m2 * L2**2
+
+    def extra_repr(self) -> str:
+        return f"mass_position={self.mass_position}, " + super().extra_repr()
 
 
 def observation_to_state(obs: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,96 @@
+"""The structurally wrong models of the model-knowledge study: their equations against an
+independent Euler–Lagrange derivation (autodiff of the Lagrangian), their closed-form Jacobians
+against autodiff, and how jobs and tasks take them."""
+
+import pytest
+import torch
+
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.models import CartPoleModel, LumpedMassDoublePendulumModel, ReactionlessCartPoleModel
+from pkpaper.models.double_pendulum import TRUE_PARAMETERS as IDP_TRUE
+from pkpaper.runner import Job, build_agent
+from pkpaper.tasks import TASKS
+
+F64 = torch.float64
+G = 9.81
+
+
+def point_mass_double_pendulum_accelerations(q, q_dot, u, m0, m1, m2, L1, L2, c):
+    """q̈ of a cart (m0) with two massless rods carrying point masses at c·L: M q̈ = Q + ∂L/∂q − (∂²L/∂q̇∂q) q̇."""
+
+    def mass_positions(q):
+        x, th1, th2 = q
+        first = torch.stack([x + c * L1 * torch.sin(th1), c * L1 * torch.cos(th1)])
+        second = torch.stack([x + L1 * torch.sin(th1) + c * L2 * torch.sin(th2), L1 * torch.cos(th1) + c * L2 * torch.cos(th2)])
+        return torch.stack([first, second])
+
+    def lagrangian(q, q_dot):
+        velocities = torch.autograd.functional.jacobian(mass_positions, q, create_graph=True) @ q_dot
+        kinetic = 0.5 * m0 * q_dot[0] ** 2 + 0.5 * (m1 * velocities[0].pow(2).sum() + m2 * velocities[1].pow(2).sum())
+        heights = mass_positions(q)[:, 1]
+        return kinetic - G * (m1 * heights[0] + m2 * heights[1])
+
+    M = torch.autograd.functional.hessian(lambda v: lagrangian(q, v), q_dot)
+    dL_dq = torch.autograd.functional.jacobian(lambda p: lagrangian(p, q_dot), q)
+    mixed = torch.autograd.functional.jacobian(
+        lambda p: torch.autograd.functional.jacobian(lambda v: lagrangian(p, v), q_dot, create_graph=True), q)
+    force = torch.stack([u, torch.zeros((), dtype=F64), torch.zeros((), dtype=F64)])
+    return torch.linalg.solve(M, force + dL_dq - mixed @ q_dot)
+
+
+@pytest.mark.parametrize("mass_position", [0.5, 1.0])
+def test_lumped_mass_double_pendulum_equals_euler_lagrange(mass_position):
+    psi = {"mass_cart": 8.0, "mass_pole1": 3.0, "mass_pole2": 5.0, "length_pole1": 0.5, "length_pole2": 0.7}
+    model = LumpedMassDoublePendulumModel(mass_position, gravity=G, **psi)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        x = torch.rand(6, generator=generator, dtype=F64) * 2 - 1
+        u = torch.rand(1, generator=generator, dtype=F64) * 10 - 5
+        with torch.no_grad():
+            ours = model.dynamics(x, u)[3:]
+        oracle = point_mass_double_pendulum_accelerations(x[:3], x[3:], u[0], *psi.values(), mass_position)
+        torch.testing.assert_close(ours, oracle, rtol=1e-9, atol=1e-9)
+
+
+def test_reactionless_cartpole_is_the_massless_pole_limit_of_gymnasiums_equations():
+    model, limit = ReactionlessCartPoleModel(0.7, 0.8), CartPoleModel(0.7, 1e-12, 0.8)
+    x, u = torch.tensor([0.3, -0.2, 0.25, 0.6], dtype=F64), torch.tensor([2.0], dtype=F64)
+    with torch.no_grad():
+        torch.testing.assert_close(model.dynamics(x, u), limit.dynamics(x, u), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("model", [ReactionlessCartPoleModel(0.7, 0.8),
+                                   LumpedMassDoublePendulumModel(1.0, **IDP_TRUE)], ids=["reactionless", "tip_mass"])
+def test_alternative_closed_form_jacobians_equal_autodiff(model):
+    x = torch.zeros(model.state_dim, dtype=F64)
+    x[0] = 0.3
+    u = torch.zeros(1, dtype=F64)
+    closed, autodiff = model.closed_form_jacobians(x, u), model.autodiff_jacobians(x, u)
+    for ours, oracle in zip(closed, autodiff):
+        torch.testing.assert_close(ours, oracle, rtol=1e-12, atol=1e-12)
+    grads = [torch.autograd.grad(A.sum() + 2 * B.sum(), list(model.log_psi.values())) for A, B in (closed, autodiff)]
+    for ours, oracle in zip(*grads):
+        torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+
+
+def test_jobs_build_the_named_model_from_the_given_psi():
+    psi = {"masscart": 1.3, "length": 0.4}
+    job = Job(CARTPOLE, "pk-td3", 0, 100, variant="knowledge-test", model="reactionless", initial_psi=psi)
+    agent, _ = build_agent(job, job.make_env())
+    assert isinstance(agent.actor.prior.model, ReactionlessCartPoleModel)
+    assert agent.actor.prior.model.psi() == pytest.approx(psi)
+    tip = Job(DOUBLE_PENDULUM, "pk-sac", 0, 100, variant="knowledge-test", model="tip-mass", initial_psi=IDP_TRUE)
+    assert tip.task.controller().model.mass_position == 1.0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"algo": "td3", "variant": "v", "initial_psi": {"masscart": 1.0}}, "no partial model"),
+    ({"algo": "pk-td3", "initial_psi": TASKS[CARTPOLE].true_psi}, "needs a variant"),
+    ({"algo": "pk-td3", "variant": "v", "model": "point-mass"}, "no alternative model 'point-mass'"),
+    ({"algo": "pk-td3", "variant": "v", "model": "reactionless"}, "needs its initial ψ"),
+    ({"algo": "pk-td3", "variant": "v", "model": "reactionless", "initial_psi": TASKS[CARTPOLE].true_psi},
+     "does not fit the model reactionless"),
+])
+def test_jobs_reject_knowledge_that_does_not_fit(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Job(CARTPOLE, seed=0, steps=100, **kwargs)
