@@ -1,11 +1,14 @@
-"""The structurally wrong models of the model-knowledge study: their equations against an
-independent Euler–Lagrange derivation (autodiff of the Lagrangian), their closed-form Jacobians
-against autodiff, and how jobs and tasks take them."""
+"""The model-knowledge study: its structurally wrong models against an independent Euler–Lagrange
+derivation (autodiff of the Lagrangian), their closed-form Jacobians against autodiff, how jobs
+and tasks take a model and ψ₀, and the study's quick mode end to end."""
 
+import numpy as np
+import pandas as pd
 import pytest
 import torch
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import model_knowledge, reproduce
 from pkpaper.models import CartPoleModel, LumpedMassDoublePendulumModel, ReactionlessCartPoleModel
 from pkpaper.models.double_pendulum import TRUE_PARAMETERS as IDP_TRUE
 from pkpaper.runner import Job, build_agent
@@ -94,3 +97,26 @@ def test_jobs_build_the_named_model_from_the_given_psi():
 def test_jobs_reject_knowledge_that_does_not_fit(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Job(CARTPOLE, seed=0, steps=100, **kwargs)
+
+
+def test_study_quick_mode_end_to_end(tmp_path):
+    reproduce(["model_knowledge"], quick=True, out=tmp_path, workers=2, progress=False)
+    priors = pd.read_csv(tmp_path / "model_knowledge_priors.csv").set_index(["env", "condition"])
+    cartpole, idp = priors.loc[CARTPOLE], priors.loc[DOUBLE_PENDULUM]
+    assert list(cartpole.index) == ["eps-0", "eps-10", "eps-30", "eps-60", "wrong"]
+    assert list(idp.index) == ["eps-0", "eps-10", "eps-30", "eps-60", "centre-mass", "tip-mass", "task"]
+    assert cartpole.loc["eps-0", "lqr_return"] == cartpole.loc["eps-0", "exact_return"] == 500  # ε = 0 is the truth
+    assert cartpole.loc["wrong", "lqr_return"] < 200  # the paper's wrong ψ fails (cartpole_curves)
+    assert idp.loc["tip-mass", "lqr_balanced"] == 0  # the tip-mass model's LQR falls on these starts
+
+    runs = pd.read_csv(tmp_path / "model_knowledge.csv")
+    assert set(zip(runs["condition"], runs["algo"])) == {("eps-30", "pk-td3"), ("tip-mass", "pk-td3"), ("none", "td3")}
+    assert runs["auc"].notna().all() and runs.query("condition != 'none'")["learned_lqr_return"].notna().all()
+    psi = pd.read_csv(tmp_path / "model_knowledge_psi.csv")
+    start = psi.query("condition == 'eps-30' and step == 0").set_index("parameter")["ratio"]
+    np.testing.assert_allclose(start[["masscart", "masspole", "length"]], [1.3, 0.7, 1.3])  # ψ₀ = ψ_true (1 + ε s)
+    assert set(psi.query("condition == 'tip-mass'")["parameter"]) == set(IDP_TRUE)
+
+    table = model_knowledge.aggregate(runs, priors.reset_index())
+    row = table.set_index(["condition", "algo"]).loc[("eps-30", "PK-TD3")]
+    assert row["prior_return"] == 500 and row["seeds"] == 1 and row["auc_low"] == row["auc"] == row["auc_high"]

@@ -37,9 +37,9 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
-import torch
 
 from pkpaper.dlqr import DareError
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
@@ -71,6 +71,9 @@ PPO_ALGORITHMS, PPO_STEPS, PPO_EVAL_EVERY = ("ppo", "pk-ppo"), 100_000, 4000
 LQR_EPISODES = 20
 LEARNED_LQR_EPISODES = 10
 EVAL_SEED = 10_000
+BALANCE_TASKS = (DOUBLE_PENDULUM,)
+"""Tasks whose tables report balance rates (the share of episodes that last the whole horizon); on
+CartPole the return is the balanced time already."""
 
 
 @dataclass(frozen=True)
@@ -143,11 +146,12 @@ def jobs(quick: bool) -> list[Job]:
     return pk_jobs(quick) + baseline_jobs(quick) + ppo_jobs(quick)
 
 
-def _balanced(episodes: pd.DataFrame, env_id: str) -> pd.Series:
-    """Per episode: whether it lasted the whole horizon (as the logs' ``completed``)."""
-    import gymnasium as gym
-
-    return episodes["length"] >= gym.spec(env_id).max_episode_steps
+def _balance_rate(episodes: pd.DataFrame, env_id: str) -> float:
+    """The share of `episodes` that lasted the whole horizon (as the logs' ``completed``); NaN
+    outside :data:`BALANCE_TASKS`."""
+    if env_id not in BALANCE_TASKS:
+        return np.nan
+    return float((episodes["length"] >= gym.spec(env_id).max_episode_steps).mean())
 
 
 def _lqr(env_id: str, model: str, psi: dict, episodes: int) -> dict:
@@ -159,8 +163,8 @@ def _lqr(env_id: str, model: str, psi: dict, episodes: int) -> dict:
     except (ValueError, np.linalg.LinAlgError, DareError) as error:
         return {"lqr_return": np.nan, "lqr_balanced": np.nan, "lqr_error": f"{type(error).__name__}: {error}"}
     result = evaluate(policy, env_id, episodes, seed=EVAL_SEED, env_kwargs=task.env_kwargs)
-    return {"lqr_return": float(result["return"].mean()), "lqr_balanced": float(_balanced(result, env_id).mean()),
-            "lqr_error": ""}
+    return {"lqr_return": float(result["return"].mean()), "lqr_balanced": _balance_rate(result, env_id),
+            "lqr_error": None}
 
 
 def _anchors(env_id: str, episodes: int) -> dict:
@@ -194,7 +198,8 @@ def summarise(out: Path, quick: bool) -> None:
         zero, exact = anchors[job.env_id]["zero_return"], anchors[job.env_id]["exact_return"]
         row = {"env": job.env_id, "algo": job.algo, "seed": job.seed,
                "auc": float(((evals["return"] - zero) / (exact - zero)).mean()),
-               "final_return": float(evals["return"].iloc[-1]), "final_balanced": float(evals["completed"].iloc[-1])}
+               "final_return": float(evals["return"].iloc[-1]),
+               "final_balanced": float(evals["completed"].iloc[-1]) if job.env_id in BALANCE_TASKS else np.nan}
         if job.is_pk:
             condition = by_variant[job.env_id, job.variant]
             learned = _lqr(job.env_id, condition.model, _final_psi(log), learned_episodes)
@@ -233,6 +238,6 @@ def aggregate(runs: pd.DataFrame, priors: pd.DataFrame) -> pd.DataFrame:
             if len(values):
                 row[column], row[f"{column}_low"], row[f"{column}_high"] = iqm(values)
         if "learned_lqr_error" in group:
-            row["learned_lqr_failed"] = int((group["learned_lqr_error"].fillna("") != "").sum())
+            row["learned_lqr_failed"] = int(group["learned_lqr_error"].notna().sum())
         rows.append(row)
     return pd.DataFrame(rows)

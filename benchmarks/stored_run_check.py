@@ -1,0 +1,63 @@
+"""Does each stored run still come out of the current code? For seed 0 of every (environment, run
+name) of the paper's artifacts, retrain the first few evaluations at HEAD on this machine (one torch
+thread, as the sweeps run) and compare the evaluation returns with the stored log, bit for bit.
+Usage::
+
+    python benchmarks/stored_run_check.py [--seeds 0 1]
+
+writes benchmarks/results/stored_run_check.csv: per run, its recorded commit, the steps rerun, and
+whether the evaluations are identical. A mismatch means the stored run was made by code (or on a
+machine) whose floating-point path differs from HEAD's on this machine: it is rerun, not kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from pkpaper.experiments import DATA, EXPERIMENTS, _experiments, _unique, runs_folder
+from pkpaper.runner import run
+
+RESULTS = Path(__file__).resolve().parent / "results" / "stored_run_check.csv"
+
+
+def prefix_steps(job) -> int:
+    """Two evaluations past the first updates: off-policy agents update from step 1 000 on, the
+    policy-gradient ones once per 4 000-step epoch."""
+    return 8000 if job.base_algo in ("pg", "ppo") else max(2500, 2 * job.eval_every)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    experiments = _experiments()
+    jobs = [job for job in _unique(j for name in EXPERIMENTS for j in experiments[name].jobs(False)) if job.seed in args.seeds]
+    rows, scratch = [], Path(tempfile.mkdtemp())
+    for job in tqdm(jobs, desc="stored runs"):
+        short = replace(job, steps=prefix_steps(job))
+        rerun = pd.read_csv(run(short, scratch, progress=False)).query("kind == 'eval'")["return"].to_numpy()
+        stem = job.stem(runs_folder(DATA))
+        stored = pd.read_csv(stem.with_suffix(".csv")).query("kind == 'eval'")["return"].to_numpy()[:len(rerun)]
+        rows.append({"env": job.env_id, "run": job.name, "seed": job.seed,
+                     "commit": json.loads(stem.with_suffix(".json").read_text())["commit"][:7],
+                     "steps_rerun": short.steps, "evaluations": len(rerun),
+                     "identical": bool(np.array_equal(rerun, stored)),
+                     "max_abs_difference": float(np.max(np.abs(rerun - stored)))})
+    table = pd.DataFrame(rows)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(RESULTS, index=False, float_format="%.6g")
+    print(table.to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()
