@@ -38,6 +38,12 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
                         help="override a hyperparameter of the algorithm's config, e.g. --set start_steps=0")
     parser.add_argument("--threads", type=_positive, default=1, help="torch threads per run (default 1)")
+    parser.add_argument("--variant", default="", help="a name for this configuration: files go to OUT/<env>/<algo>-<variant>/")
+    parser.add_argument("--model", default="", help="PK only (with --variant and --psi): a structurally different partial "
+                                                    "model of the task, e.g. tip-mass (pkpaper.tasks, alternative_models)")
+    parser.add_argument("--psi", type=_override, action="append", default=[], metavar="NAME=VALUE",
+                        help="PK only (with --variant): the initial value of every unknown parameter, e.g. "
+                             "--psi masscart=1.3 --psi masspole=0.07 --psi length=0.65")
 
 
 def _add_backend_options(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(str(error))
         return 0
 
-    common = dict(steps=args.steps, config=dict(args.set), eval_every=args.eval_every, eval_episodes=args.eval_episodes)
+    common = dict(steps=args.steps, config=dict(args.set), eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                  variant=args.variant, model=args.model, initial_psi=dict(args.psi) if args.psi else None)
     try:
         if args.command == "train":
             jobs = [Job(env_id=args.env, algo=args.algo, seed=args.seed, **common)]

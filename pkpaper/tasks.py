@@ -59,8 +59,9 @@ class Task:
 
     def with_knowledge(self, model: str = "", initial_psi: dict | None = None) -> "Task":
         """This task with the partial model named `model` in :attr:`alternative_models` (empty: the
-        task's own) and PK agents starting from `initial_psi` (``None``: :attr:`initial_psi`; an
-        alternative model needs it, since its ψ may differ)."""
+        task's own) and PK agents starting from `initial_psi`, which names every unknown parameter of
+        that model (``None``: :attr:`initial_psi`; an alternative model needs it, since its ψ may
+        differ). A ψ that does not fit the model is a ValueError."""
         if not model and initial_psi is None:
             return self
         if model and model not in self.alternative_models:
@@ -70,10 +71,13 @@ class Task:
             raise ValueError(f"the alternative model {model!r} needs its initial ψ (initial_psi)")
         task = replace(self, model=self.alternative_models[model]) if model else self
         psi = dict(self.initial_psi if initial_psi is None else initial_psi)
+        name = model or getattr(self.model, "__name__", "of the task")
         try:
-            task.model(**psi)
+            missing = set(task.model(**psi).unknown_names) - set(psi)
         except TypeError as error:
-            raise ValueError(f"initial ψ {psi} does not fit the model {model or self.model.__name__}: {error}") from None
+            raise ValueError(f"initial ψ {psi} does not fit the model {name}: {error}") from None
+        if missing:
+            raise ValueError(f"initial ψ {psi} lacks the model {name}'s parameter(s) {sorted(missing)}")
         return replace(task, initial_psi=psi)
 
     def controller(self, psi: dict | None = None) -> PKController:

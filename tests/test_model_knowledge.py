@@ -120,3 +120,21 @@ def test_study_quick_mode_end_to_end(tmp_path):
     table = model_knowledge.aggregate(runs, priors.reset_index())
     row = table.set_index(["condition", "algo"]).loc[("eps-30", "PK-TD3")]
     assert row["prior_return"] == 500 and row["seeds"] == 1 and row["auc_low"] == row["auc"] == row["auc_high"]
+
+
+def test_partial_psi_is_an_error_not_a_silent_default():
+    with pytest.raises(ValueError, match=r"lacks the model .*'masspole'"):
+        TASKS[CARTPOLE].with_knowledge("", {"masscart": 1.0, "length": 0.5})
+
+
+def test_command_line_trains_a_named_model_from_its_psi(tmp_path):
+    from pkpaper.__main__ import main
+
+    main(["train", "--env", CARTPOLE, "--algo", "pk-td3", "--steps", "200", "--eval-every", "100", "--eval-episodes", "1",
+          "--out", str(tmp_path), "--quiet", "--variant", "mine", "--model", "reactionless",
+          "--psi", "masscart=1.3", "--psi", "length=0.4"])
+    log = pd.read_csv(tmp_path / "pkpaper__CartPoleContinuous-v0" / "pk-td3-mine" / "seed0.csv")
+    assert log[["psi_masscart", "psi_length"]].iloc[0].tolist() == pytest.approx([1.3, 0.4])
+    with pytest.raises(SystemExit):
+        main(["train", "--env", CARTPOLE, "--algo", "td3", "--steps", "10", "--out", str(tmp_path), "--variant", "v",
+              "--psi", "masscart=1.0"])
