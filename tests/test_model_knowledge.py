@@ -103,7 +103,8 @@ def test_study_quick_mode_end_to_end(tmp_path):
     reproduce(["model_knowledge"], quick=True, out=tmp_path, workers=2, progress=False)
     priors = pd.read_csv(tmp_path / "model_knowledge_priors.csv").set_index(["env", "condition"])
     cartpole, idp = priors.loc[CARTPOLE], priors.loc[DOUBLE_PENDULUM]
-    assert list(cartpole.index) == ["eps-0", "eps-10", "eps-30", "eps-60", "wrong"]
+    assert list(cartpole.index) == ["eps-0", "eps-10", "eps-30", "eps-60", "wrong", "reactionless"]
+    assert not cartpole.loc["reactionless", "trained"] and cartpole.loc["wrong", "trained"]
     assert list(idp.index) == ["eps-0", "eps-10", "eps-30", "eps-60", "centre-mass", "tip-mass", "task"]
     assert cartpole.loc["eps-0", "lqr_return"] == cartpole.loc["eps-0", "exact_return"] == 500  # ε = 0 is the truth
     assert cartpole.loc["wrong", "lqr_return"] < 200  # the paper's wrong ψ fails (cartpole_curves)

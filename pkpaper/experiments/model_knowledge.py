@@ -12,6 +12,8 @@ the :data:`CONDITIONS` of each task:
 * structural error: the double pendulum's poles as point masses at their centres (``centre-mass``,
   the rods' own inertia missing) or at their tips (``tip-mass``), from the true ψ (see
   :class:`~pkpaper.models.LumpedMassDoublePendulumModel`);
+* CartPole's reactionless model (:class:`~pkpaper.models.ReactionlessCartPoleModel`) as a prior
+  only (:data:`PRIOR_ONLY`);
 * the curve experiments' own PK runs: CartPole from the paper's deliberately wrong ψ (``wrong``),
   the double pendulum from the task's ψ₀ (``task``) — shared, not rerun.
 
@@ -20,9 +22,10 @@ the paper does not show.
 
 Summaries:
 
-* ``model_knowledge_priors.csv`` — per task and condition, the LQR designed on ψ₀ (the PK agent's
-  prior, δu = 0) over :data:`LQR_EPISODES` evaluation episodes: mean return and balance rate; plus
-  the two anchors of the normalised area: zero force and the exact LQR.
+* ``model_knowledge_priors.csv`` — per task and condition (and the :data:`PRIOR_ONLY` models,
+  ``trained`` False), the LQR designed on ψ₀ (the PK agent's prior, δu = 0) over
+  :data:`LQR_EPISODES` evaluation episodes: mean return and balance rate; plus the two anchors of
+  the normalised area: zero force and the exact LQR.
 * ``model_knowledge.csv`` — one row per run (the PK conditions, and SAC/TD3 of the curve
   experiments under condition ``none``): the normalised area under the learning curve (mean over
   the evaluations of (R − R_zero)/(R_exact − R_zero), so 0 is no control and 1 the exact LQR on
@@ -59,6 +62,12 @@ SIGNS = {CARTPOLE: {"masscart": 1, "masspole": -1, "length": 1},
 
 STRUCTURAL = {DOUBLE_PENDULUM: ("centre-mass", "tip-mass")}
 """Structurally wrong models per task (names in the task's ``alternative_models``), from the true ψ."""
+
+PRIOR_ONLY = {CARTPOLE: ("reactionless",)}
+"""Structurally wrong models whose prior is evaluated but not trained: the LQR on CartPole's
+reactionless model balances as the exact one does (``model_knowledge_priors.csv``), so its runs
+would repeat the ε = 0 condition's. (A CartPole model without the θ̇² term would not even change
+the prior: that term's derivatives vanish at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
 
 SHARED = {CARTPOLE: "wrong", DOUBLE_PENDULUM: "task"}
 """The condition name of each task's curve-experiment PK runs (its :attr:`~pkpaper.tasks.Task.initial_psi`)."""
@@ -98,8 +107,15 @@ def conditions(env_id: str) -> list[Condition]:
     scaled = [Condition(env_id, f"eps-{round(100 * eps)}", "", {k: v * (1 + eps * SIGNS[env_id][k])
                                                                  for k, v in task.true_psi.items()}, eps)
               for eps in EPSILONS]
-    structural = [Condition(env_id, name, name, dict(task.true_psi)) for name in STRUCTURAL.get(env_id, ())]
+    structural = [_structural(env_id, name) for name in STRUCTURAL.get(env_id, ())]
     return scaled + structural + [Condition(env_id, SHARED[env_id], "", dict(task.initial_psi))]
+
+
+def _structural(env_id: str, model: str) -> Condition:
+    """The named alternative model from the true values of its own ψ."""
+    task = TASKS[env_id]
+    names = task.alternative_models[model]().unknown_names
+    return Condition(env_id, model, model, {name: task.true_psi[name] for name in names})
 
 
 CONDITIONS = {env_id: conditions(env_id) for env_id in (CARTPOLE, DOUBLE_PENDULUM)}
@@ -186,9 +202,10 @@ def summarise(out: Path, quick: bool) -> None:
     learned_episodes = 1 if quick else LEARNED_LQR_EPISODES
     by_variant = {(c.env_id, c.variant): c for cs in CONDITIONS.values() for c in cs}
     anchors = {env_id: _anchors(env_id, episodes) for env_id in CONDITIONS}
+    untrained = [_structural(env_id, model) for env_id, models in PRIOR_ONLY.items() for model in models]
     priors = [{"env": c.env_id, "condition": c.name, "model": c.model or "own", "epsilon": c.epsilon,
-               **_lqr(c.env_id, c.model, c.initial_psi, episodes), **anchors[c.env_id]}
-              for cs in CONDITIONS.values() for c in cs]
+               "trained": c not in untrained, **_lqr(c.env_id, c.model, c.initial_psi, episodes), **anchors[c.env_id]}
+              for c in [c for cs in CONDITIONS.values() for c in cs] + untrained]
     pd.DataFrame(priors).to_csv(out / "model_knowledge_priors.csv", index=False, float_format="%.6g")
 
     rows, psi_rows = [], []
