@@ -65,8 +65,9 @@ STRUCTURAL = {DOUBLE_PENDULUM: ("centre-mass", "tip-mass")}
 
 PRIOR_ONLY = {CARTPOLE: ("reactionless",)}
 """Structurally wrong models whose prior is evaluated but not trained: the LQR on CartPole's
-reactionless model balances as the exact one does (``model_knowledge_priors.csv``), so its runs
-would repeat the ε = 0 condition's. (A CartPole model without the θ̇² term would not even change
+reactionless model balanced all 10 evaluation episodes of a pre-study probe (500 each, as the exact
+one), so its runs would repeat the ε = 0 condition's; ``model_knowledge_priors.csv`` records its
+prior over 20 episodes. (A CartPole model without the θ̇² term would not even change
 the prior: that term's derivatives vanish at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
 
 SHARED = {CARTPOLE: "wrong", DOUBLE_PENDULUM: "task"}
