@@ -2,7 +2,8 @@
 
 :class:`LQRPolicy` is the controller a control engineer would design from a partial model at
 fixed parameter values: linearise at the set point, discretise, and take the gain from
-python-control's :func:`control.dlqr`; actions are clipped to the environment's box.
+python-control's :func:`control.dlqr`; actions are clipped to the environment's box (or squashed
+by tanh, as a PK actor applies its prior).
 """
 
 from __future__ import annotations
@@ -19,15 +20,22 @@ from pkpaper.pk import PKController
 
 
 class LQRPolicy:
-    """u = clip((−K(x − x_d) + u_d) / action_scale) with K from :func:`control.dlqr`.
+    """u = sat((−K(x − x_d) + u_d) / action_scale) with K from :func:`control.dlqr`.
 
     Args:
         controller: a :class:`PKController` whose model holds the parameter values to design with
             (it supplies the model, Q, R, set point, τ, observation map and action scale).
         low, high: the environment's action bounds.
+        saturation: ``"clip"`` (default: the classical LQR, actions clipped to the box) or
+            ``"tanh"``: c + h·tanh((u − c)/h) with c, h the box's centre and half-width, the
+            squashing through which the PK actors apply their prior (slope 1 at the centre; with
+            δu = 0 a PK actor acts exactly so, up to K from :mod:`pkpaper.dlqr` instead of
+            python-control). The two differ once |u − c| nears h: tanh gives 0.76 h where clip gives h.
     """
 
-    def __init__(self, controller: PKController, low, high):
+    def __init__(self, controller: PKController, low, high, saturation: str = "clip"):
+        if saturation not in ("clip", "tanh"):
+            raise ValueError(f"saturation must be 'clip' or 'tanh', got {saturation!r}")
         with torch.no_grad():
             A, B = controller.linear_model()
         Q, R = controller.Q.numpy(), controller.R.numpy()
@@ -37,10 +45,14 @@ class LQRPolicy:
         self.K = np.stack(gains).reshape(*A.shape[:-2], *gains[0].shape)
         self.controller = controller
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+        self.saturation = saturation
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             u = self.controller.apply(torch.as_tensor(obs, dtype=torch.float64), torch.as_tensor(self.K)).numpy()
+        if self.saturation == "tanh":
+            centre, half = (self.high + self.low) / 2, (self.high - self.low) / 2
+            return (centre + half * np.tanh((u - centre) / half)).astype(np.float32)
         return np.clip(u, self.low, self.high).astype(np.float32)
 
 

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from pkpaper.dlqr import lqr_gain
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.lqr import LQRPolicy, evaluate
+from pkpaper.pk import PKDeterministicActor
 from pkpaper.tasks import TASKS
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space.*:UserWarning")
@@ -164,6 +165,24 @@ def test_lqr_gain_from_python_control_matches_pkpaper_dlqr():
             K_ours, _ = lqr_gain(*controller.linear_model(), controller.Q, controller.R)
         K_control = LQRPolicy(controller, -1, 1).K
         np.testing.assert_allclose(K_ours.numpy(), K_control, rtol=1e-8, atol=1e-12 * np.abs(K_control).max())
+
+
+@pytest.mark.parametrize("env_id", [CARTPOLE, DOUBLE_PENDULUM])
+def test_tanh_saturated_lqr_acts_as_a_fresh_pk_actor(env_id):
+    """δu starts at zero, so an untrained PK actor is the LQR squashed by tanh, not clipped."""
+    torch.manual_seed(0)
+    task = TASKS[env_id]
+    env = gym.make(env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    actor = PKDeterministicActor(task.controller(), obs_dim, act_dim, act_limit=1.0)
+    squashed, clipped = LQRPolicy(task.controller(), -1, 1, "tanh"), LQRPolicy(task.controller(), -1, 1)
+    obs = np.random.default_rng(0).normal(scale=0.5, size=(200, obs_dim)).astype(np.float32)
+    with torch.no_grad():
+        actions = actor(torch.as_tensor(obs)).numpy()
+    np.testing.assert_allclose(squashed(obs), actions, atol=1e-5)
+    assert np.abs(clipped(obs) - actions).max() > 0.1  # the states include saturated ones
+    with pytest.raises(ValueError, match="saturation"):
+        LQRPolicy(task.controller(), -1, 1, "sigmoid")
 
 
 def test_cartpole_lqr_true_parameters_balance_and_chosen_wrong_ones_fail():

@@ -109,10 +109,12 @@ def test_study_quick_mode_end_to_end(tmp_path):
     assert cartpole.loc["eps-0", "lqr_return"] == cartpole.loc["eps-0", "exact_return"] == 500  # ε = 0 is the truth
     assert cartpole.loc["wrong", "lqr_return"] < 200  # the paper's wrong ψ fails (cartpole_curves)
     assert idp.loc["tip-mass", "lqr_balanced"] == 0  # the tip-mass model's LQR falls on these starts
+    assert idp.loc["tip-mass", "squashed_balanced"] == 1  # ... but balances squashed, as the PK actor applies it
 
     runs = pd.read_csv(tmp_path / "model_knowledge.csv")
     assert set(zip(runs["condition"], runs["algo"])) == {("eps-30", "pk-td3"), ("tip-mass", "pk-td3"), ("none", "td3")}
-    assert runs["auc"].notna().all() and runs.query("condition != 'none'")["learned_lqr_return"].notna().all()
+    assert runs[["auc", "auc_pk_budget"]].notna().all().all()
+    assert runs.query("condition != 'none'")[["learned_lqr_return", "learned_squashed_return"]].notna().all().all()
     psi = pd.read_csv(tmp_path / "model_knowledge_psi.csv")
     start = psi.query("condition == 'eps-30' and step == 0").set_index("parameter")["ratio"]
     np.testing.assert_allclose(start[["masscart", "masspole", "length"]], [1.3, 0.7, 1.3])  # ψ₀ = ψ_true (1 + ε s)
@@ -120,7 +122,7 @@ def test_study_quick_mode_end_to_end(tmp_path):
 
     table = model_knowledge.aggregate(runs, priors.reset_index())
     row = table.set_index(["condition", "algo"]).loc[("eps-30", "PK-TD3")]
-    assert row["prior_return"] == 500 and row["seeds"] == 1 and row["auc_low"] == row["auc"] == row["auc_high"]
+    assert row["prior_lqr_return"] == row["prior_squashed_return"] == 500 and row["seeds"] == 1 and row["auc_low"] == row["auc"] == row["auc_high"]
 
 
 def test_partial_psi_is_an_error_not_a_silent_default():

@@ -101,21 +101,27 @@ def runs_folder(out: Path) -> Path:
     return Path(out) / "runs"
 
 
+def sweep_order(names: Sequence[str], quick: bool = False) -> list[Job]:
+    """The unique jobs of the experiments `names`, in the order :func:`reproduce` submits them to
+    the sweep (the longest estimate first, so both cores stay busy to the end)."""
+    experiments = _experiments()
+    unknown = set(names) - set(experiments)
+    if unknown:
+        raise ValueError(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS + STUDIES)}")
+    return sorted(_unique(job for name in names for job in experiments[name].jobs(quick)), key=_estimated_cost,
+                  reverse=True)
+
+
 def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path | None = None,
               workers: int | None = None, progress: bool = True, backend: str = "pool",
               address: str | None = None) -> Path:
     """Train every unfinished run of the experiments `names`, then write their summaries; return `out`.
 
     `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`)."""
-    experiments = _experiments()
-    unknown = set(names) - set(experiments)
-    if unknown:
-        raise ValueError(f"unknown experiment(s) {sorted(unknown)}; choose from {', '.join(EXPERIMENTS + STUDIES)}")
+    jobs, experiments = sweep_order(names, quick), _experiments()
     out = Path(out) if out is not None else (SCRATCH if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
         raise ValueError("quick mode never writes into data/: pass another --out")
-    jobs = _unique(job for name in names for job in experiments[name].jobs(quick))
-    jobs.sort(key=_estimated_cost, reverse=True)
     todo = sum(not job.done(runs_folder(out)) for job in jobs)
     start = time.perf_counter()
     sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)

@@ -23,14 +23,19 @@ the paper does not show.
 Summaries:
 
 * ``model_knowledge_priors.csv`` — per task and condition (and the :data:`PRIOR_ONLY` models,
-  ``trained`` False), the LQR designed on ψ₀ (the PK agent's prior, δu = 0) over
-  :data:`LQR_EPISODES` evaluation episodes: mean return and balance rate; plus the two anchors of
-  the normalised area: zero force and the exact LQR.
+  ``trained`` False), the LQR designed on ψ₀ over :data:`LQR_EPISODES` evaluation episodes, mean
+  return and balance rate, twice: clipped to the action box (``lqr_*``, the classical LQR) and
+  squashed by tanh (``squashed_*``: the prior exactly as a PK actor applies it with δu = 0; the two
+  part where the gains are large, e.g. the tip-mass model); plus the two anchors of the normalised
+  area: zero force and the exact LQR (clipped).
 * ``model_knowledge.csv`` — one row per run (the PK conditions, and SAC/TD3 of the curve
   experiments under condition ``none``): the normalised area under the learning curve (mean over
   the evaluations of (R − R_zero)/(R_exact − R_zero), so 0 is no control and 1 the exact LQR on
-  average over training), the final return and balance rate, and the LQR designed on the learned ψ
-  alone (δu removed): its return and balance rate over :data:`LQR_EPISODES` episodes.
+  average over training; ``auc_pk_budget`` the same over the evaluations within the PK runs' budget,
+  which on the double pendulum compares SAC/TD3's first 5 000 of their 80 000 steps with the PK
+  agents' 5 000), the final return and balance rate, and the LQR designed on the learned ψ
+  alone (δu removed), clipped and squashed: return and balance rate over :data:`LEARNED_LQR_EPISODES`
+  episodes; ``prior_eval_return`` is the run's own evaluation at step 0.
 * ``model_knowledge_psi.csv`` — ψ/ψ_true at every evaluation of every PK run (long form).
 """
 
@@ -172,16 +177,22 @@ def _balance_rate(episodes: pd.DataFrame, env_id: str) -> float:
 
 
 def _lqr(env_id: str, model: str, psi: dict, episodes: int) -> dict:
-    """Mean return and balance rate of the LQR designed on `psi` with the named model; a design
-    that fails (e.g. a ψ whose linearisation is not stabilisable) is reported in ``lqr_error``."""
+    """Mean return and balance rate of the LQR designed on `psi` with the named model, clipped to the
+    action box (``lqr_*``, the classical controller) and squashed by tanh (``squashed_*``, the prior
+    as a PK actor applies it with δu = 0; see :class:`~pkpaper.lqr.LQRPolicy`); a design that fails
+    (e.g. a ψ whose linearisation is not stabilisable) is reported in ``lqr_error``."""
     task = TASKS[env_id].with_knowledge(model, psi)
-    try:
-        policy = LQRPolicy(task.controller(), -1, 1)
-    except (ValueError, np.linalg.LinAlgError, DareError) as error:
-        return {"lqr_return": np.nan, "lqr_balanced": np.nan, "lqr_error": f"{type(error).__name__}: {error}"}
-    result = evaluate(policy, env_id, episodes, seed=EVAL_SEED, env_kwargs=task.env_kwargs)
-    return {"lqr_return": float(result["return"].mean()), "lqr_balanced": _balance_rate(result, env_id),
-            "lqr_error": None}
+    result = {}
+    for prefix, saturation in (("lqr", "clip"), ("squashed", "tanh")):
+        try:
+            policy = LQRPolicy(task.controller(), -1, 1, saturation)
+        except (ValueError, np.linalg.LinAlgError, DareError) as error:
+            return {"lqr_return": np.nan, "lqr_balanced": np.nan, "squashed_return": np.nan,
+                    "squashed_balanced": np.nan, "lqr_error": f"{type(error).__name__}: {error}"}
+        episodes_table = evaluate(policy, env_id, episodes, seed=EVAL_SEED, env_kwargs=task.env_kwargs)
+        result.update({f"{prefix}_return": float(episodes_table["return"].mean()),
+                       f"{prefix}_balanced": _balance_rate(episodes_table, env_id)})
+    return {**result, "lqr_error": None}
 
 
 def _anchors(env_id: str, episodes: int) -> dict:
@@ -210,12 +221,14 @@ def summarise(out: Path, quick: bool) -> None:
     pd.DataFrame(priors).to_csv(out / "model_knowledge_priors.csv", index=False, float_format="%.6g")
 
     rows, psi_rows = [], []
+    pk_budget = {job.env_id: job.steps for job in pk_jobs(quick)}
     for job in pk_jobs(quick) + baseline_jobs(quick):
         log = load_log(job, runs_folder(out))
         evals = log.query("kind == 'eval'").sort_values("step")
         zero, exact = anchors[job.env_id]["zero_return"], anchors[job.env_id]["exact_return"]
-        row = {"env": job.env_id, "algo": job.algo, "seed": job.seed,
-               "auc": float(((evals["return"] - zero) / (exact - zero)).mean()),
+        normalised = (evals["return"] - zero) / (exact - zero)
+        row = {"env": job.env_id, "algo": job.algo, "seed": job.seed, "auc": float(normalised.mean()),
+               "auc_pk_budget": float(normalised[evals["step"] <= pk_budget[job.env_id]].mean()),
                "final_return": float(evals["return"].iloc[-1]),
                "final_balanced": float(evals["completed"].iloc[-1]) if job.env_id in BALANCE_TASKS else np.nan}
         if job.is_pk:
@@ -241,17 +254,19 @@ def summarise(out: Path, quick: bool) -> None:
 
 def aggregate(runs: pd.DataFrame, priors: pd.DataFrame) -> pd.DataFrame:
     """Per task, condition and algorithm (``model_knowledge.csv`` rows, ``model_knowledge_priors.csv``):
-    the prior's return and balance rate, and over seeds the IQM [95 % bootstrap interval] of the
-    normalised area, the final return and balance rate, and the IQM return and balance rate of the
-    LQR on the learned ψ (δu removed)."""
+    the prior's return and balance rate (``prior_lqr_*`` clipped, ``prior_squashed_*`` as the PK
+    actor applies it), and over seeds the IQM [95 % bootstrap interval] of the normalised areas, the
+    final return and balance rate, and the return and balance rate of the LQR on the learned ψ (δu
+    removed, clipped and squashed)."""
     prior = priors.set_index(["env", "condition"])
     rows = []
     for (env_id, condition, algo), group in runs.groupby(["env", "condition", "algo"], sort=False):
         row = {"env": env_id, "condition": condition, "algo": algo.upper(), "seeds": len(group)}
         if condition in prior.loc[env_id].index:
-            row.update(prior_return=prior.loc[(env_id, condition), "lqr_return"],
-                       prior_balanced=prior.loc[(env_id, condition), "lqr_balanced"])
-        for column in ("auc", "final_return", "final_balanced", "learned_lqr_return", "learned_lqr_balanced"):
+            row.update({f"prior_{column}": prior.loc[(env_id, condition), column]
+                        for column in ("lqr_return", "lqr_balanced", "squashed_return", "squashed_balanced")})
+        for column in ("auc", "auc_pk_budget", "final_return", "final_balanced", "learned_lqr_return",
+                       "learned_lqr_balanced", "learned_squashed_return", "learned_squashed_balanced"):
             values = group[column].dropna() if column in group else pd.Series(dtype=float)
             if len(values):
                 row[column], row[f"{column}_low"], row[f"{column}_high"] = iqm(values)
