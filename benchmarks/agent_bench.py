@@ -1,6 +1,7 @@
 """Training throughput: environment steps per second, updates included (one gradient update per
 step, in phases of 50), for SAC, PK-SAC, TD3 and PK-TD3 on the continuous CartPole and the double
-pendulum; and, in the same invocation, stable-baselines3's SAC with the same networks, batch,
+pendulum (the PK agents with the recipe, their default, and as printed: ``pk-sac-paper``,
+``pk-td3-paper``, so that the PK module's cost and the recipe's separate); and, in the same invocation, stable-baselines3's SAC with the same networks, batch,
 learning rate, α and update ratio on the same environments. Ratios within one run are the result:
 PK-SAC's and PK-TD3's time per step against SAC's and TD3's (target ≤ 1.2), and our SAC's steps/s
 against SB3's (target ≥ 1.0). The BLAS kernel and OpenBLAS variables are recorded.
@@ -23,7 +24,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from pkpaper.agents import seed_everything
+from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.runner import Job, blas_info, build_agent
@@ -35,8 +36,12 @@ LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
 
 
 def ours(env_id: str, algo: str, steps: int) -> float:
+    """Steps per second of `algo`; ``<pk-algo>-paper`` is the PK agent as printed (without the recipe)."""
+    as_printed = algo.endswith("-paper")
+    config = {**LOOP, **PAPER_AS_PRINTED} if as_printed else LOOP
+
     def timed(total: int) -> float:
-        job = Job(env_id, algo, 0, total, config=LOOP)
+        job = Job(env_id, algo.removesuffix("-paper"), 0, total, config=config)
         seed_everything(0)
         env, eval_env = job.make_env(), job.make_env()
         agent, _ = build_agent(job, env)
@@ -68,12 +73,12 @@ def main() -> None:
     torch.set_num_threads(1)
     rows = []
     for env_id in (CARTPOLE, DOUBLE_PENDULUM):
-        for algo in ("sac", "pk-sac", "td3", "pk-td3"):
+        for algo in ("sac", "pk-sac", "pk-sac-paper", "td3", "pk-td3", "pk-td3-paper"):
             rows.append({"env": env_id, "agent": algo, "steps_per_second": ours(env_id, algo, args.steps)})
         rows.append({"env": env_id, "agent": "sb3-sac", "steps_per_second": stable_baselines(env_id, args.steps)})
     table = pd.DataFrame(rows)
     speed = table.set_index(["env", "agent"])["steps_per_second"]
-    base = {"pk-sac": "sac", "pk-td3": "td3"}
+    base = {"pk-sac": "sac", "pk-sac-paper": "sac", "pk-td3": "td3", "pk-td3-paper": "td3"}
     table["time_per_step_vs_base"] = [speed[(env, base[agent])] / s if agent in base else None
                                       for env, agent, s in zip(table["env"], table["agent"], table["steps_per_second"])]
     table["our_sac_vs_sb3_sac"] = [speed[(env, "sac")] / speed[(env, "sb3-sac")] if agent == "sac" else None
