@@ -5,7 +5,10 @@ and by autodiff (``torch.func.jacrev``), forward alone and forward + backward to
 with its certification (no graph) at a new ψ; the whole K(ψ) forward + backward as an actor
 update pays it: after the critic's no-grad solve at the same ψ (a hit of ``pkpaper.dlqr``'s memo of
 recent solutions, the case in training), at a new ψ, and on the autodiff path at a new ψ (the code
-before closed-form Jacobians and the memo); and the cached no-grad gain that acting uses. Medians over REPEATS calls, one torch thread. The
+before closed-form Jacobians and the memo); the cached no-grad gain that acting uses; and, outside
+the PK module, the recipe's restoring penalty forward + backward on a batch of BATCH states (its
+second evaluation of the 256×256 residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
+Medians over REPEATS calls, one torch thread. The
 kernel NumPy's BLAS runs (threadpoolctl) and OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE are recorded,
 since the DARE's NumPy core depends on them. Usage::
 
@@ -20,15 +23,20 @@ import argparse
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import torch
 
+from pkpaper.agents import RecipeConfig
+from pkpaper.agents.recipe import RestoringForce
 from pkpaper.dlqr import lqr_gain
+from pkpaper.pk import PKSquashedGaussianActor
 from pkpaper.runner import blas_info
 from pkpaper.tasks import TASKS
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pk_profile.csv"
+BATCH = 100
 
 
 def median_ms(call, repeats: int, before=lambda: None) -> float:
@@ -43,6 +51,22 @@ def median_ms(call, repeats: int, before=lambda: None) -> float:
         call()
         times.append(time.perf_counter() - start)
     return 1e3 * float(np.median(times))
+
+
+def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
+    """The recipe's penalty on a PK-SAC actor's residual, forward + backward, for a batch of states."""
+    env = gym.make(env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    actor = PKSquashedGaussianActor(controller, obs_dim, act_dim, act_limit=1.0)
+    force = RestoringForce(actor, RecipeConfig())
+    obs = torch.as_tensor(np.stack([env.observation_space.sample() for _ in range(BATCH)]), dtype=torch.float32)
+    obs = obs.clamp(-1, 1)
+    scale = torch.tensor(1.0)
+
+    def call():
+        force(obs, scale).backward()
+        actor.zero_grad()
+    return median_ms(call, repeats)
 
 
 def parts(controller, repeats: int) -> dict[str, float]:
@@ -95,7 +119,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    rows = [{"task": env_id, **parts(task.controller(), args.repeats)} for env_id, task in TASKS.items()]
+    rows = [{"task": env_id, **parts(task.controller(), args.repeats),
+             "recipe_restoring_penalty_forward_backward": restoring_penalty_ms(env_id, task.controller(), args.repeats)}
+            for env_id, task in TASKS.items()]
     table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.4f")
