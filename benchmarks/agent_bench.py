@@ -1,8 +1,9 @@
 """Training throughput: environment steps per second, updates included (one gradient update per
 step, in phases of 50), for SAC, PK-SAC, TD3 and PK-TD3 on the continuous CartPole and the double
 pendulum (the PK agents with the recipe, their default, and as printed: ``pk-sac-paper``,
-``pk-td3-paper``, so that the PK module's cost and the recipe's separate); and, in the same invocation, stable-baselines3's SAC with the same networks, batch,
-learning rate, α and update ratio on the same environments. Ratios within one run are the result:
+``pk-td3-paper``, so that the PK module's cost and the recipe's separate); and, in the same
+invocation, stable-baselines3's SAC with the same networks, batch, learning rate, α and update
+ratio on the same environments. Ratios within one run are the result:
 PK-SAC's and PK-TD3's time per step against SAC's and TD3's (target ≤ 1.2), and our SAC's steps/s
 against SB3's (target ≥ 1.0). The BLAS kernel and OpenBLAS variables are recorded.
 

@@ -59,8 +59,8 @@ def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     actor = PKSquashedGaussianActor(controller, obs_dim, act_dim, act_limit=1.0)
     force = RestoringForce(actor, RecipeConfig())
-    obs = torch.as_tensor(np.stack([env.observation_space.sample() for _ in range(BATCH)]), dtype=torch.float32)
-    obs = obs.clamp(-1, 1)
+    # the cost does not depend on the states' values
+    obs = torch.randn(BATCH, obs_dim, generator=torch.Generator().manual_seed(0))
     scale = torch.tensor(1.0)
 
     def call():

@@ -23,7 +23,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper.experiments import DATA, EXPERIMENTS, _experiments, _unique, runs_folder
+from pkpaper.experiments import DATA, EXPERIMENTS, runs_folder, sweep_order
 from pkpaper.runner import run
 
 RESULTS = Path(__file__).resolve().parent / "results" / "stored_run_check.csv"
@@ -40,8 +40,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     args = parser.parse_args()
     torch.set_num_threads(1)
-    experiments = _experiments()
-    jobs = [job for job in _unique(j for name in EXPERIMENTS for j in experiments[name].jobs(False)) if job.seed in args.seeds]
+    jobs = [job for job in sweep_order(EXPERIMENTS) if job.seed in args.seeds]
     rows, scratch = [], Path(tempfile.mkdtemp())
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.experiments.model_knowledge import EVAL_SEED, LQR_EPISODES, _structural
+from pkpaper.experiments.model_knowledge import EVAL_SEED, LQR_EPISODES, structural_condition
 from pkpaper.lqr import LQRPolicy
 from pkpaper.tasks import TASKS
 
@@ -46,7 +46,7 @@ def episode(policy: LQRPolicy, env: gym.Env, seed: int) -> dict:
 
 def main() -> None:
     task = TASKS[DOUBLE_PENDULUM]
-    tip_mass = _structural(DOUBLE_PENDULUM, "tip-mass")
+    tip_mass = structural_condition(DOUBLE_PENDULUM, "tip-mass")
     models = {"tip-mass": task.with_knowledge(tip_mass.model, tip_mass.initial_psi),
               "own (exact ψ)": task.with_knowledge("", dict(task.true_psi))}
     rows = []

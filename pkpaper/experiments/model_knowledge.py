@@ -70,9 +70,8 @@ STRUCTURAL = {DOUBLE_PENDULUM: ("centre-mass", "tip-mass")}
 
 PRIOR_ONLY = {CARTPOLE: ("reactionless",)}
 """Structurally wrong models whose prior is evaluated but not trained: the LQR on CartPole's
-reactionless model balanced all 10 evaluation episodes of a pre-study probe (500 each, as the exact
-one), so its runs would repeat the ε = 0 condition's; ``model_knowledge_priors.csv`` records its
-prior over 20 episodes. (A CartPole model without the θ̇² term would not even change
+reactionless model scores 500 in each of its 20 episodes, clipped and squashed, as the exact one
+does (``model_knowledge_priors.csv``), so its runs would repeat the ε = 0 condition's. (A CartPole model without the θ̇² term would not even change
 the prior: that term's derivatives vanish at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
 
 SHARED = {CARTPOLE: "wrong", DOUBLE_PENDULUM: "task"}
@@ -113,11 +112,11 @@ def conditions(env_id: str) -> list[Condition]:
     scaled = [Condition(env_id, f"eps-{round(100 * eps)}", "", {k: v * (1 + eps * SIGNS[env_id][k])
                                                                  for k, v in task.true_psi.items()}, eps)
               for eps in EPSILONS]
-    structural = [_structural(env_id, name) for name in STRUCTURAL.get(env_id, ())]
+    structural = [structural_condition(env_id, name) for name in STRUCTURAL.get(env_id, ())]
     return scaled + structural + [Condition(env_id, SHARED[env_id], "", dict(task.initial_psi))]
 
 
-def _structural(env_id: str, model: str) -> Condition:
+def structural_condition(env_id: str, model: str) -> Condition:
     """The named alternative model from the true values of its own ψ."""
     task = TASKS[env_id]
     names = task.alternative_models[model]().unknown_names
@@ -182,13 +181,14 @@ def _lqr(env_id: str, model: str, psi: dict, episodes: int) -> dict:
     as a PK actor applies it with δu = 0; see :class:`~pkpaper.lqr.LQRPolicy`); a design that fails
     (e.g. a ψ whose linearisation is not stabilisable) is reported in ``lqr_error``."""
     task = TASKS[env_id].with_knowledge(model, psi)
+    try:
+        policies = {"lqr": LQRPolicy(task.controller(), -1, 1),
+                    "squashed": LQRPolicy(task.controller(), -1, 1, "tanh")}
+    except (ValueError, np.linalg.LinAlgError, DareError) as error:
+        return {**{f"{prefix}_{metric}": np.nan for prefix in ("lqr", "squashed") for metric in ("return", "balanced")},
+                "lqr_error": f"{type(error).__name__}: {error}"}
     result = {}
-    for prefix, saturation in (("lqr", "clip"), ("squashed", "tanh")):
-        try:
-            policy = LQRPolicy(task.controller(), -1, 1, saturation)
-        except (ValueError, np.linalg.LinAlgError, DareError) as error:
-            return {"lqr_return": np.nan, "lqr_balanced": np.nan, "squashed_return": np.nan,
-                    "squashed_balanced": np.nan, "lqr_error": f"{type(error).__name__}: {error}"}
+    for prefix, policy in policies.items():
         episodes_table = evaluate(policy, env_id, episodes, seed=EVAL_SEED, env_kwargs=task.env_kwargs)
         result.update({f"{prefix}_return": float(episodes_table["return"].mean()),
                        f"{prefix}_balanced": _balance_rate(episodes_table, env_id)})
@@ -214,7 +214,7 @@ def summarise(out: Path, quick: bool) -> None:
     learned_episodes = 1 if quick else LEARNED_LQR_EPISODES
     by_variant = {(c.env_id, c.variant): c for cs in CONDITIONS.values() for c in cs}
     anchors = {env_id: _anchors(env_id, episodes) for env_id in CONDITIONS}
-    untrained = [_structural(env_id, model) for env_id, models in PRIOR_ONLY.items() for model in models]
+    untrained = [structural_condition(env_id, model) for env_id, models in PRIOR_ONLY.items() for model in models]
     priors = [{"env": c.env_id, "condition": c.name, "model": c.model or "own", "epsilon": c.epsilon,
                "trained": c not in untrained, **_lqr(c.env_id, c.model, c.initial_psi, episodes), **anchors[c.env_id]}
               for c in [c for cs in CONDITIONS.values() for c in cs] + untrained]
