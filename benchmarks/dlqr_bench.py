@@ -60,7 +60,7 @@ def measure(method, A, B, Q, R, repeats: int) -> tuple[float, float]:
     forward, backward = [], []
     weight = torch.linspace(-1.0, 1.0, B.shape[-1] * A.shape[-1], dtype=torch.float64).reshape(B.shape[-1], A.shape[-1])
     for k in range(repeats + 1):
-        # a slightly different A each repeat, so that pkpaper.dlqr's memo of recent solutions never answers
+        # a slightly different A each repeat, as in training, where ψ changes with every actor step
         A_, B_ = (A * (1 + 1e-12 * k)).requires_grad_(), B.clone().requires_grad_()
         start = time.perf_counter()
         K = method(A_, B_, Q, R)

@@ -2,10 +2,11 @@
 
 For each task of ``pkpaper.tasks`` (its initial ψ): the linearisation by the model's closed form
 and by autodiff (``torch.func.jacrev``), forward alone and forward + backward to ψ; the DARE forward
-with its certification (no graph) at a new ψ; the whole K(ψ) forward + backward as an actor
-update pays it: after the critic's no-grad solve at the same ψ (a hit of ``pkpaper.dlqr``'s memo of
-recent solutions, the case in training), at a new ψ, and on the autodiff path at a new ψ (the code
-before closed-form Jacobians and the memo); the cached no-grad gain that acting uses; and, outside
+with its certification (no graph) at a new ψ; the controller's no-grad K at a new ψ, which records
+K's graph for the actor loss (what SAC's target actions pay, :meth:`~pkpaper.pk.PKController.gain`);
+the whole K(ψ) forward + backward as an actor update pays it: after that no-grad call at the same
+ψ (the graph handed over, SAC's case), at a new ψ (TD3's case), and on the autodiff path at a new
+ψ (the code before closed-form Jacobians); the cached no-grad gain that acting uses; and, outside
 the PK module, the recipe's restoring penalty forward + backward on a batch of BATCH states (its
 second evaluation of the 256×256 residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
 Medians over REPEATS calls, one torch thread. The
@@ -74,7 +75,7 @@ def parts(controller, repeats: int) -> dict[str, float]:
     x_d, u_d = controller.x_d, controller.u_d
 
     def new_psi():
-        # as after an actor step, so that pkpaper.dlqr's memo of recent solutions does not apply
+        # as after an actor step: the controller computes K afresh
         with torch.no_grad():
             for p in model.parameters():
                 p.add_(1e-7)
@@ -95,6 +96,17 @@ def parts(controller, repeats: int) -> dict[str, float]:
             A, B = controller.linear_model()
             lqr_gain(A, B, controller.Q, controller.R)
 
+    def controller_no_grad():
+        with torch.no_grad():
+            controller.gain()
+
+    def new_psi_then_no_grad():
+        new_psi()
+        controller_no_grad()
+
+    def controller_gain_backward():
+        backward([controller.gain()])
+
     closed = model.closed_form_jacobians(x_d, u_d) is not None
     row = {"closed_form": closed}
     if closed:
@@ -104,8 +116,9 @@ def parts(controller, repeats: int) -> dict[str, float]:
     row["linearize_autodiff_forward"] = median_ms(lambda: model.autodiff_jacobians(x_d, u_d), repeats)
     row["linearize_autodiff_forward_backward"] = median_ms(lambda: backward(model.autodiff_jacobians(x_d, u_d)), repeats)
     row["gain_no_grad_solve"] = median_ms(solve_no_grad, repeats, new_psi)
-    row["gain_forward_backward_memo_hit"] = median_ms(lambda: gain_backward(model.linearize), repeats, solve_no_grad)
-    row["gain_forward_backward_new_psi"] = median_ms(lambda: gain_backward(model.linearize), repeats, new_psi)
+    row["gain_no_grad_recording_graph"] = median_ms(controller_no_grad, repeats, new_psi)
+    row["gain_forward_backward_after_no_grad"] = median_ms(controller_gain_backward, repeats, new_psi_then_no_grad)
+    row["gain_forward_backward_new_psi"] = median_ms(controller_gain_backward, repeats, new_psi)
     row["gain_forward_backward_autodiff_new_psi"] = median_ms(lambda: gain_backward(model.autodiff_jacobians), repeats,
                                                               new_psi)
     with torch.no_grad():

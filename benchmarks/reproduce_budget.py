@@ -11,8 +11,11 @@ each started on the first worker to become free, taking its recorded time. That 
 time of one invocation from scratch on `workers` cores, as far as the recorded times are those of
 a pool of that size (the sweeps that stored them ran 2 workers, partly beside other work:
 ``data/README.md``). It is a replay of stored timings, recorded at different commits, not a timing
-of HEAD. Writes benchmarks/results/reproduce_budget.csv (one row per suite, environment and
-algorithm) and prints the per-suite totals.
+of HEAD. A second replay bounds what any speed-up of the PK module could give: every PK run takes
+its baseline's mean recorded time per step (the stored runs, of any suite, of the same environment
+and base algorithm without a PK module) instead of its own. Writes
+benchmarks/results/reproduce_budget.csv (one row per suite, environment and algorithm) and
+benchmarks/results/reproduce_budget_totals.csv (one row per suite: core-seconds, both replays).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import pandas as pd
 from pkpaper.experiments import DATA, EXPERIMENTS, STUDIES, runs_folder, sweep_order
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reproduce_budget.csv"
+TOTALS = RESULTS.with_name("reproduce_budget_totals.csv")
 
 
 def suites() -> dict[str, list]:
@@ -37,6 +41,11 @@ def suites() -> dict[str, list]:
             **{study: [job for job in sweep_order((study,)) if job not in artifacts] for study in STUDIES}}
 
 
+def clock(seconds: float) -> str:
+    hours, minutes = divmod(round(seconds / 60), 60)
+    return f"{hours} h {minutes:02d} min"
+
+
 def replay(wall_times: list[float], workers: int) -> float:
     """Wall time of running jobs of these durations, in this order, on a pool of `workers`."""
     free_at = [0.0] * workers
@@ -45,33 +54,44 @@ def replay(wall_times: list[float], workers: int) -> float:
     return max(free_at)
 
 
+def free_pk_wall_times(jobs: list, runs: pd.DataFrame, per_step: pd.Series) -> list[float]:
+    """The recorded wall times, each PK run's replaced by its steps × its baseline's time per step
+    (`per_step`, indexed by environment and algorithm; a PK run without a stored baseline keeps its own)."""
+    return [per_step.get((job.env_id, job.base_algo), wall / job.steps) * job.steps if job.is_pk else wall
+            for job, wall in zip(jobs, runs["wall_s"])]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    rows, totals = [], []
+    stored = {}
     for suite, jobs in suites().items():
-        timed = []
-        for job in jobs:
-            path = job.stem(runs_folder(DATA)).with_suffix(".json")
-            if not path.exists():
-                continue
-            record = json.loads(path.read_text())
-            timed.append({"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
-                          "wall_s": record["wall_time_s"], "commit": record["commit"][:7]})
-        runs = pd.DataFrame(timed)
+        records = [(job, json.loads(path.read_text())) for job in jobs
+                   if (path := job.stem(runs_folder(DATA)).with_suffix(".json")).exists()]
+        runs = pd.DataFrame([{"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
+                              "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records])
+        stored[suite] = (jobs, [job for job, _ in records], runs)
+    every_run = pd.concat([runs for _, _, runs in stored.values()])
+    per_step = (every_run["wall_s"] / every_run["steps"]).groupby([every_run["env"], every_run["algo"]]).mean()
+    rows, totals = [], []
+    for suite, (jobs, stored_jobs, runs) in stored.items():
         rows.append(runs.groupby(["suite", "env", "algo"], sort=False).agg(
             runs=("wall_s", "size"), steps=("steps", "first"), wall_s=("wall_s", "sum"),
             commit=("commit", "first")).reset_index())
-        complete = len(timed) == len(jobs)
-        totals.append({"suite": suite, "runs": len(jobs), "stored": len(timed), "core_s": runs["wall_s"].sum(),
-                       f"replayed_wall_s_{args.workers}_workers": replay(list(runs["wall_s"]), args.workers)
-                       if complete else float("nan")})
+        complete = len(stored_jobs) == len(jobs)
+        nan = float("nan")
+        totals.append({"suite": suite, "runs": len(jobs), "stored": len(stored_jobs), "core_s": runs["wall_s"].sum(),
+                       f"replayed_wall_s_{args.workers}_workers":
+                           replay(list(runs["wall_s"]), args.workers) if complete else nan,
+                       f"free_pk_wall_s_{args.workers}_workers":
+                           replay(free_pk_wall_times(stored_jobs, runs, per_step), args.workers) if complete else nan})
     table = pd.concat(rows, ignore_index=True)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.3f")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     summary = pd.DataFrame(totals)
+    summary.to_csv(TOTALS, index=False, float_format="%.1f")
     print()
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     for row in totals:
@@ -79,9 +99,9 @@ def main() -> None:
         if row["stored"] < row["runs"]:
             print(f"{row['suite']}: {row['runs'] - row['stored']} of {row['runs']} runs not stored, no replay")
         else:
-            hours, minutes = divmod(round(wall / 60), 60)
             print(f"{row['suite']}: {row['core_s']:.0f} s of one core, one invocation on {args.workers} workers "
-                  f"≈ {hours} h {minutes:02d} min (replayed)")
+                  f"≈ {clock(wall)} (replayed), {clock(row[f'free_pk_wall_s_{args.workers}_workers'])} if the PK "
+                  "module cost nothing")
 
 
 if __name__ == "__main__":

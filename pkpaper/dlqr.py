@@ -21,8 +21,7 @@ iteration) converges *silently* to a non-stabilising P when an unstable mode car
 cost (a non-detectable pair), and a mode that is uncontrollable and on the unit circle gives a
 tiny residual but an enormous P. Elements that fail are re-solved with
 :func:`scipy.linalg.solve_discrete_are` and validated again; if that fails too, :class:`DareError`
-is raised. A P whose closed loop is unstable is never returned. The last few certified solutions
-are remembered: a call whose inputs equal an earlier one's byte for byte returns that P.
+is raised. A P whose closed loop is unstable is never returned.
 
 Backward pass
 -------------
@@ -46,8 +45,6 @@ Z₃ = (Aᵀ⊗Aᵀ)[(PB⊗PB)(M₂⊗M₂)(I + V_mm)(I_m ⊗ BᵀP) − (I + V_
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import numpy as np
 import scipy.linalg
 import torch
@@ -59,8 +56,6 @@ _SDA_TOLERANCE = 1e-13
 _RESIDUAL_TOLERANCE = 1e-8
 _STABILITY_MARGIN = 1e-9
 _STEIN_MAX_ITERATIONS = 64
-_MEMO_SIZE = 8
-_memo: OrderedDict[tuple, np.ndarray] = OrderedDict()
 
 
 class DareError(ValueError):
@@ -171,25 +166,6 @@ def _validate_inputs(A, B, Q, R, batch_shape) -> None:
     q_bad = q_min < -1e-10 * np.maximum(_frobenius(Q), 1.0)
     if q_bad.any():
         raise DareError(f"{_describe(_first(q_bad), batch_shape)}: Q is not positive semidefinite")
-
-
-def _solve_forward(A, B, Q, R, solver, batch_shape) -> np.ndarray:
-    """Solve and certify a flattened batch (N, ...) in float64, remembering the last few solutions.
-
-    A PK-SAC update asks for the same K(ψ) twice, once without a graph (the critic's target
-    actions) and once with one (the actor loss), so a solution is kept for inputs that are equal
-    byte for byte to one of the last :data:`_MEMO_SIZE` calls; it was certified when it was made.
-    (PK-TD3's target actor has its own, lagging ψ, so there the memo rarely answers.)
-    """
-    key = (solver, A.shape, B.shape, A.tobytes(), B.tobytes(), Q.tobytes(), R.tobytes())
-    if key in _memo:
-        _memo.move_to_end(key)
-        return _memo[key].copy()
-    P = _solve_and_certify(A, B, Q, R, solver, batch_shape)
-    _memo[key] = P.copy()
-    if len(_memo) > _MEMO_SIZE:
-        _memo.popitem(last=False)
-    return P
 
 
 def _solve_and_certify(A, B, Q, R, solver, batch_shape) -> np.ndarray:
@@ -320,7 +296,7 @@ class _DareFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, A, B, Q, R, solver, backward, batch_shape):
-        P = torch.from_numpy(_solve_forward(A.numpy(), B.numpy(), Q.numpy(), R.numpy(), solver, batch_shape))
+        P = torch.from_numpy(_solve_and_certify(A.numpy(), B.numpy(), Q.numpy(), R.numpy(), solver, batch_shape))
         ctx.save_for_backward(A, B, R, P)
         ctx.backward_kind = backward
         return P

@@ -44,8 +44,8 @@ class PKController(nn.Module):
         action_scale: model input units per unit of environment action (e.g. 10 N for CartPole),
             so that the returned action is û / action_scale.
 
-    K depends on ψ alone, never on the batch: one DARE solve per call. Outside autograd (acting,
-    evaluation, target computation) K is cached until a parameter of the model changes.
+    K depends on ψ alone, never on the batch, and is kept until a parameter of the model changes
+    (see :meth:`gain`).
     """
 
     def __init__(self, model: PartialModel, Q, R, x_d, u_d, tau: float | None,
@@ -71,6 +71,7 @@ class PKController(nn.Module):
         self.obs_to_state = obs_to_state
         self.action_scale = float(action_scale)
         self._cache: tuple[tuple, torch.Tensor] | None = None
+        self._graph: tuple[tuple, torch.Tensor] | None = None
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14); batched over leading dimensions of x_d."""
@@ -78,15 +79,41 @@ class PKController(nn.Module):
         return (A, B) if self.model.discrete else self.model.discretize(A, B, self.tau)
 
     def gain(self) -> torch.Tensor:
-        """K(ψ), shape (..., m, n), float64, differentiable in ψ."""
+        """K(ψ), shape (..., m, n), float64, differentiable in ψ.
+
+        K is computed once per ψ (the key: every parameter's storage and version counter, which an
+        optimiser step advances). Without autograd (acting, evaluation, the critic's target actions)
+        the kept K is returned. An off-policy update asks for K twice at one ψ, first without
+        autograd (SAC's target actions), then with it (the actor loss): so a K computed without
+        autograd still records its graph to ψ, and the next call with autograd at the same ψ takes
+        that graph instead of linearising and solving again. A graph serves one backward pass, so it
+        is handed out once; a later call with autograd computes K afresh. The values are the same
+        either way: the same operations run in the same order.
+        """
         key = tuple((p.data_ptr(), p._version) for p in self.model.parameters())
-        if not torch.is_grad_enabled() and self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
+        if torch.is_grad_enabled():
+            graph, self._graph = self._graph, None
+            if graph is not None and graph[0] == key:
+                return graph[1]
+            K = self._solve()
+            self._cache = (key, K.detach())
+            return K
+        if self._cache is None or self._cache[0] != key:
+            with torch.enable_grad():
+                K = self._solve()
+            self._cache = (key, K.detach())
+            self._graph = (key, K) if K.requires_grad else None
+        return self._cache[1]
+
+    def _solve(self) -> torch.Tensor:
         A, B = self.linear_model()
         K, _ = lqr_gain(A, B, self.Q, self.R)
-        if not torch.is_grad_enabled():
-            self._cache = (key, K)
         return K
+
+    def __getstate__(self) -> dict:
+        # a recorded graph cannot be copied or pickled (deepcopy for target networks, Ray, SB3);
+        # the copy recomputes K when first asked
+        return {**super().__getstate__(), "_cache": None, "_graph": None}
 
     def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
         """The control law with a given gain K (e.g. a classical LQR's), in environment action units."""

@@ -48,6 +48,26 @@ def test_pk_agents_log_psi_and_train_it():
     assert not np.allclose(psi.iloc[0], psi.iloc[-1])
 
 
+def test_a_pk_sac_update_solves_the_dare_once(monkeypatch):
+    """K depends on ψ alone and ψ changes only at the actor step: the critic's target actions and
+    the actor loss share one certified solve (the PK module's cost, ``benchmarks/step_profile.py``)."""
+    import torch
+
+    import pkpaper.dlqr as dlqr
+
+    agent, _ = make_agent("pk-sac", seed=0)
+    batch = {"obs": torch.randn(32, 4) * 0.05, "act": torch.rand(32, 1) * 2 - 1, "rew": torch.ones(32),
+             "next_obs": torch.randn(32, 4) * 0.05, "done": torch.zeros(32)}
+    solves = []
+    solve = dlqr._solve_and_certify
+    monkeypatch.setattr(dlqr, "_solve_and_certify", lambda *args: solves.append(1) or solve(*args))
+    for k in range(3):
+        psi = agent.actor.prior.model.psi()
+        agent.update(batch)
+        assert len(solves) == k + 1
+        assert psi != agent.actor.prior.model.psi()
+
+
 class RecordingAgent:
     """Acts randomly and records the `done` flags of the batches it is given."""
 

@@ -177,24 +177,3 @@ def test_shape_errors_are_clear():
     A, B, Q, R = random_system(3, 1, seed=0)
     with pytest.raises(ValueError, match="Q has trailing shape"):
         dare(A, B, Q[:2, :2], R)
-
-
-def test_repeated_inputs_reuse_the_certified_solution(monkeypatch):
-    import pkpaper.dlqr as dlqr
-
-    calls = []
-    solve = dlqr._solve_and_certify
-    monkeypatch.setattr(dlqr, "_solve_and_certify", lambda *args: calls.append(1) or solve(*args))
-    A, B, Q, R = random_system(4, 1, seed=11)
-    first = dare(A, B, Q, R)
-    first.add_(1.0)  # the caller's copy; the remembered solution must not change
-    again = dare(A.clone(), B.clone(), Q.clone(), R.clone())
-    assert len(calls) == 1
-    np.testing.assert_allclose(again.numpy(), scipy.linalg.solve_discrete_are(*(M.numpy() for M in (A, B, Q, R))),
-                               rtol=1e-9)
-    dare(A * (1 + 1e-12), B, Q, R)  # any change in the inputs is solved anew
-    assert len(calls) == 2
-    bad = torch.diag(torch.tensor([2.0, 0.5], dtype=F64))
-    for _ in range(2):  # failures are never remembered
-        with pytest.raises(DareError):
-            dare(bad, torch.tensor([[0.0], [1.0]], dtype=F64), torch.eye(2, dtype=F64), torch.eye(1, dtype=F64))

@@ -270,6 +270,41 @@ def test_one_step_toward_the_true_gain_moves_psi_toward_the_truth(make_model, tr
     assert distance() < before
 
 
+def _psi_gradient(controller, weight):
+    (controller.gain() * weight).sum().backward()
+    grad = torch.stack([p.grad.clone() for p in controller.model.parameters()])
+    controller.model.zero_grad()
+    return grad
+
+
+def test_gain_after_a_no_grad_call_carries_the_gradient_of_a_fresh_one():
+    """SAC asks for K without autograd (target actions), then with it (actor loss) at the same ψ:
+    the second call's gradient equals a separate controller's, and a third call with autograd at
+    that ψ (its graph handed out already) still gives a gradient rather than a second-backward error."""
+    weight = torch.linspace(-1.0, 1.0, 4, dtype=torch.float64).reshape(1, 4)
+    fresh = _psi_gradient(cartpole_controller(CartPoleModel(0.5, 0.3, 0.9)), weight)
+    controller = cartpole_controller(CartPoleModel(0.5, 0.3, 0.9))
+    with torch.no_grad():
+        K = controller.gain()
+    assert not K.requires_grad
+    assert torch.equal(_psi_gradient(controller, weight), fresh)
+    assert torch.equal(_psi_gradient(controller, weight), fresh)
+
+
+def test_a_controller_with_a_recorded_graph_can_be_copied_and_pickled():
+    """TD3's target actor is a deepcopy, Ray and SB3 pickle policies: the kept graph must not travel."""
+    import copy
+    import pickle
+
+    controller = cartpole_controller(CartPoleModel(0.5, 0.3, 0.9))
+    with torch.no_grad():
+        K = controller.gain()
+    for clone in (copy.deepcopy(controller), pickle.loads(pickle.dumps(controller))):
+        with torch.no_grad():
+            assert torch.equal(clone.gain(), K)
+        assert clone.gain().requires_grad
+
+
 def test_gain_is_cached_outside_autograd_and_refreshed_after_a_step():
     model = CartPoleModel(0.5, 0.3, 0.9)
     controller = cartpole_controller(model)

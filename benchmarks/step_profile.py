@@ -1,0 +1,153 @@
+"""Where PK-SAC's and PK-TD3's extra time per environment step goes, part by part.
+
+Each variant below runs the off-policy training loop's own rhythm (``update_every`` = 50 steps of
+acting, then 50 gradient updates) in PHASES timed phases, the variants interleaved phase by phase
+in a rotating order, so that a slow minute of the machine falls on all of them alike (a
+back-to-back comparison like ``agent_bench.py``'s moved by ±0.2 in the ratio between two runs of
+the same code). Per variant: the median time per step of acting (actor, environment step, replay
+store) and of updating, and their sum. The variants differ by one part each, so the differences
+of neighbours split PK's extra time per step into:
+
+* ``prior_apply``: ``pk-*-fixed-gain`` − the baseline, a PK actor whose K is a constant (the prior
+  û applied to every batch and action, no K(ψ) computed: the floor of any speed-up of K(ψ));
+* ``gain``: ``pk-*-paper`` − ``pk-*-fixed-gain``, K(ψ) itself (linearisation, certified DARE
+  solve, K, their backward: ``pk_profile.py`` splits it further);
+* ``psi_penalty``: ``pk-*-no-residual-penalty`` − ``pk-*-paper``, the recipe's penalty on ψ;
+* ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (its
+  second evaluation of the residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
+
+The recipe's exploration calibration runs before training and is not part of the time per step,
+so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.2 × the
+baseline's) leaves the PK module: 0.2 × the baseline's time per step. One torch thread; the BLAS
+kernel and OpenBLAS variables are recorded. Usage::
+
+    python benchmarks/step_profile.py [--phases 30]
+
+writes benchmarks/results/step_profile.csv (one row per environment and variant) and
+benchmarks/results/step_parts.csv (the split above, ms per step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
+from pkpaper.agents.replay import ReplayBuffer
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.runner import Job, blas_info, build_agent
+
+RESULTS = Path(__file__).resolve().parent / "results"
+LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
+WARMUP_PHASES = 3
+NO_RESIDUAL_PENALTY = {"residual_penalty": 0.0, "calibrate_exploration": False}
+RECIPE = {"calibrate_exploration": False}
+
+
+def variants(base: str) -> dict[str, tuple[str, dict, bool]]:
+    """name → (algorithm, config overrides, constant gain) for one base algorithm."""
+    pk = f"pk-{base}"
+    return {
+        base: (base, {}, False),
+        f"{pk}-fixed-gain": (pk, PAPER_AS_PRINTED, True),
+        f"{pk}-paper": (pk, PAPER_AS_PRINTED, False),
+        f"{pk}-no-residual-penalty": (pk, NO_RESIDUAL_PENALTY, False),
+        pk: (pk, RECIPE, False),
+    }
+
+
+class Runner:
+    """One variant's agent, environment and buffer, advanced one phase (acting, then updating) at a time."""
+
+    def __init__(self, env_id: str, algo: str, config: dict, constant_gain: bool):
+        job = Job(env_id, algo, 0, 10**6, config={**LOOP, **config})
+        seed_everything(0)
+        self.env = job.make_env()
+        self.agent, _ = build_agent(job, self.env)
+        if constant_gain:
+            for actor in (self.agent.actor, getattr(self.agent, "actor_targ", None)):
+                if actor is not None:
+                    with torch.no_grad():
+                        gain = actor.prior.gain()
+                    actor.prior.gain = lambda gain=gain: gain
+        self.buffer = ReplayBuffer(self.env.observation_space.shape[0], self.env.action_space.shape[0], 100_000)
+        self.rng = np.random.default_rng(0)
+        self.obs, _ = self.env.reset(seed=0)
+        self.every = LOOP["update_every"]
+
+    def phase(self) -> tuple[float, float]:
+        """(acting, updating) wall time of one phase, each in ms per step."""
+        start = time.perf_counter()
+        for _ in range(self.every):
+            action = self.agent.act(self.obs, deterministic=False)
+            next_obs, reward, terminated, truncated, _ = self.env.step(action)
+            self.buffer.store(self.obs, action, reward, next_obs, terminated)
+            self.obs = self.env.reset()[0] if terminated or truncated else next_obs
+        middle = time.perf_counter()
+        for _ in range(self.every):
+            self.agent.update(self.buffer.sample(self.agent.config.batch_size, self.rng))
+        end = time.perf_counter()
+        return 1e3 * (middle - start) / self.every, 1e3 * (end - middle) / self.every
+
+
+def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
+    runners = {name: Runner(env_id, *spec) for name, spec in variants(base).items()}
+    names = list(runners)
+    for _ in range(WARMUP_PHASES):
+        for runner in runners.values():
+            runner.phase()
+    times = {name: [] for name in names}
+    for k in range(phases):
+        for name in names[k % len(names):] + names[:k % len(names)]:
+            times[name].append(runners[name].phase())
+    rows = []
+    for name in names:
+        acting, updating = np.array(times[name]).T
+        step = acting + updating
+        rows.append({"env": env_id, "variant": name, "acting_ms": np.median(acting), "update_ms": np.median(updating),
+                     "step_ms": np.median(step), "step_ms_q25": np.quantile(step, 0.25),
+                     "step_ms_q75": np.quantile(step, 0.75)})
+    table = pd.DataFrame(rows)
+    base_step = table.loc[table["variant"] == base, "step_ms"].iloc[0]
+    table["time_per_step_vs_base"] = table["step_ms"] / base_step
+    table["allowance_ms"] = 0.2 * base_step
+    return table
+
+
+def parts(table: pd.DataFrame, base: str) -> dict[str, float]:
+    step = table.set_index("variant")["step_ms"]
+    pk = f"pk-{base}"
+    return {"prior_apply": step[f"{pk}-fixed-gain"] - step[base],
+            "gain": step[f"{pk}-paper"] - step[f"{pk}-fixed-gain"],
+            "psi_penalty": step[f"{pk}-no-residual-penalty"] - step[f"{pk}-paper"],
+            "residual_penalty": step[pk] - step[f"{pk}-no-residual-penalty"],
+            "allowance": 0.2 * step[base]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--phases", type=int, default=30)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    tables, split = [], []
+    for env_id in (CARTPOLE, DOUBLE_PENDULUM):
+        for base in ("sac", "td3"):
+            table = profile(env_id, base, args.phases)
+            tables.append(table)
+            split.append({"env": env_id, "base": base, **parts(table, base)})
+            print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"), flush=True)
+    info = {**blas_info(), "torch_threads": torch.get_num_threads()}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    pd.concat(tables).assign(**info).to_csv(RESULTS / "step_profile.csv", index=False, float_format="%.4f")
+    split = pd.DataFrame(split).assign(**info)
+    split.to_csv(RESULTS / "step_parts.csv", index=False, float_format="%.4f")
+    print(split.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+
+
+if __name__ == "__main__":
+    main()
