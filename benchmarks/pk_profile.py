@@ -6,7 +6,9 @@ with its certification (no graph) at a new ψ; the controller's no-grad K at a n
 K's graph for the actor loss (what SAC's target actions pay, :meth:`~pkpaper.pk.PKController.gain`);
 the whole K(ψ) forward + backward as an actor update pays it: after that no-grad call at the same
 ψ (the graph handed over, SAC's case), at a new ψ (TD3's case), and on the autodiff path at a new
-ψ (the code before closed-form Jacobians); the cached no-grad gain that acting uses; and, outside
+ψ (the code before closed-form Jacobians); the cached no-grad gain that acting uses; the pair a
+PK-SAC update pays and the pair PK-TD3 pays every second update, alone and between plain SAC
+updates (:func:`in_training_ms`); and, outside
 the PK module, the recipe's restoring penalty forward + backward on a batch of BATCH states (its
 second evaluation of the 256×256 residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
 Medians over REPEATS calls, one torch thread. The
@@ -21,6 +23,7 @@ writes benchmarks/results/pk_profile.csv.
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 
@@ -29,7 +32,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pkpaper.agents import RecipeConfig
+from pkpaper.agents import SAC, RecipeConfig
 from pkpaper.agents.recipe import RestoringForce
 from pkpaper.dlqr import lqr_gain
 from pkpaper.pk import PKSquashedGaussianActor
@@ -68,6 +71,48 @@ def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
         force(obs, scale).backward()
         actor.zero_grad()
     return median_ms(call, repeats)
+
+
+def in_training_ms(env_id: str, controller, repeats: int) -> dict[str, float]:
+    """K(ψ) at a new ψ as the agents pay it, measured alone and with a plain SAC update (untimed,
+    batch of BATCH) run before each call, as in training, where the 256×256 networks' updates run
+    between two K(ψ) and take the small solves' code and data out of the caches: the pair one
+    PK-SAC update pays (a no-grad call for the target actions, then the actor loss's forward +
+    backward at the same ψ); and the two calls PK-TD3 pays every second update (its target actor's
+    no-grad K, without a graph: the target's ψ takes no gradient; its actor's forward + backward)."""
+    env = gym.make(env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    torch.manual_seed(0)
+    sac = SAC(obs_dim, act_dim, act_limit=1.0)
+    batch = {"obs": torch.randn(BATCH, obs_dim), "act": torch.rand(BATCH, act_dim) * 2 - 1, "rew": torch.randn(BATCH),
+             "next_obs": torch.randn(BATCH, obs_dim), "done": torch.zeros(BATCH)}
+    model = controller.model
+    target = copy.deepcopy(controller).requires_grad_(False)
+
+    def new_psi():
+        with torch.no_grad():
+            for p in (*model.parameters(), *target.parameters()):
+                p.add_(1e-7)
+
+    def forward_backward():
+        controller.gain().sum().backward()
+        model.zero_grad()
+
+    def sac_pair():
+        with torch.no_grad():
+            controller.gain()
+        forward_backward()
+
+    def td3_pair():
+        with torch.no_grad():
+            target.gain()
+        forward_backward()
+
+    row = {}
+    for name, call in (("sac_update", sac_pair), ("two_td3_updates", td3_pair)):
+        row[f"gain_per_{name}"] = median_ms(call, repeats, new_psi)
+        row[f"gain_per_{name}_between_sac_updates"] = median_ms(call, repeats, lambda: (new_psi(), sac.update(batch)))
+    return row
 
 
 def parts(controller, repeats: int) -> dict[str, float]:
@@ -133,6 +178,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = [{"task": env_id, **parts(task.controller(), args.repeats),
+             **in_training_ms(env_id, task.controller(), args.repeats),
              "recipe_restoring_penalty_forward_backward": restoring_penalty_ms(env_id, task.controller(), args.repeats)}
             for env_id, task in TASKS.items()]
     table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
