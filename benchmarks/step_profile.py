@@ -16,6 +16,10 @@ of neighbours split PK's extra time per step into:
 * ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (its
   second evaluation of the residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
 
+Then, for ``pk-*-paper``, INSIDE_PHASES more phases with timers around the certified DARE solve
+(``pkpaper.dlqr._solve_and_certify``) and its backward (``_DareFunction.backward``): their share of
+``gain`` in training (``dare_solve``, ``dare_backward``, ms per step).
+
 The recipe's exploration calibration runs before training and is not part of the time per step,
 so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.2 × the
 baseline's) leaves the PK module: 0.2 × the baseline's time per step. One torch thread; the BLAS
@@ -37,6 +41,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from pkpaper import dlqr
 from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
 from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
@@ -45,6 +50,7 @@ from pkpaper.runner import Job, blas_info, build_agent
 RESULTS = Path(__file__).resolve().parent / "results"
 LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
 WARMUP_PHASES = 3
+INSIDE_PHASES = 6
 NO_RESIDUAL_PENALTY = {"residual_penalty": 0.0, "calibrate_exploration": False}
 RECIPE = {"calibrate_exploration": False}
 
@@ -119,6 +125,32 @@ def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
     return table
 
 
+def dare_share(env_id: str, base: str) -> dict[str, float]:
+    """ms per step spent in the certified DARE solve and in its backward, for ``pk-<base>-paper``."""
+    runner = Runner(env_id, *variants(base)[f"pk-{base}-paper"])
+    for _ in range(WARMUP_PHASES):
+        runner.phase()
+    spent = {"dare_solve": 0.0, "dare_backward": 0.0}
+    originals = (dlqr._solve_and_certify, dlqr._DareFunction.backward)
+
+    def timed(name, function):
+        def call(*args):
+            start = time.perf_counter()
+            result = function(*args)
+            spent[name] += time.perf_counter() - start
+            return result
+        return call
+    dlqr._solve_and_certify = timed("dare_solve", originals[0])
+    dlqr._DareFunction.backward = staticmethod(timed("dare_backward", originals[1]))
+    try:
+        for _ in range(INSIDE_PHASES):
+            runner.phase()
+    finally:
+        dlqr._solve_and_certify, dlqr._DareFunction.backward = originals[0], staticmethod(originals[1])
+    steps = INSIDE_PHASES * runner.every
+    return {name: 1e3 * seconds / steps for name, seconds in spent.items()}
+
+
 def parts(table: pd.DataFrame, base: str) -> dict[str, float]:
     step = table.set_index("variant")["step_ms"]
     pk = f"pk-{base}"
@@ -139,7 +171,7 @@ def main() -> None:
         for base in ("sac", "td3"):
             table = profile(env_id, base, args.phases)
             tables.append(table)
-            split.append({"env": env_id, "base": base, **parts(table, base)})
+            split.append({"env": env_id, "base": base, **parts(table, base), **dare_share(env_id, base)})
             print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"), flush=True)
     info = {**blas_info(), "torch_threads": torch.get_num_threads()}
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,80 @@
+"""Does a code change keep every result bit for bit? Short runs of every PK algorithm on every task,
+trained at one commit, compared with the same runs trained at another.
+
+A speed-up that keeps the floating-point path keeps every stored run valid; one that changes the
+summation order does not, and every stored run it touches must be regenerated (see
+``stored_run_check.py``, which compares HEAD with the stored runs themselves, over more steps and
+only for the artifacts' own runs). Usage, from the repository root::
+
+    python benchmarks/same_results_check.py run OUT_NEW
+    git worktree add /tmp/old <old commit>
+    PYTHONPATH=/tmp/old python benchmarks/same_results_check.py run OUT_OLD
+    python benchmarks/same_results_check.py compare OUT_OLD OUT_NEW
+
+``compare`` checks every logged column but the wall time, and the saved state
+dicts, tensor by tensor; it prints one line per run and exits with 1 if any differs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from pkpaper.agents import PAPER_AS_PRINTED
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.runner import Job, sweep
+
+MECANUM = "pkpaper/MecanumTrack-v0"
+
+
+def jobs() -> list[Job]:
+    """PK-SAC and PK-TD3 with the recipe and as printed, PK-PPO and PK-PG on CartPole; PK-SAC and
+    PK-TD3 on the double pendulum; PK-SAC on the Mecanum track: each past its first updates."""
+    return [*(Job(CARTPOLE, algo, 0, 2000, eval_every=500) for algo in ("pk-sac", "pk-td3")),
+            *(Job(CARTPOLE, algo, 0, 2000, eval_every=500, config=PAPER_AS_PRINTED, variant="paper")
+              for algo in ("pk-sac", "pk-td3")),
+            *(Job(CARTPOLE, algo, 0, 8000, eval_every=4000) for algo in ("pk-ppo", "pk-pg")),
+            *(Job(DOUBLE_PENDULUM, algo, 0, 1500, eval_every=500) for algo in ("pk-sac", "pk-td3")),
+            Job(MECANUM, "pk-sac", 0, 1200, eval_every=600)]
+
+
+def equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(equal(a[k], b[k]) for k in a)
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and torch.equal(a, b)
+    return a == b
+
+
+def compare(old: Path, new: Path) -> bool:
+    same = True
+    for job in jobs():
+        a, b = job.stem(old), job.stem(new)
+        logs = [pd.read_csv(stem.with_suffix(".csv"), dtype=str).drop(columns="wall_time") for stem in (a, b)]
+        states = [torch.load(stem.with_suffix(".pt"), weights_only=False) for stem in (a, b)]
+        identical = logs[0].equals(logs[1]) and equal(*states)
+        same &= identical
+        print(f"{'identical' if identical else 'DIFFERENT'}  {job.env_id} {job.name}")
+    return same
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("run").add_argument("out", type=Path)
+    compare_parser = commands.add_parser("compare")
+    compare_parser.add_argument("old", type=Path)
+    compare_parser.add_argument("new", type=Path)
+    args = parser.parse_args()
+    if args.command == "run":
+        sweep(jobs(), args.out, workers=2, progress=False)
+    elif not compare(args.old, args.new):
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
