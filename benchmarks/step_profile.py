@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from tqdm.auto import tqdm
 
 from pkpaper import dlqr
 from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
@@ -108,7 +109,7 @@ def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
         for runner in runners.values():
             runner.phase()
     times = {name: [] for name in names}
-    for k in range(phases):
+    for k in tqdm(range(phases), desc=f"{env_id} {base}", leave=False):
         for name in names[k % len(names):] + names[:k % len(names)]:
             times[name].append(runners[name].phase())
     rows = []
