@@ -57,10 +57,22 @@ def median_ms(call, repeats: int, before=lambda: None) -> float:
     return 1e3 * float(np.median(times))
 
 
+def nudge_psi(*modules) -> None:
+    """Move every parameter of `modules` a little, as an actor step does: K is computed afresh."""
+    with torch.no_grad():
+        for module in modules:
+            for p in module.parameters():
+                p.add_(1e-7)
+
+
+def dimensions(env_id: str) -> tuple[int, int]:
+    env = gym.make(env_id)
+    return env.observation_space.shape[0], env.action_space.shape[0]
+
+
 def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
     """The recipe's penalty on a PK-SAC actor's residual, forward + backward, for a batch of states."""
-    env = gym.make(env_id)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    obs_dim, act_dim = dimensions(env_id)
     actor = PKSquashedGaussianActor(controller, obs_dim, act_dim, act_limit=1.0)
     force = RestoringForce(actor, RecipeConfig())
     # the cost does not depend on the states' values
@@ -76,12 +88,11 @@ def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
 def in_training_ms(env_id: str, controller, repeats: int) -> dict[str, float]:
     """K(ψ) at a new ψ as the agents pay it, measured alone and with a plain SAC update (untimed,
     batch of BATCH) run before each call, as in training, where the 256×256 networks' updates run
-    between two K(ψ) and take the small solves' code and data out of the caches: the pair one
+    between two K(ψ) (and presumably evict the small solves' code and data from the CPU caches): the pair one
     PK-SAC update pays (a no-grad call for the target actions, then the actor loss's forward +
     backward at the same ψ); and the two calls PK-TD3 pays every second update (its target actor's
     no-grad K, without a graph: the target's ψ takes no gradient; its actor's forward + backward)."""
-    env = gym.make(env_id)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    obs_dim, act_dim = dimensions(env_id)
     torch.manual_seed(0)
     sac = SAC(obs_dim, act_dim, act_limit=1.0)
     batch = {"obs": torch.randn(BATCH, obs_dim), "act": torch.rand(BATCH, act_dim) * 2 - 1, "rew": torch.randn(BATCH),
@@ -90,9 +101,7 @@ def in_training_ms(env_id: str, controller, repeats: int) -> dict[str, float]:
     target = copy.deepcopy(controller).requires_grad_(False)
 
     def new_psi():
-        with torch.no_grad():
-            for p in (*model.parameters(), *target.parameters()):
-                p.add_(1e-7)
+        nudge_psi(model, target)
 
     def forward_backward():
         controller.gain().sum().backward()
@@ -120,10 +129,7 @@ def parts(controller, repeats: int) -> dict[str, float]:
     x_d, u_d = controller.x_d, controller.u_d
 
     def new_psi():
-        # as after an actor step: the controller computes K afresh
-        with torch.no_grad():
-            for p in model.parameters():
-                p.add_(1e-7)
+        nudge_psi(model)
 
     def backward(outputs):
         sum(o.sum() for o in outputs).backward()
