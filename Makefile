@@ -1,7 +1,8 @@
-# `make figures` redraws every figure and table from data/; `make reproduce` reruns the experiments
-# behind the paper's artifacts into data/ and `make studies` those of the studies beyond the paper
-# (both resumable: finished runs are kept); `make test` runs the test suite and
-# checks the notebooks' stored outputs with nbval. All build .venv from environment.txt first.
+# `make figures` redraws every figure and table from data/ and regenerates docs/results.md and
+# docs/performance.md; `make reproduce` reruns the experiments behind the paper's artifacts into data/
+# and `make studies` those of the studies beyond the paper (both resumable: finished runs are kept);
+# `make test` runs the test suite and checks the notebooks' stored outputs with nbval; `make benchmarks`
+# remeasures benchmarks/results/. All build .venv from environment.txt first.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -9,7 +10,7 @@ STAMP  := $(VENV)/.installed
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 export PYTHONHASHSEED := 0
 
-.PHONY: setup figures reproduce studies test test-ray benchmarks clean
+.PHONY: setup figures reproduce studies test ray test-ray benchmarks clean
 
 setup: $(STAMP)
 
@@ -27,23 +28,28 @@ figures: $(STAMP)
 			--ExecutePreprocessor.timeout=1200 --ExecutePreprocessor.record_timing=False "$$nb" || exit 1; \
 		echo "$$nb: $$(( ($$(date +%s%N) - start) / 1000000 )) ms"; \
 	done
+	$(BIN)/python -m pkpaper docs
 
 reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
 
 studies: $(STAMP)
-	$(BIN)/python -m pkpaper reproduce pk_ablation model_knowledge
+	$(BIN)/python -m pkpaper reproduce pk_ablation model_knowledge lqr_baselines pendulum_validation
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg
 
-# the optional Ray backend: installs the `ray` extra into .venv, then runs its test
-test-ray: $(STAMP)
+ray: $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[ray]'
+
+# the optional Ray backend: installs the `ray` extra into .venv, then runs its test
+test-ray: ray
 	$(BIN)/python -m pytest -q tests/test_ray.py
 
-benchmarks: $(STAMP)
-	$(BIN)/python benchmarks/dlqr_bench.py
+# every timing script (about 25 min on an idle 2-core machine); then `make figures` redraws the page
+BENCHMARKS := dlqr_bench env_bench pk_actor_bench pk_profile step_profile agent_bench ray_sweep_bench reproduce_budget
+benchmarks: ray
+	@for script in $(BENCHMARKS); do echo "== benchmarks/$$script.py"; $(BIN)/python benchmarks/$$script.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -25,9 +25,10 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
+from pkpaper.agents import seed_everything
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, blas_info, build_agent
 
 RESULTS = Path(__file__).resolve().parent / "results" / "agents.csv"

@@ -10,7 +10,7 @@ the whole K(ψ) forward + backward as an actor update pays it: after that no-gra
 PK-SAC update pays and the pair PK-TD3 pays every second update, alone and between plain SAC
 updates (:func:`in_training_ms`); and, outside
 the PK module, the recipe's restoring penalty forward + backward on a batch of BATCH states (its
-second evaluation of the 256×256 residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
+second evaluation of the 256×256 residual network, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 Medians over REPEATS calls, one torch thread. The
 kernel NumPy's BLAS runs (threadpoolctl) and OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE are recorded,
 since the DARE's NumPy core depends on them. Usage::
@@ -32,8 +32,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pkpaper.agents import SAC, RecipeConfig
-from pkpaper.agents.recipe import RestoringForce
+from pkpaper.agents import SAC
 from pkpaper.dlqr import lqr_gain
 from pkpaper.pk import PKSquashedGaussianActor
 from pkpaper.runner import blas_info
@@ -74,13 +73,12 @@ def restoring_penalty_ms(env_id: str, controller, repeats: int) -> float:
     """The recipe's penalty on a PK-SAC actor's residual, forward + backward, for a batch of states."""
     obs_dim, act_dim = dimensions(env_id)
     actor = PKSquashedGaussianActor(controller, obs_dim, act_dim, act_limit=1.0)
-    force = RestoringForce(actor, RecipeConfig())
     # the cost does not depend on the states' values
     obs = torch.randn(BATCH, obs_dim, generator=torch.Generator().manual_seed(0))
     scale = torch.tensor(1.0)
 
     def call():
-        force(obs, scale).backward()
+        actor.regularizer(obs, scale).backward()
         actor.zero_grad()
     return median_ms(call, repeats)
 

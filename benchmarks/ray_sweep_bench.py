@@ -18,18 +18,18 @@ from pathlib import Path
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE
-from pkpaper.plotting import ROOT
+from pkpaper.paths import SCRATCH
 from pkpaper.runner import Job, blas_info, sweep
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ray_sweep.csv"
-SCRATCH = ROOT / "scratch" / "ray_sweep_bench"
+OUT = SCRATCH / "ray_sweep_bench"
 JOBS = [Job(CARTPOLE, algo, 0, 2000, eval_every=1000, eval_episodes=2) for algo in ("pk-td3", "td3")]
 
 
 def main() -> None:
     rows = []
     for backend in ("pool", "ray"):
-        out = SCRATCH / backend
+        out = OUT / backend
         shutil.rmtree(out, ignore_errors=True)
         start = time.perf_counter()
         sweep(JOBS, out, workers=2, progress=False, backend=backend)

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pkpaper.experiments import DATA, EXPERIMENTS, STUDIES, runs_folder, sweep_order
+from pkpaper.experiments import EXPERIMENTS, STUDIES, sweep_order
+from pkpaper.paths import DATA, runs_folder
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reproduce_budget.csv"
 TOTALS = RESULTS.with_name("reproduce_budget_totals.csv")

@@ -14,7 +14,7 @@ of neighbours split PK's extra time per step into:
   solve, K, their backward: ``pk_profile.py`` splits it further);
 * ``psi_penalty``: ``pk-*-no-residual-penalty`` − ``pk-*-paper``, the recipe's penalty on ψ;
 * ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (its
-  second evaluation of the residual network, :class:`~pkpaper.agents.recipe.RestoringForce`).
+  second evaluation of the residual network, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 
 Then, for ``pk-*-paper``, INSIDE_PHASES more phases with timers around the certified DARE solve
 (``pkpaper.dlqr._solve_and_certify``) and its backward (``_DareFunction.backward``): their share of
@@ -43,9 +43,10 @@ import torch
 from tqdm.auto import tqdm
 
 from pkpaper import dlqr
-from pkpaper.agents import PAPER_AS_PRINTED, seed_everything
+from pkpaper.agents import seed_everything
 from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, blas_info, build_agent
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -1,4 +1,4 @@
-"""Command line: ``python -m pkpaper train|sweep|reproduce …`` (``--help`` on each)."""
+"""Command line: ``python -m pkpaper train|sweep|reproduce|docs …`` (``--help`` on each)."""
 
 from __future__ import annotations
 
@@ -79,8 +79,21 @@ def main(argv: list[str] | None = None) -> int:
     reproduce.add_argument("--out", type=Path, default=None, help="output folder (default data/, or scratch/ if --quick)")
     _add_backend_options(reproduce)
 
+    docs = commands.add_parser("docs", help="regenerate docs/results.md from data/ and docs/performance.md from "
+                                             "benchmarks/results/ (make figures runs it)")
+    docs.add_argument("--data", type=Path, default=None, help="stored results (default data/)")
+
     args = parser.parse_args(argv)
-    if args.command != "train" and args.address is not None and args.backend != "ray":
+    if args.command == "docs":
+        from pkpaper.claims import write_results
+        from pkpaper.performance import write_performance
+        try:
+            print(write_results(*([args.data] if args.data else [])))
+            print(write_performance())
+        except FileNotFoundError as error:
+            parser.error(str(error))
+        return 0
+    if args.command in ("sweep", "reproduce") and args.address is not None and args.backend != "ray":
         parser.error("--address needs --backend ray")
     if args.command == "reproduce":
         from pkpaper.experiments import EXPERIMENTS, STUDIES, reproduce as run_experiments

@@ -10,9 +10,10 @@ Actor contract (shapes for a batch of B observations of dimension d, actions of 
   the environment clips them (Spinning Up's VPG/PPO convention).
 
 Every actor also offers ``actor.diagnostics(obs) -> dict`` for logging (see :func:`_diagnostics`),
-``actor.residual(obs)``, the network's contribution to the mean (δu of a PK actor), and
-``actor.residual_parameters()``, the parameters only that contribution depends on (see
-:mod:`pkpaper.agents.recipe`).
+``actor.residual(obs)``, the network's contribution to the mean (δu of a PK actor),
+``actor.residual_parameters()``, the parameters only that contribution depends on, and the hooks
+of :class:`ActorHooks` through which an actor adds to its agent's training (a PK actor's recipe,
+:mod:`pkpaper.recipe`); a plain actor adds nothing.
 
 Every actor accepts an optional ``prior``: a module mapping observations to a baseline action
 in environment units (the PK controller û of paper eq. 16). With a prior, the network is the
@@ -58,13 +59,33 @@ def _diagnostics(residual: torch.Tensor, prior: torch.Tensor | None, std: torch.
     return row
 
 
+class ActorHooks:
+    """What an agent asks of its actor beyond acting; the answers of an actor that adds nothing.
+
+    * ``regularizer(obs, scale)`` — a term for the actor loss on the batch `obs`, given the
+      objective's scale (SAC/TD3: mean |Q|; PG/PPO: mean |Â|), or ``None``;
+    * ``parameter_groups(lr)`` — the parameter groups of the actor's Adam optimiser;
+    * ``calibrate_exploration(policy, env, seed)`` — a dict whose ``"sigma"`` (action units) is the
+      exploration scale to start from, or ``None`` to keep the algorithm's own.
+    """
+
+    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
+        return None
+
+    def parameter_groups(self, lr: float) -> list[dict]:
+        return [{"params": list(self.parameters()), "lr": lr}]
+
+    def calibrate_exploration(self, policy, env, seed: int) -> dict | None:
+        return None
+
+
 def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
     if not bool(torch.isfinite(act).all()):
         raise FloatingPointError(f"{who} produced a non-finite action {act.detach().flatten()[:8].tolist()}")
     return act
 
 
-class DeterministicActor(nn.Module):
+class DeterministicActor(ActorHooks, nn.Module):
     """a = a_max · tanh(z), z = net(obs) + prior(obs)/a_max (TD3).
 
     With a prior, tanh keeps the small-signal behaviour of the prior (slope 1 at 0: a ≈ û for
@@ -101,7 +122,7 @@ class DeterministicActor(nn.Module):
         return _diagnostics(self.residual(obs), prior, None)
 
 
-class SquashedGaussianActor(nn.Module):
+class SquashedGaussianActor(ActorHooks, nn.Module):
     """Tanh-squashed Gaussian policy of SAC; pre-tanh mean μ = net_μ(obs) + prior(obs)/a_max."""
 
     def __init__(self, obs_dim: int, act_dim: int, act_limit: float, hidden: Sequence[int] = (256, 256),
@@ -160,7 +181,7 @@ class SquashedGaussianActor(nn.Module):
         return _diagnostics(self.mu_layer(features), prior, std)
 
 
-class GaussianActor(nn.Module):
+class GaussianActor(ActorHooks, nn.Module):
     """Diagonal Gaussian policy of VPG/PPO: mean = net(obs) + prior(obs), state-independent log σ."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64),

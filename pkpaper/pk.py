@@ -11,6 +11,9 @@ The actor heads add the residual network δu(x), whose last layer starts at zero
 
 * :class:`PKDeterministicActor` for TD3, :class:`PKSquashedGaussianActor` for SAC,
   :class:`PKGaussianActor` for policy gradient and PPO (see :mod:`pkpaper.networks`).
+
+Each carries a :class:`~pkpaper.recipe.Recipe`, the training recipe that keeps the prior, which
+its agent applies through the actor's hooks (:class:`~pkpaper.networks.ActorHooks`).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from torch import nn
 from pkpaper.dlqr import lqr_gain
 from pkpaper.models.base import PartialModel
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
+from pkpaper.recipe import Recipe, RecipeHooks
 
 
 def identity(obs: torch.Tensor) -> torch.Tensor:
@@ -169,22 +173,30 @@ class PKTrackingController(PKController):
         return (u / self.action_scale).to(obs.dtype)
 
 
-class PKDeterministicActor(DeterministicActor):
-    """TD3 actor a = a_max · tanh((û + δu)/a_max); δu starts at zero (see :class:`DeterministicActor`)."""
+class PKDeterministicActor(RecipeHooks, DeterministicActor):
+    """TD3 actor a = a_max · tanh((û + δu)/a_max); δu starts at zero (see :class:`DeterministicActor`).
+    `recipe` (default: :class:`~pkpaper.recipe.Recipe`'s defaults) sets how it is trained."""
 
-    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float, **kwargs):
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float,
+                 recipe: Recipe | None = None, **kwargs):
         super().__init__(obs_dim, act_dim, act_limit, prior=controller, **kwargs)
+        self._init_recipe(recipe)
 
 
-class PKSquashedGaussianActor(SquashedGaussianActor):
-    """SAC actor with pre-tanh mean û/a_max + δμ(x); log σ from the network."""
+class PKSquashedGaussianActor(RecipeHooks, SquashedGaussianActor):
+    """SAC actor with pre-tanh mean û/a_max + δμ(x); log σ from the network; `recipe` as in
+    :class:`PKDeterministicActor`."""
 
-    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float, **kwargs):
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, act_limit: float,
+                 recipe: Recipe | None = None, **kwargs):
         super().__init__(obs_dim, act_dim, act_limit, prior=controller, **kwargs)
+        self._init_recipe(recipe)
 
 
-class PKGaussianActor(GaussianActor):
-    """VPG/PPO actor with mean û + δμ(x) and a state-independent log σ."""
+class PKGaussianActor(RecipeHooks, GaussianActor):
+    """VPG/PPO actor with mean û + δμ(x) and a state-independent log σ; `recipe` as in
+    :class:`PKDeterministicActor`."""
 
-    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, **kwargs):
+    def __init__(self, controller: PKController, obs_dim: int, act_dim: int, recipe: Recipe | None = None, **kwargs):
         super().__init__(obs_dim, act_dim, prior=controller, **kwargs)
+        self._init_recipe(recipe)

@@ -7,8 +7,7 @@ from pathlib import Path
 import matplotlib as mpl
 import matplotlib.pyplot as plt
 
-ROOT = Path(__file__).resolve().parent.parent
-FIGURES = ROOT / "figures"
+from pkpaper.paths import FIGURES
 
 COLORS = {
     "PK-SAC": "#c0392b", "SAC": "#e69f9a",
@@ -39,18 +38,6 @@ def save_figure(fig: plt.Figure, name: str) -> list[Path]:
     fig.savefig(paths[0], bbox_inches="tight", metadata={"Software": None})
     fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None, "Producer": None, "Creator": None})
     return paths
-
-
-def plot_curve(ax: plt.Axes, curve, name: str, ceiling: float | None = None, **kwargs) -> None:
-    """Mean return against steps with a ±1 std band; `curve` has columns step, mean, std.
-
-    `ceiling` caps the band where returns cannot go (e.g. 0 for a reward that is never positive)."""
-    color = COLORS.get(name)
-    ax.plot(curve["step"], curve["mean"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
-    upper = curve["mean"] + curve["std"]
-    if ceiling is not None:
-        upper = upper.clip(upper=ceiling)
-    ax.fill_between(curve["step"], curve["mean"] - curve["std"], upper, color=color, alpha=0.2, lw=0)
 
 
 def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None, **kwargs) -> None:

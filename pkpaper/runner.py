@@ -43,12 +43,17 @@ from pkpaper.agents import PPO, SAC, TD3, VPG, PPOConfig, SACConfig, TD3Config, 
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.agents.on_policy import train_on_policy
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
+from pkpaper.recipe import Recipe
 from pkpaper.tasks import TASKS
 
 ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo")
 """Algorithm names accepted by :class:`Job`, the CLI and the experiments."""
 
 _BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig)}
+_RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
+
+VARIANT_LABELS = {"paper": "as printed"}
+"""Display names of job variants; other variants are shown by their name."""
 _VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas")
 
 
@@ -62,15 +67,16 @@ class Job:
         seed: seeds torch, numpy, the environment, its action space and (offset by 10 000) the
             evaluation environment.
         steps: environment steps (on-policy runs complete their last epoch).
-        config: overrides of the algorithm's hyperparameter dataclass, e.g. ``{"start_steps": 0}``.
-            PK off-policy agents default to ``start_steps=0``: uniform random warm-up would
-            discard the prior the PK module brings.
+        config: overrides of the algorithm's hyperparameter dataclass, e.g. ``{"start_steps": 0}``,
+            and, for PK algorithms, of the PK actor's :class:`~pkpaper.recipe.Recipe` (e.g.
+            :data:`~pkpaper.recipe.PAPER_AS_PRINTED`). PK off-policy agents default to
+            ``start_steps=0``: uniform random warm-up would discard the prior the PK module brings.
         eval_every: steps between deterministic evaluations (and one at step 0).
         eval_episodes: episodes per evaluation.
         env_kwargs: keyword arguments of ``gymnasium.make``; ``None`` takes the task's
             :attr:`~pkpaper.tasks.Task.env_kwargs` (the paper's setting) for every algorithm alike.
         variant: a name for this job's `config` (e.g. ``"paper"`` for
-            :data:`~pkpaper.agents.recipe.PAPER_AS_PRINTED`): its files go to ``<algo>-<variant>/`` so that
+            :data:`~pkpaper.recipe.PAPER_AS_PRINTED`): its files go to ``<algo>-<variant>/`` so that
             variants of one algorithm live side by side; empty for the algorithm's defaults.
         model: PK only: a structurally different partial model, by its name in the task's
             :attr:`~pkpaper.tasks.Task.alternative_models`; empty for the task's own model.
@@ -111,10 +117,13 @@ class Job:
         if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1:
             raise ValueError("steps, eval_every and eval_episodes must be positive")
         _, config_class = _BASE[self.base_algo]
-        names = {f.name for f in dataclasses.fields(config_class)}
+        names = {f.name for f in dataclasses.fields(config_class)} | (_RECIPE_FIELDS if self.is_pk else set())
         unknown = set(self.config) - names
+        if unknown & _RECIPE_FIELDS:
+            raise ValueError(f"{sorted(unknown & _RECIPE_FIELDS)} belong to the PK recipe; {self.algo} has no prior")
         if unknown:
             raise ValueError(f"{config_class.__name__} has no field(s) {sorted(unknown)}; fields: {sorted(names)}")
+        self.hyperparameters(), self.recipe()  # a ValueError naming any field out of its range
 
     @property
     def base_algo(self) -> str:
@@ -122,8 +131,16 @@ class Job:
 
     @property
     def name(self) -> str:
-        """The algorithm, suffixed with the variant if there is one: the run's folder and log label."""
+        """The algorithm, suffixed with the variant if there is one: the run's folder and the
+        ``algo`` column of its log."""
         return f"{self.algo}-{self.variant}" if self.variant else self.algo
+
+    @property
+    def label(self) -> str:
+        """Display name: ``PK-SAC``, ``PK-SAC (as printed)``, ``PK-PG (ablation-recipe)``
+        (variants named in :data:`VARIANT_LABELS` by their display name)."""
+        algo = self.algo.upper()
+        return f"{algo} ({VARIANT_LABELS.get(self.variant, self.variant)})" if self.variant else algo
 
     @property
     def task(self):
@@ -142,8 +159,15 @@ class Job:
     def hyperparameters(self):
         """The algorithm's config dataclass with this job's overrides applied."""
         _, config_class = _BASE[self.base_algo]
-        defaults = {"start_steps": 0} if self.is_pk and "start_steps" in {f.name for f in dataclasses.fields(config_class)} else {}
-        return config_class(**{**defaults, **self.config})
+        names = {f.name for f in dataclasses.fields(config_class)}
+        defaults = {"start_steps": 0} if self.is_pk and "start_steps" in names else {}
+        return config_class(**{**defaults, **{k: v for k, v in self.config.items() if k in names}})
+
+    def recipe(self) -> Recipe | None:
+        """The PK actor's recipe with this job's overrides applied; ``None`` for a baseline."""
+        if not self.is_pk:
+            return None
+        return Recipe(**{k: v for k, v in self.config.items() if k in _RECIPE_FIELDS})
 
     def stem(self, out: Path) -> Path:
         """``out/<env>/<algo>/seed<S>``, the path of this job's files without suffix."""
@@ -159,15 +183,15 @@ def build_agent(job: Job, env: gym.Env):
     low, high = env.action_space.low, env.action_space.high
     agent_class, _ = _BASE[job.base_algo]
     config = job.hyperparameters()
-    controller = job.task.controller() if job.is_pk else None
+    controller, recipe = (job.task.controller(), job.recipe()) if job.is_pk else (None, None)
     if job.base_algo in ("pg", "ppo"):
-        actor = PKGaussianActor(controller, obs_dim, act_dim, hidden=config.hidden) if controller else None
+        actor = PKGaussianActor(controller, obs_dim, act_dim, recipe, hidden=config.hidden) if controller else None
         return agent_class(obs_dim, act_dim, low, high, config, actor=actor), controller and controller.model.psi
     if not np.allclose(low, -high) or not np.allclose(high, high.flat[0]):
         raise ValueError(f"{job.algo} needs a symmetric action box with one bound, got [{low}, {high}]")
     limit = float(high.flat[0])
     head = PKSquashedGaussianActor if job.base_algo == "sac" else PKDeterministicActor
-    actor = head(controller, obs_dim, act_dim, limit, hidden=config.hidden) if controller else None
+    actor = head(controller, obs_dim, act_dim, limit, recipe, hidden=config.hidden) if controller else None
     extra = {"seed": job.seed} if job.base_algo == "td3" else {}
     return agent_class(obs_dim, act_dim, limit, config, actor=actor, **extra), controller and controller.model.psi
 
@@ -223,6 +247,8 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     log.insert(0, "env", job.env_id)
     record = {"job": dataclasses.asdict(job), "hyperparameters": dataclasses.asdict(agent.config),
               "wall_time_s": round(wall, 1), **origin}
+    if job.is_pk:
+        record["recipe"] = dataclasses.asdict(job.recipe())
     if getattr(agent, "exploration_calibration", None) is not None:
         record["exploration_calibration"] = agent.exploration_calibration
     stem = job.stem(out)
@@ -246,11 +272,12 @@ def load_agent(job: Job, out: Path):
 
 
 def load_log(job: Job, out: Path) -> pd.DataFrame:
-    """The tidy log of a finished `job`, its ``algo`` column holding :attr:`Job.name`."""
+    """The tidy log of a finished `job`, its ``algo`` column holding :attr:`Job.name` and its
+    ``label`` column :attr:`Job.label`."""
     csv = job.stem(out).with_suffix(".csv")
     if not csv.exists():
         raise FileNotFoundError(f"missing result {csv}: run the experiment first (make reproduce)")
-    return pd.read_csv(csv).assign(algo=job.name)
+    return pd.read_csv(csv).assign(algo=job.name, label=job.label)
 
 
 BACKENDS = ("pool", "ray")

@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pkpaper.experiments import DATA, EXPERIMENTS, reproduce
-from pkpaper.results import steps_to_threshold, summarise_steps
+from pkpaper.experiments import EXPERIMENTS, reproduce
+from pkpaper.paths import DATA
 
 
 @pytest.fixture(scope="module")
@@ -23,12 +23,12 @@ def test_quick_mode_trains_every_figure_and_writes_its_summaries(quick):
                     "pkpaper__MecanumTrack-v0/pk-sac/seed0.csv"]
     assert pd.read_csv(quick / "cartpole_lqr.csv")["return"].mean() < 200  # the wrong-ψ LQR fails
     table = pd.read_csv(quick / "idp_cost_table.csv")
-    assert set(table["policy"]) == {"LQR", "LQR (rail-aware)", "PK-TD3"} and len(table) == 9
+    assert set(table["policy"]) == {"lqr", "lqr-rail-aware", "pk-td3"} and len(table) == 9
     idp = pd.read_csv(quick / "runs" / "pkpaper__InvertedDoublePendulumQuadratic-v0" / "pk-td3" / "seed0.csv")
     evals = idp[idp["kind"] == "eval"]
     assert evals["completed"].between(0, 1).all() and (evals["length"] <= 1000).all()  # the balance rate is logged
     tracking = pd.read_csv(quick / "mecanum_tracking.csv")
-    assert set(tracking["policy"]) == {"LQR", "PK-SAC"} and set(tracking["start"]) == {"upper", "lower"}
+    assert set(tracking["policy"]) == {"lqr", "pk-sac"} and set(tracking["start"]) == {"upper", "lower"}
     steps = pd.read_csv(quick / "mecanum_trajectories.csv")
     assert len(steps) == tracking["length"].sum()
     np.testing.assert_allclose(steps.groupby(["policy", "start"], sort=False)["cost"].sum().to_numpy(),
@@ -48,14 +48,3 @@ def test_quick_mode_never_writes_into_data_and_names_are_checked():
         reproduce(["cartpole_curves"], quick=True, out=DATA)
     with pytest.raises(ValueError, match="unknown experiment"):
         reproduce(["fig9"], quick=True)
-
-
-def test_steps_to_threshold_by_hand():
-    logs = pd.DataFrame({"algo": ["a"] * 6 + ["b"] * 3, "seed": [0, 0, 0, 1, 1, 1, 0, 0, 0], "kind": "eval",
-                         "step": [0, 500, 1000] * 3, "return": [10, 480, 500, 10, 100, 476, 5, 6, 7]})
-    per_run = steps_to_threshold(logs, 475)
-    assert per_run["steps"].tolist()[:2] == [500.0, 1000.0] and np.isnan(per_run["steps"].iloc[2])
-    table = summarise_steps(per_run).set_index("algo")
-    assert table.loc["a", "steps_mean"] == 750 and table.loc["a", "steps_std"] == 250
-    assert table.loc["a", "reached"] == 2 and table.loc["b", "reached"] == 0
-    assert table.loc["a", "final_return"] == 488

@@ -3,7 +3,7 @@
 import nbformat
 from nbclient import NotebookClient
 
-from pkpaper.plotting import ROOT
+from pkpaper.paths import ROOT
 
 
 def test_figures_survive_mplbackend_agg(monkeypatch):

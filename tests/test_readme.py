@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from pkpaper.plotting import ROOT
+from pkpaper.paths import ROOT
 
 
 def readme_block(section: str) -> str:

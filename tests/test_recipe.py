@@ -1,5 +1,6 @@
 """The PK training recipe: which parameters its penalties reach, that switched off it leaves the stock
-algorithm, exploration calibration against rollouts, the freezing switches, and the ablation's quick mode."""
+algorithm, exploration calibration against rollouts, the freezing switches, validation, and the ablation's
+quick mode."""
 
 import gymnasium as gym
 import numpy as np
@@ -12,20 +13,20 @@ from pkpaper.envs import CARTPOLE
 from pkpaper.experiments import reproduce
 from pkpaper.experiments import pk_ablation
 from pkpaper.lqr import LQRPolicy
+from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
-from pkpaper.agents.recipe import (EXPLORATION_GRID, PAPER_AS_PRINTED, RestoringForce, calibrate_exploration,
-                            trainable_parameters)
+from pkpaper.recipe import EXPLORATION_GRID, PAPER_AS_PRINTED, Recipe, calibrate_exploration
 from pkpaper.tasks import TASKS
 
 OBS = torch.as_tensor(np.random.default_rng(0).normal(0, 0.1, (32, 4)), dtype=torch.float32)
 
 
-def pk_sac(**config):
+def pk_sac(**recipe):
     torch.manual_seed(0)
-    actor = PKSquashedGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
+    actor = PKSquashedGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(**recipe))
     with torch.no_grad():  # a residual that is not zero, as after some updates
         actor.mu_layer.weight.normal_(0, 0.1)
-    return SAC(4, 1, 1.0, SACConfig(**config), actor=actor)
+    return SAC(4, 1, 1.0, SACConfig(), actor=actor)
 
 
 def gradients(actor, loss):
@@ -37,7 +38,7 @@ def gradients(actor, loss):
 
 def test_residual_penalty_reaches_the_residual_only():
     agent = pk_sac(residual_penalty=1.0, psi_penalty=0.0)
-    reached = gradients(agent.actor, agent.restoring_force(OBS, torch.tensor(5.0)))
+    reached = gradients(agent.actor, agent.actor.regularizer(OBS, torch.tensor(5.0)))
     assert reached["mu_layer.weight"] and reached["trunk.0.weight"]
     assert not any(reached[name] for name in reached if name.startswith(("prior.", "log_std_layer.")))
 
@@ -45,10 +46,10 @@ def test_residual_penalty_reaches_the_residual_only():
 def test_psi_penalty_pulls_log_psi_back_to_its_start_and_reaches_nothing_else():
     agent = pk_sac(residual_penalty=0.0, psi_penalty=0.5)
     log_psi = agent.actor.prior.model.log_psi
-    assert float(agent.restoring_force(OBS, torch.tensor(2.0)).detach()) == 0.0  # at ψ₀
+    assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0  # at ψ₀
     with torch.no_grad():
         log_psi["length"] += 0.3
-    penalty = agent.restoring_force(OBS, torch.tensor(2.0))
+    penalty = agent.actor.regularizer(OBS, torch.tensor(2.0))
     assert float(penalty.detach()) == pytest.approx(2.0 * 0.5 * 0.3**2, rel=1e-6)
     reached = gradients(agent.actor, penalty)
     assert reached["prior.model.log_psi.length"]
@@ -56,27 +57,53 @@ def test_psi_penalty_pulls_log_psi_back_to_its_start_and_reaches_nothing_else():
 
 
 def test_switched_off_the_recipe_leaves_the_stock_algorithm():
+    printed = Recipe(**PAPER_AS_PRINTED)
     for agent in (pk_sac(**PAPER_AS_PRINTED),
-                  TD3(4, 1, 1.0, TD3Config(**PAPER_AS_PRINTED), actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)),
-                  VPG(4, 1, -1, 1, VPGConfig(**PAPER_AS_PRINTED), actor=PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1))):
-        assert agent.restoring_force(OBS, torch.tensor(1.0)) is None
+                  TD3(4, 1, 1.0, TD3Config(), actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, printed)),
+                  VPG(4, 1, -1, 1, VPGConfig(), actor=PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, printed))):
+        assert agent.actor.regularizer(OBS, torch.tensor(1.0)) is None
         optimised = [p for group in agent.pi_optimizer.param_groups for p in group["params"]]
         assert len(optimised) == len(list(agent.actor.parameters()))
         assert all(a is b for a, b in zip(optimised, agent.actor.parameters()))
     # and no calibration: TD3 keeps its stock noise, SAC its initialised σ head
-    td3 = TD3(4, 1, 1.0, TD3Config(**PAPER_AS_PRINTED, start_steps=0, update_after=10**6),
-              actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0))
+    td3 = TD3(4, 1, 1.0, TD3Config(start_steps=0, update_after=10**6),
+              actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, printed))
     log = train_off_policy(td3, gym.make(CARTPOLE), gym.make(CARTPOLE), 10, seed=0, eval_every=10, eval_episodes=1,
                            progress=False)
     assert td3.act_noise == 0.1 and set(log["act_noise"].dropna()) == {0.1}
     assert not hasattr(td3, "exploration_calibration")
 
 
-def test_the_recipe_is_ignored_without_a_prior_and_freezing_needs_one():
-    sac = SAC(4, 1, 1.0, SACConfig())
-    assert sac.restoring_force(OBS, torch.tensor(1.0)) is None
-    with pytest.raises(ValueError, match="need a PK actor"):
-        TD3(4, 1, 1.0, TD3Config(freeze_psi=True))
+def test_plain_actors_add_nothing_to_their_agents():
+    for actor in (DeterministicActor(4, 1, 1.0), SquashedGaussianActor(4, 1, 1.0), GaussianActor(4, 1)):
+        assert actor.regularizer(OBS, torch.tensor(1.0)) is None
+        (group,) = actor.parameter_groups(1e-3)
+        assert all(a is b for a, b in zip(group["params"], actor.parameters())) and group["lr"] == 1e-3
+        assert actor.calibrate_exploration(lambda obs: np.zeros(1), gym.make(CARTPOLE), 0) is None
+
+
+def test_the_baseline_agents_know_nothing_of_the_recipe():
+    import ast
+    import inspect
+
+    import pkpaper.agents.off_policy as off_policy
+    import pkpaper.agents.on_policy as on_policy
+    import pkpaper.agents.sac as sac
+    import pkpaper.agents.td3 as td3
+    for module in (sac, td3, off_policy, on_policy):
+        imported = {node.module for node in ast.walk(ast.parse(inspect.getsource(module)))
+                    if isinstance(node, ast.ImportFrom)}
+        assert not imported & {"pkpaper.recipe", "pkpaper.pk"}, module.__name__
+    config_fields = {f for config in (SACConfig, TD3Config, VPGConfig, PPOConfig) for f in config.__dataclass_fields__}
+    assert not config_fields & set(Recipe.__dataclass_fields__)
+
+
+@pytest.mark.parametrize("field, value, allowed", [
+    ("residual_penalty", -1.0, "≥ 0"), ("psi_penalty", -1e-3, "≥ 0"), ("exploration_keep", 0.0, r"in \(0, 1\]"),
+    ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr", 0.0, "> 0")])
+def test_recipe_values_out_of_range_are_refused(field, value, allowed):
+    with pytest.raises(ValueError, match=f"Recipe.{field} must be {allowed}, got"):
+        Recipe(**{field: value})
 
 
 def test_calibration_picks_the_largest_scale_that_keeps_the_return():
@@ -116,11 +143,10 @@ def test_set_exploration_in_each_agent():
 
 
 def test_freezing_keeps_one_part_fixed_through_training():
-    def train(**config):
+    def train(**recipe):
         torch.manual_seed(0)
-        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
-        agent = TD3(4, 1, 1.0, TD3Config(start_steps=0, update_after=50, update_every=50, batch_size=32, **config),
-                    actor=actor)
+        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(**recipe))
+        agent = TD3(4, 1, 1.0, TD3Config(start_steps=0, update_after=50, update_every=50, batch_size=32), actor=actor)
         psi = dict(actor.prior.model.psi())
         train_off_policy(agent, gym.make(CARTPOLE), gym.make(CARTPOLE), 300, seed=0, eval_every=300,
                          eval_episodes=1, progress=False)
@@ -129,9 +155,10 @@ def test_freezing_keeps_one_part_fixed_through_training():
     assert actor.prior.model.psi() == psi and float(actor.residual(OBS).detach().abs().max()) > 0
     psi, actor = train(freeze_residual=True)
     assert actor.prior.model.psi() != psi and float(actor.residual(OBS).detach().abs().max()) == 0
-    (group,) = trainable_parameters(actor, TD3Config(freeze_residual=True), 1e-3)
+    (group,) = actor.parameter_groups(1e-3)
     assert len(group["params"]) == len(actor.prior.model.log_psi) and group["lr"] == 1e-3
-    rest, psi_group = trainable_parameters(actor, TD3Config(psi_lr=0.01), 1e-3)
+    actor.recipe = Recipe(psi_lr=0.01)
+    rest, psi_group = actor.parameter_groups(1e-3)
     assert [p is q for p, q in zip(psi_group["params"], actor.prior.parameters())] == [True] * 3
     assert psi_group["lr"] == 0.01 and rest["lr"] == 1e-3 and len(rest["params"]) == len(actor.residual_parameters())
 

@@ -116,21 +116,20 @@ def test_short_ppo_run_learns_on_cartpole(tmp_path):
 
 
 def test_variants_live_apart_and_are_labelled(tmp_path):
-    from pkpaper.agents import PAPER_AS_PRINTED
-    from pkpaper.experiments import with_paper_variants
-    from pkpaper.results import label
+    from pkpaper.experiments.common import with_paper_variants
+    from pkpaper.recipe import PAPER_AS_PRINTED
 
     job = short_job("pk-td3", steps=200)
     jobs = with_paper_variants([job, short_job("td3", steps=200)])
-    assert len(jobs) == 3 and jobs[2].variant == "paper" and jobs[2].hyperparameters().calibrate_exploration is False
-    assert {k: getattr(jobs[2].hyperparameters(), k) for k in PAPER_AS_PRINTED} == PAPER_AS_PRINTED
+    assert len(jobs) == 3 and jobs[2].variant == "paper" and jobs[2].recipe().calibrate_exploration is False
+    assert {k: getattr(jobs[2].recipe(), k) for k in PAPER_AS_PRINTED} == PAPER_AS_PRINTED
+    assert jobs[1].recipe() is None
     assert jobs[0].stem(tmp_path).parent.name == "pk-td3" and jobs[2].stem(tmp_path).parent.name == "pk-td3-paper"
     run(jobs[2], tmp_path, progress=False)
     assert not jobs[0].done(tmp_path) and set(load_log(jobs[2], tmp_path)["algo"]) == {"pk-td3-paper"}
-    assert [label(n) for n in ("pk-td3", "pk-td3-paper", "sac", "pk-pg-ablation-recipe")] == [
-        "PK-TD3", "PK-TD3 (as printed)", "SAC", "PK-PG (ablation-recipe)"]
-    with pytest.raises(ValueError, match="not an algorithm"):
-        label("dqn")
+    assert set(load_log(jobs[2], tmp_path)["label"]) == {"PK-TD3 (as printed)"}
+    labelled = [job, jobs[2], short_job("sac"), Job(CARTPOLE, "pk-pg", 0, 10, variant="ablation-recipe")]
+    assert [j.label for j in labelled] == ["PK-TD3", "PK-TD3 (as printed)", "SAC", "PK-PG (ablation-recipe)"]
     with pytest.raises(ValueError, match="variant must be"):
         Job(CARTPOLE, "pk-td3", 0, 10, variant="a/b")
 

@@ -1,4 +1,5 @@
-"""What every training loop shares: seeding, deterministic evaluation and the tidy run log."""
+"""What every training loop shares: seeding, config validation, deterministic evaluation, the
+actor's initial exploration and the tidy run log."""
 
 from __future__ import annotations
 
@@ -17,6 +18,31 @@ def seed_everything(seed: int) -> None:
     np.random.seed(seed)
 
 
+Rule = tuple[Callable[[object], bool], str]
+"""A config field's test and the allowed range it states, for :func:`validate`."""
+
+POSITIVE: Rule = (lambda v: v > 0, "> 0")
+NON_NEGATIVE: Rule = (lambda v: v >= 0, "≥ 0")
+UNIT: Rule = (lambda v: 0 <= v <= 1, "in [0, 1]")
+OPEN_UNIT: Rule = (lambda v: 0 < v <= 1, "in (0, 1]")
+COUNT: Rule = (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1, "an integer ≥ 1")
+STEPS: Rule = (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0, "an integer ≥ 0")
+LAYERS: Rule = (lambda v: len(v) > 0 and all(isinstance(h, int) and h >= 1 for h in v), "a non-empty tuple of integers ≥ 1")
+
+
+def validate(config, **rules: Rule) -> None:
+    """Raise ValueError naming the field and its allowed range for the first field of `config`
+    that breaks its rule (e.g. ``validate(self, lr=POSITIVE)`` in a dataclass's ``__post_init__``)."""
+    for name, (allowed, description) in rules.items():
+        value = getattr(config, name)
+        try:
+            ok = bool(allowed(value))
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{type(config).__name__}.{name} must be {description}, got {value!r}")
+
+
 def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int) -> dict:
     """`act` over `episodes` episodes reset with seeds seed, seed + 1, …: the mean undiscounted
     ``return``, the mean ``length`` and the share of episodes ``completed`` (ended by the time limit,
@@ -33,6 +59,20 @@ def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episo
         lengths.append(length)
         completed.append(not terminated)
     return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)), "completed": float(np.mean(completed))}
+
+
+def initial_exploration(agent, env: gym.Env, seed: int) -> dict | None:
+    """Ask `agent`'s actor for its initial exploration scale before training
+    (``actor.calibrate_exploration(policy, env, seed)``: ``None`` for a plain MLP actor, and for an
+    agent or actor without that hook); if it
+    gives one, hand σ to ``agent.set_exploration`` and keep the result as
+    ``agent.exploration_calibration``. Returns the result."""
+    calibrate = getattr(getattr(agent, "actor", None), "calibrate_exploration", None)
+    result = calibrate(lambda obs: agent.act(obs, deterministic=True), env, seed) if calibrate else None
+    if result is not None:
+        agent.set_exploration(result["sigma"])
+        agent.exploration_calibration = result
+    return result
 
 
 PROBES = 64

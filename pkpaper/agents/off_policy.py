@@ -16,15 +16,13 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from pkpaper.agents.common import RunLog
+from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
 from pkpaper.agents.replay import ReplayBuffer
-from pkpaper.agents.recipe import RecipeConfig, apply_calibration
 
 
 @dataclass
-class OffPolicyConfig(RecipeConfig):
-    """Hyperparameters common to SAC and TD3 (Spinning Up defaults) and, for PK actors, the
-    recipe's (:class:`~pkpaper.agents.recipe.RecipeConfig`)."""
+class OffPolicyConfig:
+    """Hyperparameters common to SAC and TD3 (Spinning Up defaults)."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -46,13 +44,17 @@ class OffPolicyConfig(RecipeConfig):
     hidden: tuple[int, ...] = (256, 256)
     """Hidden layer sizes of the critics (and of the default MLP actor)."""
 
+    def __post_init__(self):
+        validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
+                 update_after=STEPS, update_every=COUNT, hidden=LAYERS)
+
 
 def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, seed: int, eval_every: int = 1000,
                      eval_episodes: int = 5, psi: Callable[[], dict] | None = None, progress: bool = True) -> pd.DataFrame:
     """Run `agent` for `total_steps` environment steps; return the tidy log.
 
-    For a PK agent with ``config.calibrate_exploration``, its exploration scale is first set by
-    :func:`~pkpaper.agents.recipe.apply_calibration` on `eval_env`. The first ``config.start_steps``
+    The actor may first set the agent's exploration scale on `eval_env`
+    (:func:`~pkpaper.agents.common.initial_exploration`; a PK actor's recipe calibrates it). The first ``config.start_steps``
     actions are uniform random (Spinning Up's warm-up; 0 for PK agents, whose point is to act well
     from the first step). Every ``update_every`` steps after
     ``update_after``, ``update_every`` gradient updates are made. A deterministic evaluation runs
@@ -64,7 +66,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     rng = np.random.default_rng(seed)
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
-    apply_calibration(agent, eval_env, seed)
+    initial_exploration(agent, eval_env, seed)
     log = RunLog(agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)

@@ -24,15 +24,13 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from pkpaper.agents.common import RunLog
+from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, UNIT, RunLog, initial_exploration, validate
 from pkpaper.networks import GaussianActor, VCritic
-from pkpaper.agents.recipe import RecipeConfig, RestoringForce, apply_calibration, trainable_parameters
 
 
 @dataclass
-class OnPolicyConfig(RecipeConfig):
-    """Hyperparameters common to VPG and PPO (Spinning Up defaults) and, for PK actors, the
-    recipe's (:class:`~pkpaper.agents.recipe.RecipeConfig`)."""
+class OnPolicyConfig:
+    """Hyperparameters common to VPG and PPO (Spinning Up defaults)."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -48,6 +46,10 @@ class OnPolicyConfig(RecipeConfig):
     """Full-batch gradient steps on the value function per epoch."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer sizes (tanh) of the value function and of the default MLP actor."""
+
+    def __post_init__(self):
+        validate(self, gamma=UNIT, lam=UNIT, steps_per_epoch=COUNT, pi_lr=POSITIVE, vf_lr=POSITIVE,
+                 train_v_iters=COUNT, hidden=LAYERS)
 
 
 def discounted_cumsum(x: np.ndarray, discount: float) -> np.ndarray:
@@ -105,7 +107,8 @@ class OnPolicyAgent:
         act_low, act_high: the environment's action box (acting clips to it).
         config: hyperparameters.
         actor: the policy, obeying the :class:`~pkpaper.networks.GaussianActor` contract;
-            default a plain MLP Gaussian actor.
+            default a plain MLP Gaussian actor. Its :class:`~pkpaper.networks.ActorHooks` add to
+            the policy loss and set the optimiser's parameter groups.
     """
 
     def __init__(self, obs_dim: int, act_dim: int, act_low, act_high, config: OnPolicyConfig,
@@ -113,8 +116,7 @@ class OnPolicyAgent:
         self.config = config
         self.actor = actor if actor is not None else GaussianActor(obs_dim, act_dim, config.hidden)
         self.critic = VCritic(obs_dim, config.hidden)
-        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.pi_lr))
-        self.restoring_force = RestoringForce(self.actor, config)
+        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.pi_lr))
         self.vf_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.vf_lr)
         self.act_low = np.asarray(act_low, dtype=np.float32)
         self.act_high = np.asarray(act_high, dtype=np.float32)
@@ -136,8 +138,8 @@ class OnPolicyAgent:
         self.actor.set_std(sigma)
 
     def policy_loss(self, loss_pi: torch.Tensor, data: dict[str, torch.Tensor]) -> torch.Tensor:
-        """`loss_pi` plus the recipe's restoring force, relative to the batch's mean |Â|."""
-        penalty = self.restoring_force(data["obs"], data["adv"].abs().mean())
+        """`loss_pi` plus the actor's regulariser, relative to the batch's mean |Â|."""
+        penalty = self.actor.regularizer(data["obs"], data["adv"].abs().mean())
         return loss_pi if penalty is None else loss_pi + penalty
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
@@ -184,7 +186,7 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
     env.action_space.seed(seed)
     epoch_steps = config.steps_per_epoch
     buffer = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0], epoch_steps, config.gamma, config.lam)
-    apply_calibration(agent, eval_env, seed)
+    initial_exploration(agent, eval_env, seed)
     log = RunLog(agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)

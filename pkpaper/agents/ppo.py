@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from pkpaper.agents.common import COUNT, POSITIVE, validate
 from pkpaper.agents.on_policy import OnPolicyAgent, OnPolicyConfig
 
 
@@ -22,6 +23,10 @@ class PPOConfig(OnPolicyConfig):
     """Maximum full-batch policy steps per epoch."""
     target_kl: float = 0.01
     """Policy steps stop early once the approximate KL to the data's policy exceeds 1.5 × this."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate(self, clip_ratio=POSITIVE, train_pi_iters=COUNT, target_kl=POSITIVE)
 
 
 class PPO(OnPolicyAgent):

@@ -11,9 +11,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from pkpaper.agents.common import POSITIVE, validate
 from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import QCritic, SquashedGaussianActor
-from pkpaper.agents.recipe import RestoringForce, trainable_parameters
 
 
 @dataclass
@@ -25,9 +25,15 @@ class SACConfig(OffPolicyConfig):
     autotune_alpha: bool = False
     """Adapt α toward the target entropy −dim(A) (Haarnoja et al. 2018b)."""
 
+    def __post_init__(self):
+        super().__post_init__()
+        validate(self, alpha=POSITIVE)
+
 
 class SAC:
-    """SAC agent around any actor obeying the :class:`SquashedGaussianActor` contract.
+    """SAC agent around any actor obeying the :class:`SquashedGaussianActor` contract (and its
+    :class:`~pkpaper.networks.ActorHooks`: a PK actor's recipe enters the actor loss and optimiser
+    through them).
 
     Args:
         obs_dim, act_dim: observation and action dimensions.
@@ -46,9 +52,8 @@ class SAC:
         for p in itertools.chain(self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.lr))
+        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.lr))
         self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
-        self.restoring_force = RestoringForce(self.actor, config)
         self.log_alpha = torch.tensor(float(np.log(config.alpha)), requires_grad=config.autotune_alpha)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr) if config.autotune_alpha else None
         self.target_entropy = -float(act_dim)
@@ -89,7 +94,7 @@ class SAC:
         pi, logp = self.actor(o)
         q_pi = torch.min(self.q1(o, pi), self.q2(o, pi))
         loss_pi = (alpha * logp - q_pi).mean()
-        penalty = self.restoring_force(o, q_pi.abs().mean())
+        penalty = self.actor.regularizer(o, q_pi.abs().mean())
         if penalty is not None:
             loss_pi = loss_pi + penalty
         self.pi_optimizer.zero_grad()

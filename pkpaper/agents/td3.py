@@ -11,9 +11,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from pkpaper.agents.common import COUNT, NON_NEGATIVE, OPEN_UNIT, validate
 from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.networks import DeterministicActor, QCritic
-from pkpaper.agents.recipe import RestoringForce, trainable_parameters
 
 
 @dataclass
@@ -29,9 +29,14 @@ class TD3Config(OffPolicyConfig):
     policy_delay: int = 2
     """Critic updates per actor (and target) update."""
 
+    def __post_init__(self):
+        super().__post_init__()
+        validate(self, act_noise=OPEN_UNIT, target_noise=NON_NEGATIVE, noise_clip=NON_NEGATIVE, policy_delay=COUNT)
+
 
 class TD3:
-    """TD3 agent around any actor obeying the :class:`DeterministicActor` contract."""
+    """TD3 agent around any actor obeying the :class:`DeterministicActor` contract (and its
+    :class:`~pkpaper.networks.ActorHooks`)."""
 
     def __init__(self, obs_dim: int, act_dim: int, act_limit: float, config: TD3Config | None = None,
                  actor: nn.Module | None = None, seed: int = 0):
@@ -44,9 +49,8 @@ class TD3:
         for p in itertools.chain(self.actor_targ.parameters(), self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(trainable_parameters(self.actor, config, config.lr))
+        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.lr))
         self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
-        self.restoring_force = RestoringForce(self.actor, config)
         self.noise_rng = np.random.default_rng(seed)
         self.act_noise = config.act_noise
         self.updates = 0
@@ -87,7 +91,7 @@ class TD3:
                 p.requires_grad_(False)
             q_pi = self.q1(o, self.actor(o))
             loss_pi = -q_pi.mean()
-            penalty = self.restoring_force(o, q_pi.abs().mean())
+            penalty = self.actor.regularizer(o, q_pi.abs().mean())
             if penalty is not None:
                 loss_pi = loss_pi + penalty
             self.pi_optimizer.zero_grad()

@@ -17,7 +17,7 @@ class VPGConfig(OnPolicyConfig):
 
 
 class VPG(OnPolicyAgent):
-    """One Adam step per epoch on −E[log π(a|s) Â] (plus the recipe's restoring force; see :class:`OnPolicyAgent` for the arguments)."""
+    """One Adam step per epoch on −E[log π(a|s) Â] (plus the actor's regulariser; see :class:`OnPolicyAgent` for the arguments)."""
 
     def __init__(self, obs_dim: int, act_dim: int, act_low, act_high, config: VPGConfig | None = None,
                  actor: nn.Module | None = None):

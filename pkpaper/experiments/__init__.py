@@ -14,9 +14,10 @@ Output, under ``data/`` (or a scratch folder in quick mode):
 * ``reproduce_log.csv`` — one row per invocation and experiment: runs trained, wall time, commit.
 
 The paper's artifacts (:data:`EXPERIMENTS`, ``make reproduce``) train each PK agent twice: with the
-package's recipe (:mod:`pkpaper.agents.recipe`, the default) and as printed (variant ``paper``,
-:data:`~pkpaper.agents.recipe.PAPER_AS_PRINTED`; see :func:`with_paper_variants`). The studies
-(:data:`STUDIES`, ``make studies``) have their own budget.
+package's recipe (:mod:`pkpaper.recipe`, the default) and as printed (variant ``paper``,
+:data:`~pkpaper.recipe.PAPER_AS_PRINTED`; see :func:`~pkpaper.experiments.common.with_paper_variants`). The studies
+(:data:`STUDIES`, ``make studies``) have their own budget. Every experiment module offers
+``jobs(quick)`` and ``summarise(out, quick)`` (:class:`~pkpaper.experiments.common.Experiment`).
 
 Quick mode (``--quick`` or :func:`reproduce(quick=True) <reproduce>`): one seed, a few thousand
 steps, a subset of algorithms, never into ``data/``; ``make test`` runs it end to end.
@@ -25,43 +26,20 @@ steps, a subset of algorithms, never into ``data/``; ``make test`` runs it end t
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
 
-from pkpaper.plotting import ROOT
-from pkpaper.agents.recipe import PAPER_AS_PRINTED
+from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
+                                 model_knowledge, pendulum_validation, pk_ablation)
+from pkpaper.experiments.common import Experiment
+from pkpaper.paths import DATA, SCRATCH, runs_folder
 from pkpaper.runner import Job, provenance, sweep
 
-DATA = ROOT / "data"
-SCRATCH = ROOT / "scratch" / "quick"
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """A named set of runs and the summary computed from them.
-
-    Attributes:
-        jobs: ``jobs(quick) -> list[Job]``.
-        summarise: ``summarise(out, quick)`` writes the experiment's tables into `out` once its
-            runs are finished.
-    """
-
-    jobs: Callable[[bool], list[Job]]
-    summarise: Callable[[Path, bool], None]
-
-
-PAPER_VARIANT = "paper"
-"""The variant name of the PK runs as printed."""
-
-
-def with_paper_variants(jobs: list[Job]) -> list[Job]:
-    """`jobs` followed by each PK job's twin as printed (variant :data:`PAPER_VARIANT`)."""
-    return jobs + [replace(job, config={**job.config, **PAPER_AS_PRINTED}, variant=PAPER_VARIANT)
-                   for job in jobs if job.is_pk]
+QUICK_OUT = SCRATCH / "quick"
+"""Default output folder of quick mode."""
 
 
 _STEP_COST = {"sac": 1.0, "td3": 0.6, "pg": 0.1, "ppo": 0.2, "pk-sac": 2.3, "pk-td3": 1.4, "pk-pg": 0.2, "pk-ppo": 0.4}
@@ -71,20 +49,23 @@ def _estimated_cost(job: Job) -> float:
     return job.steps * _STEP_COST[job.algo]
 
 
+_MODULES = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
+            "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation, "model_knowledge": model_knowledge,
+            "lqr_baselines": lqr_baselines, "pendulum_validation": pendulum_validation}
+
+
 def _experiments() -> dict[str, Experiment]:
-    from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, mecanum_tracking, model_knowledge,
-                                     pk_ablation)
-    modules = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
-               "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation, "model_knowledge": model_knowledge}
-    return {name: Experiment(module.jobs, module.summarise) for name, module in modules.items()}
+    return {name: Experiment(module.jobs, module.summarise) for name, module in _MODULES.items()}
 
 
 EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_tracking")
 """The paper's artifacts: the default of :func:`reproduce` (``make reproduce``), in the order their
 summaries are written."""
 
-STUDIES = ("pk_ablation", "model_knowledge")
-"""Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`."""
+STUDIES = ("pk_ablation", "model_knowledge", "lqr_baselines", "pendulum_validation")
+"""Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`: the
+recipe's ablation, the model-knowledge study, and two validations (the classical LQR baselines with
+the double pendulum's protocols; our SAC and TD3 against a peer)."""
 
 
 def _unique(jobs) -> list[Job]:
@@ -95,10 +76,6 @@ def _unique(jobs) -> list[Job]:
         if other != job:
             raise ValueError(f"two experiments define {job.stem(Path())} differently: {other} vs {job}")
     return list(by_stem.values())
-
-
-def runs_folder(out: Path) -> Path:
-    return Path(out) / "runs"
 
 
 def sweep_order(names: Sequence[str], quick: bool = False) -> list[Job]:
@@ -119,7 +96,7 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
 
     `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`)."""
     jobs, experiments = sweep_order(names, quick), _experiments()
-    out = Path(out) if out is not None else (SCRATCH if quick else DATA)
+    out = Path(out) if out is not None else (QUICK_OUT if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
         raise ValueError("quick mode never writes into data/: pass another --out")
     todo = sum(not job.done(runs_folder(out)) for job in jobs)

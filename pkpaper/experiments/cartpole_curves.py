@@ -5,7 +5,7 @@ start from the deliberately wrong ψ of :data:`pkpaper.tasks.TASKS` (the LQR des
 ≈ 100 steps). Budgets: 20 000 steps for the off-policy agents (SAC/TD3 keep Spinning Up's 10 000
 random warm-up steps, PK agents none), 100 000 for the policy-gradient pair, whose epochs are
 4 000 steps. Deterministic evaluation: 5 episodes every 500 steps (every epoch for PG). Each PK agent
-runs with the recipe (:mod:`pkpaper.agents.recipe`) and as printed (variant ``paper``).
+runs with the recipe (:mod:`pkpaper.recipe`) and as printed (variant ``paper``).
 
 Summary: ``cartpole_lqr.csv``, the LQR on the wrong ψ over 20 evaluation episodes (the figure's
 horizontal reference line).
@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pkpaper.envs import CARTPOLE
-from pkpaper.experiments import with_paper_variants
+from pkpaper.experiments.common import with_paper_variants
 from pkpaper.lqr import LQRPolicy, evaluate
 from pkpaper.runner import Job
 from pkpaper.tasks import TASKS
@@ -40,4 +40,4 @@ def jobs(quick: bool) -> list[Job]:
 def summarise(out: Path, quick: bool) -> None:
     task = TASKS[CARTPOLE]
     lqr = evaluate(LQRPolicy(task.controller(), -1, 1), CARTPOLE, 2 if quick else LQR_EPISODES, seed=10_000)
-    lqr.assign(policy="LQR, wrong ψ").to_csv(Path(out) / "cartpole_lqr.csv", index=False)
+    lqr.assign(policy="lqr-initial").to_csv(Path(out) / "cartpole_lqr.csv", index=False)

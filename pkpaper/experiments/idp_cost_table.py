@@ -17,8 +17,8 @@ the LQR with MuJoCo's exact parameters (the paper's "LQR"); beyond the paper, th
 per policy and start on the default "charged" protocol (a fall ends the episode and costs 11.52
 per remaining step); the start is deterministic, so one episode is the whole distribution.
 
-Summary: ``idp_cost_table.csv`` — policy, seed, initial velocity, return, length, steps against
-the rail, whether it fell.
+Summary: ``idp_cost_table.csv`` — policy (:data:`LQR`, :data:`RAIL_AWARE_LQR` or the agent's job
+name), seed, initial velocity, return, length, steps against the rail, whether it fell.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ import pandas as pd
 
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.envs.double_pendulum import tilted_start
-from pkpaper.experiments import idp_curves, runs_folder
+from pkpaper.experiments import idp_curves
 from pkpaper.lqr import LQRPolicy, evaluate
-from pkpaper.results import label
+from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_agent
 from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 
@@ -42,11 +42,16 @@ PAPER = pd.DataFrame(
     {"PK-SAC": [-1012.54, -793.89, -864.21], "PK-TD3": [-731.33, -720.17, -709.86], "LQR": [-10444.72, -11635.68, -10973.45]},
     index=[str(list(v)) for v in INITIAL_VELOCITIES])
 """The paper's Table I (accumulated reward; higher is better)."""
-LQR, RAIL_AWARE_LQR = "LQR", "LQR (rail-aware)"
+LQR, RAIL_AWARE_LQR = "lqr", "lqr-rail-aware"
+"""The ``policy`` names of the two LQRs in ``idp_cost_table.csv`` (the agents': their job names)."""
 
 
 def jobs(quick: bool) -> list[Job]:
     return [job for job in idp_curves.jobs(quick) if job.is_pk]
+
+
+LABELS = {LQR: "LQR", RAIL_AWARE_LQR: "LQR (rail-aware)", **{job.name: job.label for job in jobs(quick=False)}}
+"""Display name of each ``policy`` of ``idp_cost_table.csv``."""
 
 
 def episodes(policy, name: str, seed: int | None, env_kwargs: dict, tilt: float = TILT) -> list[dict]:
@@ -65,6 +70,6 @@ def summarise(out: Path, quick: bool) -> None:
                 (RAIL_AWARE_LQR, None, LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1))]
     for job in jobs(quick):
         agent = load_agent(job, runs_folder(out))
-        policies.append((label(job.name), job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
+        policies.append((job.name, job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
     rows = [row for name, seed, policy in policies for row in episodes(policy, name, seed, task.env_kwargs)]
     pd.DataFrame(rows).to_csv(Path(out) / "idp_cost_table.csv", index=False, float_format="%.6g")

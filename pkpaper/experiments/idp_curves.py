@@ -8,7 +8,7 @@ default "charged" protocol (a fall, y_tip ≤ 1, ends the episode and costs 11.5
 see :class:`~pkpaper.envs.double_pendulum.InvertedDoublePendulumQuadraticEnv`). Deterministic
 evaluation: 3 episodes of up to 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3); the
 logs record each evaluation's mean return, mean length and balance rate (``completed``: the share
-of episodes that balanced the whole horizon). The PK agents run with the recipe (:mod:`pkpaper.agents.recipe`,
+of episodes that balanced the whole horizon). The PK agents run with the recipe (:mod:`pkpaper.recipe`,
 its constants chosen on CartPole and used here unchanged) and as printed (variant ``paper``).
 
 Summary: ``idp_lqr.csv``, the exact-parameter LQR over 20 evaluation episodes from the same
@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.experiments import with_paper_variants
+from pkpaper.experiments.common import with_paper_variants
 from pkpaper.lqr import LQRPolicy, evaluate
 from pkpaper.runner import Job
 from pkpaper.tasks import TASKS
@@ -44,4 +44,4 @@ def summarise(out: Path, quick: bool) -> None:
     task = TASKS[DOUBLE_PENDULUM]
     policy = LQRPolicy(task.controller(task.true_psi), -1, 1)
     lqr = evaluate(policy, DOUBLE_PENDULUM, 2 if quick else LQR_EPISODES, seed=10_000, env_kwargs=task.env_kwargs)
-    lqr.assign(policy="LQR, exact parameters").to_csv(Path(out) / "idp_lqr.csv", index=False)
+    lqr.assign(policy="lqr-exact").to_csv(Path(out) / "idp_lqr.csv", index=False)

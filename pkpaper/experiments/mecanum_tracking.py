@@ -2,7 +2,7 @@
 
 SAC and PK-SAC train on the ``"sim"`` configuration of ``pkpaper/MecanumTrack-v0`` for 20 000 steps
 (100 episodes), 5 seeds; PK-SAC starts from the nominal unicycle (a_v = a_ω = 1) with its
-gain-scheduled LQR prior, with the recipe (:mod:`pkpaper.agents.recipe`, constants chosen on CartPole) and
+gain-scheduled LQR prior, with the recipe (:mod:`pkpaper.recipe`) and
 as printed (variant ``paper``). The final deterministic policies are then evaluated with no fine-tuning
 on the ``"real"`` configuration — a harder plant none of them has seen (there is no physical robot
 here) — from the upper (0, +1) and lower (0, −1) starts, with the nominal LQR beside them. Every
@@ -11,7 +11,7 @@ policy faces the same plant draw (the evaluation environment is reset with seed
 
 Summaries:
 
-* ``mecanum_tracking.csv`` — policy, seed, start, tracking cost (Σ c over the episode, without the
+* ``mecanum_tracking.csv`` — policy (:data:`LQR` or the agent's job name), seed, start, tracking cost (Σ c over the episode, without the
   termination penalty), episode length, whether it terminated;
 * ``mecanum_trajectories.csv`` — per step of those episodes: true pose, commanded (v, ω), the
   action increments (δv, δω) in physical units, and the step cost.
@@ -27,9 +27,9 @@ import pandas as pd
 
 from pkpaper.envs import MECANUM
 from pkpaper.envs.mecanum import DV_MAX, DW_MAX, STARTS
-from pkpaper.experiments import runs_folder, with_paper_variants
+from pkpaper.experiments.common import with_paper_variants
 from pkpaper.lqr import LQRPolicy
-from pkpaper.results import label
+from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_agent
 from pkpaper.tasks import TASKS
 
@@ -42,11 +42,19 @@ PAPER = pd.DataFrame({"PK-SAC": [126.27, 72.55], "SAC": [173.68, 120.72]}, index
 """The paper's tracking errors on the real robot (accumulated cost; lower is better)."""
 
 
+LQR = "lqr"
+"""The ``policy`` name of the nominal LQR in the summaries (the agents': their job names)."""
+
+
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(MECANUM, algo, 0, QUICK_STEPS, eval_every=500, eval_episodes=1) for algo in QUICK_ALGORITHMS]
     return with_paper_variants([Job(MECANUM, algo, seed, STEPS, eval_every=2000, eval_episodes=5)
                                 for algo in ALGORITHMS for seed in SEEDS])
+
+
+LABELS = {LQR: "LQR", **{job.name: job.label for job in jobs(quick=False)}}
+"""Display name of each ``policy`` of the summaries."""
 
 
 def rollout(policy, start: str, config: str = EVAL_CONFIG, seed: int = EVAL_SEED) -> pd.DataFrame:
@@ -68,10 +76,10 @@ def rollout(policy, start: str, config: str = EVAL_CONFIG, seed: int = EVAL_SEED
 
 def summarise(out: Path, quick: bool) -> None:
     task = TASKS[MECANUM]
-    policies = [("LQR", None, LQRPolicy(task.controller(), -1, 1))]
+    policies = [(LQR, None, LQRPolicy(task.controller(), -1, 1))]
     for job in jobs(quick):
         agent = load_agent(job, runs_folder(out))
-        policies.append((label(job.name), job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
+        policies.append((job.name, job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
     episodes, steps = [], []
     for name, seed, policy in policies:
         for start in STARTS:

@@ -1,7 +1,7 @@
 """How much model knowledge is enough: PK agents from wrong ψ and wrong structure, and where ψ goes.
 
 A study beyond the paper (``make studies``). PK-SAC and PK-TD3 with the recipe's defaults
-(:mod:`pkpaper.agents.recipe`, not retuned per condition), 5 seeds, with the budgets and
+(:mod:`pkpaper.recipe`, not retuned per condition), 5 seeds, with the budgets and
 evaluations of the training-curve experiments (:mod:`~pkpaper.experiments.cartpole_curves`:
 20 000 steps; :mod:`~pkpaper.experiments.idp_curves`: 5 000 steps on the charged protocol), under
 the :data:`CONDITIONS` of each task:
@@ -51,10 +51,11 @@ import pandas as pd
 
 from pkpaper.dlqr import DareError
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.experiments import cartpole_curves, idp_curves, runs_folder
+from pkpaper.experiments import cartpole_curves, idp_curves
 from pkpaper.lqr import LQRPolicy, evaluate
-from pkpaper.results import iqm
+from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
+from pkpaper.stats import balance_rate, iqm_interval
 from pkpaper.tasks import TASKS
 
 PREFIX = "knowledge-"
@@ -172,7 +173,7 @@ def _balance_rate(episodes: pd.DataFrame, env_id: str) -> float:
     outside :data:`BALANCE_TASKS`."""
     if env_id not in BALANCE_TASKS:
         return np.nan
-    return float((episodes["length"] >= gym.spec(env_id).max_episode_steps).mean())
+    return balance_rate(episodes["length"], gym.spec(env_id).max_episode_steps)
 
 
 def _lqr(env_id: str, model: str, psi: dict, episodes: int) -> dict:
@@ -269,7 +270,7 @@ def aggregate(runs: pd.DataFrame, priors: pd.DataFrame) -> pd.DataFrame:
                        "learned_lqr_balanced", "learned_squashed_return", "learned_squashed_balanced"):
             values = group[column].dropna() if column in group else pd.Series(dtype=float)
             if len(values):
-                row[column], row[f"{column}_low"], row[f"{column}_high"] = iqm(values)
+                row[column], row[f"{column}_low"], row[f"{column}_high"] = iqm_interval(values)
         if "learned_lqr_error" in group:
             row["learned_lqr_failed"] = int(group["learned_lqr_error"].notna().sum())
         rows.append(row)

@@ -1,4 +1,4 @@
-"""Ablation of the PK training recipe (:mod:`pkpaper.agents.recipe`) on the continuous CartPole.
+"""Ablation of the PK training recipe (:mod:`pkpaper.recipe`) on the continuous CartPole.
 
 PK-SAC, PK-TD3 and PK-PG from the wrong initial ψ of :data:`pkpaper.tasks.TASKS`, 5 seeds, under
 the :data:`VARIANTS`: the paper as printed (the algorithms' stock settings), ψ only (δu held at
@@ -22,10 +22,10 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE
-from pkpaper.experiments import runs_folder
-from pkpaper.agents.recipe import PAPER_AS_PRINTED
-from pkpaper.results import iqm
+from pkpaper.paths import runs_folder
+from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, load_log
+from pkpaper.stats import iqm_interval
 
 VARIANTS = {
     "paper": PAPER_AS_PRINTED,
@@ -89,7 +89,8 @@ def aggregate(table: pd.DataFrame) -> pd.DataFrame:
     return, and the median calibrated exploration scale."""
     rows = []
     for (algo, variant), runs in table.groupby(["algo", "variant"], sort=False):
-        final, ratio, mean = iqm(runs["final_return"]), iqm(runs["min_return"] / runs["prior_return"]), iqm(runs["mean_return"])
+        final, ratio, mean = (iqm_interval(runs["final_return"]), iqm_interval(runs["min_return"] / runs["prior_return"]),
+                              iqm_interval(runs["mean_return"]))
         rows.append({"algo": algo.upper(), "variant": LABELS[variant],
                      "reached 475": f"{int(runs['steps_to_threshold'].notna().sum())}/{len(runs)}",
                      "median steps to 475": runs["steps_to_threshold"].median(),

@@ -6,10 +6,10 @@ summation order does not, and every stored run it touches must be regenerated (s
 ``stored_run_check.py``, which compares HEAD with the stored runs themselves, over more steps and
 only for the artifacts' own runs). Usage, from the repository root::
 
-    python benchmarks/same_results_check.py run OUT_NEW
+    python tools/same_results_check.py run OUT_NEW
     git worktree add /tmp/old <old commit>
-    PYTHONPATH=/tmp/old python benchmarks/same_results_check.py run OUT_OLD
-    python benchmarks/same_results_check.py compare OUT_OLD OUT_NEW
+    cd /tmp/old && PYTHONPATH=/tmp/old python <its copy of this script> run OUT_OLD
+    python tools/same_results_check.py compare OUT_OLD OUT_NEW
 
 ``compare`` checks every logged column but the wall time, and the saved state
 dicts, tensor by tensor; it prints one line per run and exits with 1 if any differs.
@@ -24,11 +24,9 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from pkpaper.agents import PAPER_AS_PRINTED
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, sweep
-
-MECANUM = "pkpaper/MecanumTrack-v0"
 
 
 def jobs() -> list[Job]:

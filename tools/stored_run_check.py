@@ -3,9 +3,9 @@ name) of the paper's artifacts, retrain the first few evaluations at HEAD on thi
 thread, as the sweeps run) and compare the evaluation returns with the stored log, bit for bit.
 Usage::
 
-    python benchmarks/stored_run_check.py [--seeds 0 1]
+    python tools/stored_run_check.py [--seeds 0 1]
 
-writes benchmarks/results/stored_run_check.csv: per run, its recorded commit, the steps rerun, and
+writes tools/results/stored_run_check.csv: per run, its recorded commit, the steps rerun, and
 whether the evaluations are identical. A mismatch means the stored run was made by code (or on a
 machine) whose floating-point path differs from HEAD's on this machine: it is rerun, not kept.
 """
@@ -23,7 +23,8 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper.experiments import DATA, EXPERIMENTS, runs_folder, sweep_order
+from pkpaper.experiments import EXPERIMENTS, sweep_order
+from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import run
 
 RESULTS = Path(__file__).resolve().parent / "results" / "stored_run_check.csv"

@@ -1,0 +1,550 @@
+"""The claims layer: every number the docs quote, computed from ``data/`` and rendered into
+``docs/results.md``.
+
+Each ``*_table`` function takes the frames an experiment stored (its run logs and summaries) and
+returns the table a notebook prints and the results page shows, with the paper's value beside
+ours where the paper has one; :func:`claims_table` checks the paper's claims against them. The
+statistics come from :mod:`pkpaper.stats`. :func:`render_results` reads ``data/`` and writes the
+page (``python -m pkpaper docs``, run by ``make figures``); ``tests/test_claims.py`` regenerates it
+and compares it with the committed file, so a rerun that changes a number changes the page.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
+                                 model_knowledge, pendulum_validation, pk_ablation)
+from pkpaper.experiments.common import PAPER_VARIANT
+from pkpaper.paths import DATA, DOCS
+from pkpaper.results import load_runs, load_table
+from pkpaper.stats import improvement, iqm_curves, iqm_interval, steps_to_threshold, total_variation
+
+# ---------------------------------------------------------------------------------------------
+# formatting
+
+
+def interval(point: float, low: float, high: float, digits: int = 0) -> str:
+    """``point [low, high]`` with `digits` decimals."""
+    return f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def share(value: float) -> str:
+    """A share as a whole percentage."""
+    return f"{100 * value:.0f} %"
+
+
+def markdown(table: pd.DataFrame, index: bool = True) -> str:
+    """`table` as a GitHub markdown table (index as the first column when `index`)."""
+    frame = table.reset_index() if index else table
+    cells = [[_cell(v) for v in row] for row in frame.itertuples(index=False)]
+    header = [str(c) for c in frame.columns]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in cells]
+    return "\n".join(lines)
+
+
+def _cell(value) -> str:
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return str(value).replace("|", "\\|")
+
+
+def _as_printed(name: str) -> str:
+    return f"{name}-{PAPER_VARIANT}"
+
+
+# ---------------------------------------------------------------------------------------------
+# CartPole (paper Fig. 3, left)
+
+CARTPOLE_PAPER = {"pk-sac": "improves on SAC", "pk-td3": "improves on TD3", "pk-pg": "succeeds where PG fails",
+                  "sac": "baseline", "td3": "baseline", "pg": "fails with continuous actions"}
+"""The paper's reading of Fig. 3 (left) per agent."""
+
+
+def cartpole_outcomes(logs: pd.DataFrame, threshold: float = cartpole_curves.THRESHOLD) -> pd.DataFrame:
+    """Per run name of the CartPole logs: seeds that reached `threshold`, the median step at which
+    they did, the final evaluation return (IQM [95 %]), and for PK runs the lowest point of the IQM
+    curve after step 0 over its value at step 0 (the prior's)."""
+    per_run = steps_to_threshold(logs, threshold)
+    curves = iqm_curves(logs)
+    rows = {}
+    for name, runs in per_run.groupby("algo"):
+        reached = runs["steps"].dropna()
+        final = iqm_interval(runs["final_return"])
+        curve = curves[curves["algo"] == name].set_index("step")["iqm"]
+        rows[name] = {"label": logs.loc[logs["algo"] == name, "label"].iloc[0], "reached": len(reached),
+                      "seeds": len(runs), "median_steps": reached.median() if len(reached) else np.nan,
+                      "final": final[0], "final_low": final[1], "final_high": final[2],
+                      "min_over_prior": curve.iloc[1:].min() / curve.iloc[0] if name.startswith("pk-") else np.nan}
+    return pd.DataFrame(rows).T.rename_axis("algo")
+
+
+def cartpole_table(outcomes: pd.DataFrame) -> pd.DataFrame:
+    """The paper's claim per agent beside ours as printed and ours with the recipe."""
+    def text(name):
+        row = outcomes.loc[name]
+        median = f", median {row['median_steps']:.0f} steps" if row["reached"] else ""
+        result = f"{row['reached']}/{row['seeds']} reached{median}; final {interval(row['final'], row['final_low'], row['final_high'])}"
+        return result + (f"; min/prior {row['min_over_prior']:.2f}" if name.startswith("pk-") else "")
+    rows = {}
+    for algo in ("pk-sac", "sac", "pk-td3", "td3", "pk-pg", "pg"):
+        pk = algo.startswith("pk-")
+        rows[outcomes.loc[algo, "label"]] = {"paper (Fig. 3)": CARTPOLE_PAPER[algo],
+                                             "ours as printed": text(_as_printed(algo) if pk else algo),
+                                             "ours with the recipe": text(algo) if pk else "(no prior: the same runs)"}
+    return pd.DataFrame(rows).T
+
+
+# ---------------------------------------------------------------------------------------------
+# double pendulum (paper Fig. 3, right)
+
+IDP_PAPER = {"pk-sac": "high return from the outset, improves within a few hundred steps",
+             "pk-td3": "high return from the outset, improves within a few hundred steps",
+             "sac": "fails to learn within 80 000 steps", "td3": "fails to learn within 80 000 steps"}
+
+
+def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
+    """Per run name at step 0, at its first evaluation from step 1 000 on and at its end: the
+    evaluation return (IQM [95 %] over seeds), the balance rate (share of all evaluation episodes
+    that balanced the whole horizon) and the mean episode length; the exact LQR last."""
+    evals = logs[logs["kind"] == "eval"]
+    rows = []
+    for name in ("pk-sac", "pk-td3", _as_printed("pk-sac"), _as_printed("pk-td3"), "sac", "td3"):
+        run = evals[evals["algo"] == name]
+        for step in sorted({0, int(run.loc[run["step"] >= 1000, "step"].min()), int(run["step"].max())}):
+            at = run[run["step"] == step]
+            point, low, high = iqm_interval(at["return"])
+            rows.append({"algo": run["label"].iloc[0], "step": step, "return IQM": point, "95% low": low,
+                         "95% high": high, "balance rate": at["completed"].mean(), "mean length": at["length"].mean(),
+                         "seeds": len(at)})
+    point, low, high = iqm_interval(lqr["return"])
+    rows.append({"algo": "LQR (exact)", "step": None, "return IQM": point, "95% low": low, "95% high": high,
+                 "balance rate": 1 - lqr["fell"].mean(), "mean length": lqr["length"].mean(), "seeds": None})
+    return pd.DataFrame(rows).set_index(["algo", "step"])
+
+
+def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
+    """The paper's claim beside ours: the PK agents at 1 000 steps, SAC and TD3 at 80 000."""
+    labels = {name: label for name, label in zip(("pk-sac", "pk-td3", "sac", "td3"), ("PK-SAC", "PK-TD3", "SAC", "TD3"))}
+
+    def at(label, step):
+        row = evaluations.loc[(label, step)]
+        return f"{interval(row['return IQM'], row['95% low'], row['95% high'])}, balanced {share(row['balance rate'])}"
+    rows = {}
+    for name, label in labels.items():
+        pk = name.startswith("pk-")
+        rows[label] = {"paper": IDP_PAPER[name],
+                       "ours as printed": at(f"{label} (as printed)", 1000) if pk else at(label, idp_curves.STEPS[name]),
+                       "ours with the recipe": at(label, 1000) if pk else "(no prior: the same runs)"}
+    return pd.DataFrame(rows).T
+
+
+# ---------------------------------------------------------------------------------------------
+# Table I
+
+def cost_statistics(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per start and policy of ``idp_cost_table.csv``: mean and std (over seeds) of the return,
+    the number of policies, how many fell, how many touched the rail, the mean length."""
+    episodes = episodes.assign(rail=episodes["rail_hits"] > 0, label=episodes["policy"].map(idp_cost_table.LABELS))
+    return episodes.groupby(["initial_velocity", "label"], sort=False).agg(
+        mean=("return", "mean"), std=("return", lambda r: r.std(ddof=0)), policies=("return", "count"),
+        fell=("fell", "sum"), rail=("rail", "sum"), length=("length", "mean"))
+
+
+def cost_table(statistics: pd.DataFrame) -> pd.DataFrame:
+    """Table I: the paper beside ours (mean ± std over the seeds' policies; falls and rail contacts)."""
+    paper = idp_cost_table.PAPER
+    table = pd.DataFrame(index=paper.index)
+
+    def ours(label):
+        at = statistics.xs(label, level="label").loc[paper.index]
+        spread = [f" ± {s:.0f}" if n > 1 else "" for s, n in zip(at["std"], at["policies"])]
+        return [f"{m:.0f}{s} (fell {f}/{n}, rail {r}/{n})"
+                for m, s, f, r, n in zip(at["mean"], spread, at["fell"], at["rail"], at["policies"])]
+    for policy in ("LQR", "PK-SAC", "PK-TD3"):
+        table[f"{policy} (paper)"] = paper[policy].map(lambda x: f"{x:.0f}")
+        if policy == "LQR":
+            table["LQR (ours)"] = ours("LQR")
+            table["LQR rail-aware (ours)"] = ours("LQR (rail-aware)")
+        else:
+            table[f"{policy} (ours as printed)"] = ours(f"{policy} (as printed)")
+            table[f"{policy} (ours with the recipe)"] = ours(policy)
+    table.index.name = "initial velocity"
+    return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Mecanum (paper §V-B, Table III, Fig. 6)
+
+def mecanum_costs(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per start and policy label: mean and std (over seeds) of the tracking cost on "real"."""
+    labelled = episodes.assign(label=episodes["policy"].map(mecanum_tracking.LABELS))
+    stats = labelled.groupby(["start", "label"])["cost"].agg(["mean", lambda c: c.std(ddof=0)])
+    stats.columns = ["mean", "std"]
+    return stats
+
+
+def mecanum_table(costs: pd.DataFrame) -> pd.DataFrame:
+    """Table III: the paper's tracking errors and improvement beside ours, and the nominal LQR."""
+    paper = mecanum_tracking.PAPER
+    rows = {}
+    for start in ("upper", "lower"):
+        cost = lambda label: f"{costs.loc[(start, label), 'mean']:.2f} ± {costs.loc[(start, label), 'std']:.2f}"  # noqa: E731
+        gain = lambda label: f"{improvement(costs.loc[(start, label), 'mean'], costs.loc[(start, 'SAC'), 'mean']):.1f} %"  # noqa: E731
+        rows[start] = {"PK-SAC (paper)": f"{paper.loc[start, 'PK-SAC']:.2f}", "PK-SAC (ours as printed)": cost("PK-SAC (as printed)"),
+                       "PK-SAC (ours with the recipe)": cost("PK-SAC"), "SAC (paper)": f"{paper.loc[start, 'SAC']:.2f}",
+                       "SAC (ours)": cost("SAC"),
+                       "improvement (paper)": f"{improvement(paper.loc[start, 'PK-SAC'], paper.loc[start, 'SAC']):.1f} %",
+                       "improvement (ours as printed)": gain("PK-SAC (as printed)"),
+                       "improvement (ours with the recipe)": gain("PK-SAC"),
+                       "LQR nominal (ours)": f"{costs.loc[(start, 'LQR'), 'mean']:.2f}"}
+    table = pd.DataFrame(rows).T
+    table.index.name = "start"
+    return table
+
+
+def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:
+    """Total variation Σ|a_{t+1} − a_t| of δv and δω from `start`, per agent label: mean and std
+    over seeds (paper Fig. 6: PK-SAC's actions fluctuate less)."""
+    runs = steps[(steps["start"] == start) & (steps["policy"] != mecanum_tracking.LQR)]
+    runs = runs.assign(label=runs["policy"].map(mecanum_tracking.LABELS))
+    variation = (runs.groupby(["label", "seed"])[["dv", "domega"]].agg(total_variation)
+                 .groupby("label").agg(["mean", lambda v: v.std(ddof=0)]))
+    variation.columns = [f"{signal} TV {stat}" for signal in ("δv", "δω") for stat in ("mean", "std")]
+    return variation
+
+
+# ---------------------------------------------------------------------------------------------
+# the studies beyond the paper
+
+def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
+    """:func:`pkpaper.experiments.pk_ablation.aggregate` plus the lowest point of each IQM curve
+    after step 0 over its value at step 0."""
+    table = pk_ablation.aggregate(per_run)
+    curves = iqm_curves(logs)
+    floor = {}
+    for name, curve in curves.groupby("algo"):
+        algo, variant = next((a, v) for a in pk_ablation.ALGORITHMS for v in pk_ablation.VARIANTS
+                             if name == f"{a}-{pk_ablation.PREFIX}{v}")
+        floor[(algo.upper(), pk_ablation.LABELS[variant])] = (curve.loc[curve["step"] > 0, "iqm"].min()
+                                                              / curve.loc[curve["step"] == 0, "iqm"].iloc[0])
+    table["IQM curve min / prior"] = pd.Series(floor)
+    return table
+
+
+def ablation_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per variant, for each agent: seeds reaching 475 (median steps) and the worst evaluation
+    after step 0 over the prior's (IQM over seeds)."""
+    def cell(row):
+        median = f" (median {row['median steps to 475']:.0f})" if row["reached 475"][0] != "0" else ""
+        return f"{row['reached 475']}{median}; {row['min / prior']:.2f}"
+    cells = table.apply(cell, axis=1).unstack("algo")
+    return cells.loc[[pk_ablation.LABELS[v] for v in pk_ablation.VARIANTS], ["PK-SAC", "PK-TD3", "PK-PG"]]
+
+
+TASK_NAMES = {CARTPOLE: "CartPole", DOUBLE_PENDULUM: "double pendulum"}
+
+
+def knowledge_table(aggregate: pd.DataFrame) -> pd.DataFrame:
+    """The model-knowledge study per task, condition and agent (IQM [95 %] over seeds): the prior
+    (squashed as the PK actors apply it; clipped in brackets where it differs by more than 5 %),
+    the normalised areas, the final return and balance rate, the LQR on the learned ψ alone."""
+    def cell(row, metric, digits):
+        if pd.isna(row.get(metric)):
+            return ""
+        return interval(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], digits)
+
+    def prior_cell(row, metric, digits):
+        squashed, clipped = row.get(f"prior_squashed_{metric}"), row.get(f"prior_lqr_{metric}")
+        if squashed is None or pd.isna(squashed):
+            return ""
+        differs = abs(clipped - squashed) > 0.05 * max(abs(squashed), 1e-9)
+        return f"{squashed:.{digits}f}" + (f" ({clipped:.{digits}f})" if differs else "")
+    rows = [{"task": TASK_NAMES[r["env"]], "condition": r["condition"], "agent": r["algo"],
+             "prior return": prior_cell(r, "return", 0), "prior balanced": prior_cell(r, "balanced", 2),
+             "area": cell(r, "auc", 2), "area, PK budget": cell(r, "auc_pk_budget", 2),
+             "final return": cell(r, "final_return", 0), "final balanced": cell(r, "final_balanced", 2),
+             "LQR on learned ψ": cell(r, "learned_squashed_return", 0),
+             "its balance": cell(r, "learned_squashed_balanced", 2)} for _, r in aggregate.iterrows()]
+    return pd.DataFrame(rows)
+
+
+def knowledge_counts(runs: pd.DataFrame, eps_logs: pd.DataFrame) -> pd.DataFrame:
+    """Per-run counts beyond the IQM: CartPole ε runs that ever evaluate below 500, and
+    double-pendulum PK runs whose learned-ψ LQR alone (squashed) balances no start."""
+    cartpole_eps = runs[(runs["env"] == CARTPOLE) & runs["condition"].str.startswith("eps-")]
+    evals = eps_logs[eps_logs["kind"] == "eval"]
+    below = int((evals.groupby(["algo", "seed"])["return"].min() < 500).sum())
+    idp_pk = runs[(runs["env"] == DOUBLE_PENDULUM) & (runs["condition"] != "none")]
+    fallen = int((idp_pk["learned_squashed_balanced"] == 0).sum())
+    return pd.DataFrame({"runs": [below, fallen], "of": [len(cartpole_eps), len(idp_pk)]},
+                        index=["CartPole ε runs with an evaluation below 500",
+                               "double-pendulum PK runs whose learned-ψ LQR balances no start"])
+
+
+def psi_ratios(psi: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """Per task: ψ/ψ_true per condition and parameter at step 0 and at each run's last evaluation
+    (trimmed mean, 25 % cut at each end, over both agents' seeds)."""
+    from scipy import stats
+    last = psi[psi["step"] == psi.groupby(["env", "condition", "algo", "seed"])["step"].transform("max")]
+    tables = {}
+    for env_id, name in TASK_NAMES.items():
+        start = psi[(psi["env"] == env_id) & (psi["step"] == 0)].groupby(["condition", "parameter"])["ratio"].mean()
+        end = last[last["env"] == env_id].groupby(["condition", "parameter"])["ratio"].agg(
+            lambda r: stats.trim_mean(r, 0.25))
+        tables[name] = pd.concat({"start": start.unstack(), "end": end.unstack()}, axis=1).round(2)
+    return tables
+
+
+def policy_gradient_table(logs: pd.DataFrame, threshold: float = cartpole_curves.THRESHOLD) -> pd.DataFrame:
+    """PPO, PK-PPO, PG and PK-PG on CartPole: seeds reaching `threshold`, median steps, final
+    return (IQM [95 %]), the prior (step 0), its range over seeds, the lowest evaluation after step 0."""
+    per_run = steps_to_threshold(logs, threshold)
+    rows = {}
+    for name, group in per_run.groupby("algo"):
+        reached, (point, low, high) = group["steps"].dropna(), iqm_interval(group["final_return"])
+        evals = logs[(logs["algo"] == name) & (logs["kind"] == "eval")]
+        rows[evals["label"].iloc[0]] = {
+            "reached 475": f"{len(reached)}/{len(group)}",
+            "median steps to 475": f"{reached.median():.0f}" if len(reached) else "",
+            "final return (IQM)": interval(point, low, high),
+            "prior (step 0, IQM)": f"{iqm_interval(group['first_return'])[0]:.0f}",
+            "step 0, range over seeds": f"{group['first_return'].min():.0f}–{group['first_return'].max():.0f}",
+            "lowest evaluation after step 0": f"{evals.loc[evals['step'] > 0, 'return'].min():.0f}"}
+    return pd.DataFrame(rows).T.loc[["PK-PPO", "PPO", "PK-PG", "PG"]]
+
+
+def lqr_baselines_table(table: pd.DataFrame) -> pd.DataFrame:
+    """``lqr_baselines.csv`` with display names: per task, policy, starts and protocol, the mean
+    return, the balance rate, and the returns of the episodes that fell."""
+    shown = table.assign(task=table["task"].map(TASK_NAMES), policy=table["policy"].map(lqr_baselines.POLICIES))
+    failed = [f"{lo:.0f} … {hi:.0f}" if pd.notna(lo) else "" for lo, hi in
+              zip(shown.get("failed_return_min", np.nan), shown.get("failed_return_max", np.nan))]
+    return pd.DataFrame({"task": shown["task"], "policy": shown["policy"], "starts": shown["starts"],
+                         "protocol": shown["protocol"].fillna(""), "episodes": shown["episodes"],
+                         "mean return": shown["return_mean"].map(lambda x: f"{x:.4g}"),
+                         "balanced": [share(b) if pd.notna(b) else "" for b in shown.get("balanced", np.nan)],
+                         "returns of the falls": failed})
+
+
+def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Our SAC and TD3 on Pendulum-v1 (IQM [95 %] over seeds at each reported step) beside the
+    peer's return."""
+    steps = [c for c in table.columns if c.startswith("eval_")]
+    rows = {}
+    for algo, runs in table.groupby("algo"):
+        rows[algo.upper()] = {**{f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " "):
+                                 interval(*iqm_interval(runs[c])) for c in steps},
+                              "SB3 (rl-baselines3-zoo)": f"{pendulum_validation.PEER[algo]:.0f}"}
+    return pd.DataFrame(rows).T
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's claims, checked
+
+def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame, mecanum: pd.DataFrame,
+                 variation: pd.DataFrame) -> pd.DataFrame:
+    """The paper's claims with ours as printed and with the recipe, and whether each holds.
+
+    Arguments: :func:`cartpole_outcomes`, :func:`idp_evaluations`, :func:`cost_statistics`,
+    :func:`mecanum_costs`, :func:`action_variation`."""
+    rows = []
+
+    def add(claim, paper, check: Callable[[str], tuple[bool, str]]):
+        printed, recipe = check(PAPER_VARIANT), check("")
+        rows.append({"claim": claim, "paper": paper, "as printed": printed[1], "holds as printed": printed[0],
+                     "with the recipe": recipe[1], "holds with the recipe": recipe[0]})
+
+    def named(algo, variant):
+        return f"{algo}-{variant}" if variant else algo
+
+    def cartpole_speed(variant):
+        texts, holds = [], True
+        for pk, base in (("pk-sac", "sac"), ("pk-td3", "td3")):
+            row, ref = cartpole.loc[named(pk, variant)], cartpole.loc[base]
+            all_reached = row["reached"] == row["seeds"]
+            fast = all_reached and (not ref["reached"] or row["median_steps"] <= 0.5 * ref["median_steps"])
+            holds &= bool(fast)
+            median = f"median {row['median_steps']:.0f}" if row["reached"] else "never"
+            texts.append(f"{row['label']} {row['reached']}/{row['seeds']} ({median} vs {ref['median_steps']:.0f})")
+        return holds, "; ".join(texts)
+    add("CartPole: PK-SAC and PK-TD3 reach 475 in every seed, in at most half the median steps of SAC / TD3",
+        "faster than SAC / TD3 (Fig. 3a)", cartpole_speed)
+
+    def cartpole_floor(variant):
+        ratios = {cartpole.loc[named(pk, variant), "label"]: cartpole.loc[named(pk, variant), "min_over_prior"]
+                  for pk in ("pk-sac", "pk-td3", "pk-pg")}
+        return all(r >= 0.5 for r in ratios.values()), ", ".join(f"{k} {v:.2f}" for k, v in ratios.items())
+    add("CartPole: no PK agent's IQM evaluation falls below half its prior's", "(not stated)", cartpole_floor)
+
+    def pg(variant):
+        row, ref = cartpole.loc[named("pk-pg", variant)], cartpole.loc["pg"]
+        holds = row["final"] > ref["final"] and row["reached"] > 0 and ref["reached"] == 0
+        return bool(holds), f"final {row['final']:.0f} vs {ref['final']:.0f}; reached {row['reached']}/{row['seeds']} vs {ref['reached']}/{ref['seeds']}"
+    add("CartPole: PK-PG ends above PG and reaches 475 where PG does not", "PK-PG succeeds where PG fails", pg)
+
+    def idp_outset(variant):
+        texts, holds = [], True
+        for pk, base in (("PK-SAC", "SAC"), ("PK-TD3", "TD3")):
+            label = f"{pk} (as printed)" if variant else pk
+            run = idp.xs(label, level="algo")
+            at_1000, at_end = run.loc[1000], idp.loc[(base, idp_curves.STEPS[base.lower()])]
+            prior = run.loc[0, "balance rate"]
+            kept = bool((run.loc[run.index > 0, "balance rate"] >= prior).all())
+            holds &= bool(at_1000["return IQM"] > at_end["return IQM"]) and kept
+            texts.append(f"{pk} {at_1000['return IQM']:.0f} vs {base} {at_end['return IQM']:.0f}; "
+                         f"balance {share(run['balance rate'].min())}–{share(run['balance rate'].max())} (prior {share(prior)})")
+        return holds, "; ".join(texts)
+    add("Double pendulum: PK agents at 1 000 steps beat SAC / TD3 at 80 000, and never balance less often than their prior",
+        "high return from the outset; SAC and TD3 fail beyond 80 000 steps (Fig. 3b)", idp_outset)
+
+    def table_one(variant):
+        lqr = costs.xs("LQR", level="label")["mean"]
+        texts, holds = [], True
+        for pk in ("PK-SAC", "PK-TD3"):
+            at = costs.xs(f"{pk} (as printed)" if variant else pk, level="label")
+            above = at["mean"] > lqr.loc[at.index]
+            fall_share = at["fell"].sum() / at["policies"].sum()
+            holds &= bool(above.all()) and fall_share <= 0.5
+            texts.append(f"{pk} above on {int(above.sum())}/{len(above)} rows, fell in {share(fall_share)}")
+        return holds, "; ".join(texts)
+    add("Double pendulum, Table I: PK-SAC and PK-TD3 above the exact LQR on every row, and not by falling sooner "
+        "(at most half the episodes fall)", "PK −710 … −1 013 against LQR −10 445 … −11 636", table_one)
+
+    def tracking(variant):
+        label = "PK-SAC (as printed)" if variant else "PK-SAC"
+        gains = {start: improvement(mecanum.loc[(start, label), "mean"], mecanum.loc[(start, "SAC"), "mean"])
+                 for start in ("upper", "lower")}
+        paper = {start: improvement(mecanum_tracking.PAPER.loc[start, "PK-SAC"], mecanum_tracking.PAPER.loc[start, "SAC"])
+                 for start in gains}
+        holds = all(gains[s] >= round(paper[s], 1) for s in gains)
+        return holds, f"upper {gains['upper']:.1f} %, lower {gains['lower']:.1f} %"
+    add('Mecanum ("real", zero-shot): PK-SAC\'s tracking cost at least as far below SAC\'s as in the paper',
+        "27.3 % (upper), 39.9 % (lower) below SAC (Table III)", tracking)
+
+    def prior_kept(variant):
+        label = "PK-SAC (as printed)" if variant else "PK-SAC"
+        texts, holds = [], True
+        for start in ("upper", "lower"):
+            ours, lqr = mecanum.loc[(start, label), "mean"], mecanum.loc[(start, "LQR"), "mean"]
+            holds &= bool(ours <= lqr)
+            texts.append(f"{start} {ours:.2f} vs {lqr:.2f}")
+        return holds, "; ".join(texts)
+    add("Mecanum: PK-SAC no worse than its prior, the nominal LQR, from either start", "(not stated)", prior_kept)
+
+    def smooth(variant):
+        label = "PK-SAC (as printed)" if variant else "PK-SAC"
+        ours, sac = variation.loc[label], variation.loc["SAC"]
+        holds = bool(ours["δv TV mean"] < sac["δv TV mean"] and ours["δω TV mean"] < sac["δω TV mean"])
+        return holds, (f"δv {ours['δv TV mean']:.2f} vs {sac['δv TV mean']:.2f}, "
+                       f"δω {ours['δω TV mean']:.2f} vs {sac['δω TV mean']:.2f}")
+    add("Mecanum: PK-SAC's actions vary less than SAC's (total variation from the lower start)",
+        "less fluctuation than SAC (Fig. 6)", smooth)
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# the page
+
+def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
+    """Every table the results page needs, computed from the stored runs and summaries in `data`."""
+    cartpole_logs = load_runs(cartpole_curves.jobs(quick=False), data)
+    idp_logs = load_runs(idp_curves.jobs(quick=False), data)
+    tables = {"cartpole": cartpole_outcomes(cartpole_logs),
+              "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
+              "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
+              "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
+              "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
+              "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
+    ablation_logs = load_runs(pk_ablation.jobs(quick=False), data)
+    tables["ablation"] = ablation_table(load_table("pk_ablation.csv", data), ablation_logs)
+    runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
+    tables["knowledge"] = model_knowledge.aggregate(runs, priors)
+    eps_jobs = [job for job in model_knowledge.pk_jobs(quick=False)
+                if job.env_id == CARTPOLE and job.variant.startswith(model_knowledge.PREFIX + "eps-")]
+    tables["knowledge_counts"] = knowledge_counts(runs, load_runs(eps_jobs, data))
+    pg_jobs = [job for job in cartpole_curves.jobs(quick=False) if job.algo in ("pg", "pk-pg") and not job.variant]
+    tables["policy_gradient"] = policy_gradient_table(load_runs(model_knowledge.ppo_jobs(quick=False) + pg_jobs, data))
+    tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
+    tables["pendulum"] = pendulum_table(load_table("pendulum_validation.csv", data))
+    return tables
+
+
+def render_results(data: Path = DATA) -> str:
+    """The markdown of ``docs/results.md`` from the results stored in `data`."""
+    t = load_all(data)
+    lqr = t["cartpole_lqr"]["return"]
+    sections = [
+        "# Results",
+        "Generated by `python -m pkpaper docs` (part of `make figures`) from the stored results in `data/`, whose "
+        "provenance is in `data/README.md`; do not edit by hand. Every number here is computed by `pkpaper.claims` "
+        "(tested in `tests/test_claims.py`). Aggregates over seeds are interquartile means (IQM) with 95 % percentile "
+        "bootstrap intervals (`pkpaper.stats`). Every PK agent runs twice: **as printed** (its algorithm's stock "
+        "settings, as in the paper) and **with the recipe** ([recipe.md](recipe.md)). The notebooks in `notebooks/` "
+        "draw the figures from the same data.",
+        "## The paper's claims",
+        markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"]), index=False),
+        "## CartPole from the wrong ψ (Fig. 3a)",
+        "`notebooks/01_cartpole_curves.ipynb`, `figures/cartpole_curves.png`; settings in "
+        "`pkpaper/experiments/cartpole_curves.py`. Seeds reaching 475, the median step at which they did, the final "
+        "evaluation return, and for PK agents the lowest point of the IQM curve after step 0 over the prior's (step 0). "
+        f"The LQR designed on the wrong ψ scores {lqr.mean():.1f} ± {lqr.std(ddof=0):.1f} over {len(lqr)} episodes "
+        "(paper: about 100).",
+        markdown(cartpole_table(t["cartpole"])),
+        "## Double pendulum (Fig. 3b)",
+        "`notebooks/02_idp_curves.ipynb`, `figures/idp_curves.png`; settings in `pkpaper/experiments/idp_curves.py`. "
+        "Widened initial states, the charged protocol ([environments.md](environments.md)); balance rate: the share "
+        "of evaluation episodes that stayed up for all 1 000 steps.",
+        markdown(idp_table(t["idp"])),
+        "Evaluation at step 0 (the prior, for PK agents), at 1 000 steps and at the end of each run:",
+        markdown(t["idp"].reset_index().assign(step=lambda f: f["step"].map(lambda s: "" if pd.isna(s) else f"{s:.0f}")),
+                 index=False),
+        "## Table I: cost against the LQR",
+        "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
+        f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "
+        "is better; ours: mean ± std over the seeds' final policies.",
+        markdown(cost_table(t["costs"]).T),
+        "## Mecanum tracking, sim to \"real\" (Table III, Fig. 6)",
+        "`notebooks/04_mecanum_tracking.ipynb`; there is no robot: \"real\" is a harder configuration of our simulator "
+        "that no policy saw in training ([environments.md](environments.md)). Tracking cost, lower is better (mean ± "
+        "std over seeds).",
+        markdown(mecanum_table(t["mecanum"]).T),
+        "Action smoothness from the lower start (total variation per episode, mean and std over seeds):",
+        markdown(t["variation"].map(lambda x: f"{x:.2f}")),
+        "## Ablation of the recipe (CartPole)",
+        "`notebooks/05_pk_ablation.ipynb`; settings in `pkpaper/experiments/pk_ablation.py`. Per variant: seeds "
+        "reaching 475 (median step), and the worst evaluation after step 0 over the prior's (IQM over seeds).",
+        markdown(ablation_summary(t["ablation"])),
+        "## How much model knowledge is enough",
+        "`notebooks/06_model_knowledge.ipynb`; the conditions in [model_knowledge.md](model_knowledge.md). Area: the "
+        "mean over evaluations of (R − R_zero force)/(R_exact LQR − R_zero force); \"PK budget\": within the PK runs' "
+        "budget.",
+        markdown(knowledge_table(t["knowledge"]), index=False),
+        markdown(t["knowledge_counts"]),
+        "PPO and PK-PPO beside PG and PK-PG on CartPole from the wrong ψ:",
+        markdown(t["policy_gradient"]),
+        "## Validations",
+        "The classical LQR baselines and the double pendulum's fall protocols (`pkpaper/experiments/lqr_baselines.py`):",
+        markdown(t["lqr_baselines"], index=False),
+        "Our SAC and TD3 against Stable-Baselines3's on `Pendulum-v1` (`pkpaper/experiments/pendulum_validation.py`; "
+        "deterministic evaluation return, higher is better):",
+        markdown(t["pendulum"]),
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+def write_results(data: Path = DATA, path: Path = DOCS / "results.md") -> Path:
+    """Render :func:`render_results` into `path` (``docs/results.md``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render_results(data))
+    return path

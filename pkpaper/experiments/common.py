@@ -1,0 +1,36 @@
+"""What every experiment module shares: the :class:`Experiment` record and the as-printed twins of
+PK jobs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from pkpaper.recipe import PAPER_AS_PRINTED
+from pkpaper.runner import Job
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A named set of runs and the summary computed from them.
+
+    Attributes:
+        jobs: ``jobs(quick) -> list[Job]``.
+        summarise: ``summarise(out, quick)`` writes the experiment's tables into `out` once its
+            runs are finished.
+    """
+
+    jobs: Callable[[bool], list[Job]]
+    summarise: Callable[[Path, bool], None]
+
+
+PAPER_VARIANT = "paper"
+"""The variant name of the PK runs as printed."""
+
+
+def with_paper_variants(jobs: list[Job]) -> list[Job]:
+    """`jobs` followed by each PK job's twin as printed (variant :data:`PAPER_VARIANT`,
+    :data:`~pkpaper.recipe.PAPER_AS_PRINTED`)."""
+    return jobs + [replace(job, config={**job.config, **PAPER_AS_PRINTED}, variant=PAPER_VARIANT)
+                   for job in jobs if job.is_pk]

@@ -1,0 +1,148 @@
+"""The performance page: what the PK module costs, computed from the timing scripts' CSVs in
+``benchmarks/results/`` and rendered into ``docs/performance.md`` (with the DARE layer's figure).
+
+Like :mod:`pkpaper.claims` for results, no number on that page is typed: ``python -m pkpaper
+docs`` (part of ``make figures``) regenerates it from the CSVs, and ``make benchmarks`` remeasures
+them. Timings are of this project's 2-core CPU machine; ratios within one run are the meaningful
+numbers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from pkpaper.claims import markdown
+from pkpaper.paths import BENCHMARK_RESULTS, DOCS
+from pkpaper.plotting import save_figure, use_style
+
+TARGETS = {"PK-SAC / SAC per training step": ("≤", 1.1), "PK-TD3 / TD3 per training step": ("≤", 1.1),
+           "PK actor / MLP actor, forward + backward": ("≤", 1.5), "our SAC / SB3 SAC, steps per second": ("≥", 1.0),
+           "make reproduce on 2 workers, replayed (h)": ("≤", 2.0)}
+"""The performance targets (issue #23 of this project) per measure: comparison and bound."""
+
+STEP_PARTS = {"base": "baseline step", "prior_apply": "prior û applied (constant K)", "gain": "K(ψ)",
+              "dare_solve": "of it: DARE solve", "dare_backward": "of it: DARE backward",
+              "psi_penalty": "ψ penalty", "residual_penalty": "δu penalty"}
+"""Columns of ``step_parts.csv`` (ms per environment step) and what they measure (``benchmarks/step_profile.py``)."""
+
+TASKS = {"pkpaper/CartPoleContinuous-v0": "CartPole", "pkpaper/InvertedDoublePendulumQuadratic-v0": "double pendulum",
+         "pkpaper/MecanumTrack-v0": "Mecanum"}
+
+
+def _read(results: Path, name: str) -> pd.DataFrame:
+    path = Path(results) / name
+    if not path.exists():
+        raise FileNotFoundError(f"missing benchmark result {path}: run `make benchmarks`")
+    return pd.read_csv(path)
+
+
+def targets_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """Each target's measure on CartPole and the double pendulum (or once), its bound and whether it is met."""
+    profile = _read(results, "step_profile.csv").set_index(["env", "variant"])["time_per_step_vs_base"]
+    actor = _read(results, "pk_actor.csv").set_index("actor")["forward_backward_ms"]
+    agents = _read(results, "agents.csv")
+    totals = _read(results, "reproduce_budget_totals.csv").set_index("suite")
+    envs = ("pkpaper/CartPoleContinuous-v0", "pkpaper/InvertedDoublePendulumQuadratic-v0")
+    measured = {
+        "PK-SAC / SAC per training step": [profile[(env, "pk-sac")] for env in envs],
+        "PK-TD3 / TD3 per training step": [profile[(env, "pk-td3")] for env in envs],
+        "PK actor / MLP actor, forward + backward": [actor["pk"] / actor["mlp"]],
+        "our SAC / SB3 SAC, steps per second": list(agents["our_sac_vs_sb3_sac"].dropna()),
+        "make reproduce on 2 workers, replayed (h)": [totals.loc["make reproduce", "replayed_wall_s_2_workers"] / 3600],
+    }
+    rows = []
+    for measure, values in measured.items():
+        sign, bound = TARGETS[measure]
+        met = all(v <= bound for v in values) if sign == "≤" else all(v >= bound for v in values)
+        rows.append({"measure": measure, "measured": ", ".join(f"{v:.2f}" for v in values),
+                     "target": f"{sign} {bound:g}", "met": met})
+    return pd.DataFrame(rows)
+
+
+def step_parts_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """PK's time per training step split into its parts, ms per step."""
+    parts = _read(results, "step_parts.csv")
+    table = parts.assign(task=parts["env"].map(TASKS), agent=parts["base"].str.upper())
+    return table.set_index(["task", "agent"])[[c for c in STEP_PARTS if c != "base"]].rename(columns=STEP_PARTS)
+
+
+def dlqr_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """Forward + backward time per call (ms, median) of the DARE layer and its two references."""
+    timing = _read(results, "dlqr.csv")
+    timing["case"] = [f"n={r.n}, m={r.m}, batch {r.batch}" for r in timing.itertuples()]
+    table = timing.pivot(index="case", columns="method", values="total_ms")[["pkpaper", "scipy+kronecker", "unrolled"]]
+    return table.loc[timing["case"].unique()]
+
+
+def plot_dlqr(table: pd.DataFrame) -> plt.Figure:
+    """Bars of :func:`dlqr_table` on a log scale."""
+    use_style()
+    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    colors = {"pkpaper": "#1f5fa8", "scipy+kronecker": "#e69f9a", "unrolled": "#aaaaaa"}
+    labels = {"pkpaper": "pkpaper (doubling + adjoint)", "scipy+kronecker": "SciPy loop + Kronecker (paper)",
+              "unrolled": "autograd, 200 Riccati steps"}
+    width = 0.27
+    for i, method in enumerate(table.columns):
+        ax.bar(np.arange(len(table)) + (i - 1) * width, table[method], width, color=colors[method], label=labels[method])
+    ax.set_xticks(np.arange(len(table)), [c.replace(", batch", "\nbatch") for c in table.index])
+    ax.set(yscale="log", ylabel="forward + backward (ms, median)", title="Differentiable LQR: time per call")
+    ax.set_ylim(top=table.to_numpy().max() * 8)
+    ax.legend(ncols=3, fontsize=8, loc="upper center")
+    return fig
+
+
+def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
+    """The markdown of ``docs/performance.md`` from the CSVs in `results`."""
+    dlqr = dlqr_table(results)
+    envs = _read(results, "envs.csv").assign(env=lambda f: f["env"].map(TASKS))
+    ray = _read(results, "ray_sweep.csv")[["backend", "jobs", "steps_per_job", "workers", "wall_s"]]
+    totals = _read(results, "reproduce_budget_totals.csv").set_index("suite")
+    hours = (totals[["replayed_wall_s_2_workers", "free_pk_wall_s_2_workers"]] / 3600).map(lambda h: f"{h:.2f}")
+    totals = pd.concat([totals[["runs", "core_s"]], hours.rename(columns={
+        "replayed_wall_s_2_workers": "replayed on 2 workers (h)", "free_pk_wall_s_2_workers": "with a free PK module (h)"})],
+        axis=1)
+    sections = [
+        "# Performance",
+        "Generated by `python -m pkpaper docs` (part of `make figures`) from the CSVs in `benchmarks/results/`, which "
+        "`make benchmarks` remeasures (provenance in `benchmarks/results/README.md`); do not edit by hand. Measured on "
+        "this project's 2-core CPU machine, one torch thread; ratios within one run are the meaningful numbers.",
+        "## Targets",
+        markdown(targets_table(results), index=False),
+        "Per training step: `benchmarks/step_profile.py` (the variants interleaved phase by phase, medians; PK with the "
+        "recipe, calibration excluded). PK actor: `benchmarks/pk_actor_bench.py` (batch 100, 256×256, a new ψ each "
+        "call). Our SAC against SB3's: `benchmarks/agent_bench.py`. `make reproduce`: `benchmarks/reproduce_budget.py` "
+        "replays the 2-worker pool from the stored runs' wall times.",
+        "## Where PK's time per step goes",
+        "Milliseconds per environment step, each part the difference between two of `step_profile.py`'s variants "
+        "(the DARE's share timed inside training):",
+        markdown(step_parts_table(results).map(lambda x: f"{x:.2f}")),
+        "## The differentiable LQR layer",
+        "`benchmarks/dlqr_bench.py`: forward + backward per call (ms, median) of `pkpaper.dlqr` against the paper's "
+        "recipe (SciPy's solver looped over the batch, Proposition 1's Kronecker backward) and autograd through 200 "
+        "unrolled Riccati steps.",
+        "![DARE layer timing](../figures/dlqr_timing.png)",
+        markdown(dlqr.map(lambda x: f"{x:.3g}")),
+        "## Environments, sweeps and the full rerun",
+        "Environment steps per second (`benchmarks/env_bench.py`):",
+        markdown(envs, index=False),
+        "A two-job sweep on the process pool and on Ray, Ray's start-up included (`benchmarks/ray_sweep_bench.py`):",
+        markdown(ray, index=False),
+        "Each suite's one-core seconds and its 2-worker wall time, replayed from the stored runs "
+        "(`benchmarks/reproduce_budget.py`; \"free PK module\": every PK run at its baseline's time per step):",
+        markdown(totals),
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+def write_performance(results: Path = BENCHMARK_RESULTS, path: Path = DOCS / "performance.md") -> Path:
+    """Write :func:`render_performance` into `path` and the DARE layer's figure into ``figures/``."""
+    fig = plot_dlqr(dlqr_table(results))
+    save_figure(fig, "dlqr_timing")
+    plt.close(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render_performance(results))
+    return path

@@ -1,0 +1,163 @@
+"""The PK training recipe: how a PK actor keeps its LQR prior while an RL algorithm trains it.
+
+The paper trains the PK actor with its algorithm's stock settings (§V-A). The recipe adds three
+parts, each a field of :class:`Recipe`, each off in :data:`PAPER_AS_PRINTED`
+(``docs/recipe.md`` explains why; ``notebooks/05_pk_ablation.ipynb`` measures each part):
+
+* ``residual_penalty`` β — a restoring force on δu: the actor loss gains β·s·mean(δu²);
+* ``psi_penalty`` w — a restoring force on ψ: + w·s·Σ (log ψ − log ψ₀)², a Gaussian prior on
+  log ψ around its initial value;
+* ``calibrate_exploration`` — before training, the largest exploration scale σ of
+  :data:`EXPLORATION_GRID` under which the noisy prior keeps ``exploration_keep`` of its return
+  (measured between the uniform-random policy and the noiseless prior) becomes the agent's
+  initial exploration (:func:`calibrate_exploration`).
+
+s is the batch's mean |Q| (SAC, TD3) or mean |Â| (PG, PPO), detached, so that the penalties are
+relative to the objective's own scale (the normalisation of TD3+BC, Fujimoto & Gu 2021). δu is
+measured in the units the actor forms its mean in (pre-tanh multiples of a_max for SAC/TD3,
+action units for PG/PPO).
+
+The recipe belongs to the PK actor (:mod:`pkpaper.pk`), not to the algorithm: an actor offers
+``regularizer(obs, scale)``, ``parameter_groups(lr)`` and ``calibrate_exploration(policy, env,
+seed)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with "nothing to add", so
+the agents in :mod:`pkpaper.agents` train any actor without knowing of the recipe.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, evaluate_policy, validate
+
+
+@dataclass
+class Recipe:
+    """The recipe's settings for one PK actor; the defaults are the recipe (``docs/recipe.md``)."""
+
+    residual_penalty: float = 1.0
+    """β of the restoring penalty β·s·mean(δu²) on the residual (s: mean |Q| or |Â|); ≥ 0."""
+    psi_penalty: float = 1e-3
+    """w of the restoring penalty w·s·Σ (log ψ − log ψ₀)² on the unknown parameters; ≥ 0."""
+    calibrate_exploration: bool = True
+    """Set the agent's exploration scale by :func:`calibrate_exploration` before training: TD3's
+    noise std, SAC's σ (start and upper bound), PG/PPO's initial σ."""
+    exploration_keep: float = 0.5
+    """Share of the prior's return (above the uniform-random policy's) that the noisy prior must
+    keep; in (0, 1]."""
+    psi_lr: float | None = None
+    """Adam learning rate of log ψ; ``None``: the actor's own; else > 0."""
+    freeze_psi: bool = False
+    """Keep ψ at its initial value (ablation "δu only")."""
+    freeze_residual: bool = False
+    """Keep δu at zero (ablation "ψ only"); SAC's σ still trains."""
+
+    def __post_init__(self):
+        validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT)
+        if self.psi_lr is not None:
+            validate(self, psi_lr=POSITIVE)
+
+
+PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "calibrate_exploration": False}
+"""Recipe overrides that switch it off: the PK agents with their algorithms' stock settings, as
+the paper prints them."""
+
+EXPLORATION_GRID = (0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
+"""Candidate exploration scales σ, as fractions of the action box's half-width, largest first."""
+
+CALIBRATION_EPISODES = 10
+"""Episodes per candidate σ (and for the noiseless and uniform-random references)."""
+
+CALIBRATION_SEED_OFFSET = 30_000
+"""Calibration episodes start from seeds ``seed + 30_000`` onwards, apart from evaluation's."""
+
+
+class RecipeHooks:
+    """The recipe's side of the actor contract, mixed into the PK actors of :mod:`pkpaper.pk`
+    before their network base class. The actor provides ``prior`` (a
+    :class:`~pkpaper.pk.PKController`), ``residual(obs)`` and ``residual_parameters()``; call
+    :meth:`_init_recipe` at the end of ``__init__``, which takes ψ₀ as ψ is then."""
+
+    def _init_recipe(self, recipe: Recipe | None) -> None:
+        self.recipe = recipe if recipe is not None else Recipe()
+        self._log_psi0 = [p.detach().clone() for p in self.prior.model.log_psi.values()]
+
+    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
+        """β·s·mean(δu(obs)²) + w·s·Σ(log ψ − log ψ₀)² with s = `scale` detached, as float32, or
+        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm)."""
+        beta, weight = self.recipe.residual_penalty, self.recipe.psi_penalty
+        if not (beta or weight):
+            return None
+        penalty = torch.zeros((), dtype=torch.float64)
+        if beta:
+            penalty = penalty + beta * self.residual(obs).pow(2).mean()
+        if weight:
+            drift = sum((p - p0).pow(2) for p, p0 in zip(self.prior.model.log_psi.values(), self._log_psi0))
+            penalty = penalty + weight * drift
+        return (scale.detach() * penalty).to(torch.float32)
+
+    def parameter_groups(self, lr: float) -> list[dict]:
+        """Adam's parameter groups: the parameters in their usual order minus those the recipe
+        freezes, at `lr`; with ``psi_lr``, ψ in a second group at that rate."""
+        frozen: set[int] = set()
+        if self.recipe.freeze_psi:
+            frozen |= {id(p) for p in self.prior.parameters()}
+        if self.recipe.freeze_residual:
+            frozen |= {id(p) for p in self.residual_parameters()}
+        trained = [p for p in self.parameters() if id(p) not in frozen]
+        if self.recipe.psi_lr is None:
+            return [{"params": trained, "lr": lr}]
+        psi = {id(p) for p in self.prior.parameters()}
+        return [{"params": [p for p in trained if id(p) not in psi], "lr": lr},
+                {"params": [p for p in trained if id(p) in psi], "lr": self.recipe.psi_lr}]
+
+    def calibrate_exploration(self, policy: Callable[[np.ndarray], np.ndarray], env: gym.Env, seed: int) -> dict | None:
+        """:func:`calibrate_exploration` of the deterministic `policy` on `env` if the recipe asks
+        for it (from seeds ``seed + CALIBRATION_SEED_OFFSET``), else ``None``."""
+        if not self.recipe.calibrate_exploration:
+            return None
+        return calibrate_exploration(policy, env, self.recipe.exploration_keep, seed + CALIBRATION_SEED_OFFSET)
+
+
+def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: int = CALIBRATION_EPISODES) -> dict:
+    """The largest σ of :data:`EXPLORATION_GRID` (× the box's half-width) whose noisy policy keeps `keep`
+    of the noiseless policy's return above the uniform-random policy's.
+
+    `act(obs)` is the deterministic policy; the noisy one adds N(0, σ²) per action dimension and
+    clips to the box (TD3's exploration; SAC's and PG's are the same to first order). Every
+    candidate runs `episodes` episodes from the same seeds (``seed`` onwards) with its own seeded
+    noise. If the policy is no better than uniform random, exploration cannot spoil it: the
+    largest σ is taken. If none keeps enough, the smallest is taken.
+
+    Returns ``{"sigma": σ in action units, "fraction": σ / half-width, "prior_return", "random_return",
+    "returns": {fraction: mean return}}``.
+    """
+    if not 0 < keep <= 1:
+        raise ValueError(f"exploration_keep must be in (0, 1], got {keep}")
+    space = env.action_space
+    half_width = float(np.max((space.high - space.low) / 2))
+    random_space = gym.spaces.Box(space.low, space.high, dtype=space.dtype, seed=seed)
+    reference = evaluate_policy(act, env, episodes, seed)["return"]
+    floor = evaluate_policy(lambda obs: random_space.sample(), env, episodes, seed)["return"]
+    returns = {}
+    chosen = EXPLORATION_GRID[-1]
+    for k, fraction in enumerate(EXPLORATION_GRID):
+        noise = np.random.default_rng([seed, k])
+        noisy = lambda obs: np.clip(act(obs) + fraction * half_width * noise.standard_normal(space.shape),  # noqa: E731
+                                    space.low, space.high).astype(space.dtype)
+        returns[fraction] = evaluate_policy(noisy, env, episodes, seed)["return"]
+        if reference <= floor or returns[fraction] - floor >= keep * (reference - floor):
+            chosen = fraction
+            break
+    return {"sigma": chosen * half_width, "fraction": chosen, "prior_return": reference, "random_return": floor,
+            "returns": returns}
+
+
+def has_recipe(actor: nn.Module) -> bool:
+    """Whether `actor` carries a :class:`Recipe` (a PK actor)."""
+    return isinstance(actor, RecipeHooks)
