@@ -3,8 +3,7 @@
 Each variant below runs the off-policy training loop's own rhythm (``update_every`` = 50 steps of
 acting, then 50 gradient updates) in PHASES timed phases, the variants interleaved phase by phase
 in a rotating order, so that a slow minute of the machine falls on all of them alike (a
-back-to-back comparison like ``agent_bench.py``'s moved by up to 0.3 in the ratio between two runs
-of the same code). Per variant: the median time per step of acting (actor, environment step, replay
+back-to-back comparison like ``agent_bench.py``'s takes each variant's minutes as they come). Per variant: the median time per step of acting (actor, environment step, replay
 store) and of updating, and their sum. The variants differ by one part each, so the differences
 of neighbours split PK's extra time per step into:
 

@@ -23,7 +23,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
-from pkpaper.stats import improvement, iqm_curves, iqm_interval, steps_to_threshold, total_variation
+from pkpaper.stats import improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold, total_variation
 
 # ---------------------------------------------------------------------------------------------
 # formatting
@@ -41,7 +41,7 @@ def share(value: float) -> str:
 
 def markdown(table: pd.DataFrame, index: bool = True) -> str:
     """`table` as a GitHub markdown table (index as the first column when `index`)."""
-    frame = table.reset_index() if index else table
+    frame = table.reset_index(names=[name or "" for name in table.index.names]) if index else table
     cells = [[_cell(v) for v in row] for row in frame.itertuples(index=False)]
     header = [str(c) for c in frame.columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -131,6 +131,13 @@ def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
     rows.append({"algo": "LQR (exact)", "step": None, "return IQM": point, "95% low": low, "95% high": high,
                  "balance rate": 1 - lqr["fell"].mean(), "mean length": lqr["length"].mean(), "seeds": None})
     return pd.DataFrame(rows).set_index(["algo", "step"])
+
+
+def balance_curves(logs: pd.DataFrame) -> pd.DataFrame:
+    """Per run name and evaluation step: the balance rate, the share of all evaluation episodes
+    over the seeds that balanced the whole horizon (the mean of the logs' ``completed``)."""
+    evals = logs[logs["kind"] == "eval"]
+    return evals.groupby(["algo", "label", "step"])["completed"].mean().rename("share").reset_index()
 
 
 def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
@@ -295,15 +302,20 @@ def knowledge_counts(runs: pd.DataFrame, eps_logs: pd.DataFrame) -> pd.DataFrame
 def psi_ratios(psi: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """Per task: ψ/ψ_true per condition and parameter at step 0 and at each run's last evaluation
     (trimmed mean, 25 % cut at each end, over both agents' seeds)."""
-    from scipy import stats
     last = psi[psi["step"] == psi.groupby(["env", "condition", "algo", "seed"])["step"].transform("max")]
     tables = {}
     for env_id, name in TASK_NAMES.items():
         start = psi[(psi["env"] == env_id) & (psi["step"] == 0)].groupby(["condition", "parameter"])["ratio"].mean()
-        end = last[last["env"] == env_id].groupby(["condition", "parameter"])["ratio"].agg(
-            lambda r: stats.trim_mean(r, 0.25))
+        end = last[last["env"] == env_id].groupby(["condition", "parameter"])["ratio"].agg(iqm)
         tables[name] = pd.concat({"start": start.unstack(), "end": end.unstack()}, axis=1).round(2)
     return tables
+
+
+def psi_curves(psi: pd.DataFrame) -> pd.DataFrame:
+    """ψ/ψ_true per task, parameter, condition, agent and evaluation step: the IQM over seeds
+    (``model_knowledge_psi.csv`` rows)."""
+    return (psi.groupby(["env", "parameter", "condition", "algo", "step"])["ratio"]
+            .agg(iqm).rename("iqm").reset_index())
 
 
 def policy_gradient_table(logs: pd.DataFrame, threshold: float = cartpole_curves.THRESHOLD) -> pd.DataFrame:
@@ -328,7 +340,7 @@ def lqr_baselines_table(table: pd.DataFrame) -> pd.DataFrame:
     """``lqr_baselines.csv`` with display names: per task, policy, starts and protocol, the mean
     return, the balance rate, and the returns of the episodes that fell."""
     shown = table.assign(task=table["task"].map(TASK_NAMES), policy=table["policy"].map(lqr_baselines.POLICIES))
-    failed = [f"{lo:.0f} … {hi:.0f}" if pd.notna(lo) else "" for lo, hi in
+    failed = [f"{lo:.4g} … {hi:.4g}" if pd.notna(lo) else "" for lo, hi in
               zip(shown.get("failed_return_min", np.nan), shown.get("failed_return_max", np.nan))]
     return pd.DataFrame({"task": shown["task"], "policy": shown["policy"], "starts": shown["starts"],
                          "protocol": shown["protocol"].fillna(""), "episodes": shown["episodes"],
@@ -385,7 +397,7 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
         ratios = {cartpole.loc[named(pk, variant), "label"]: cartpole.loc[named(pk, variant), "min_over_prior"]
                   for pk in ("pk-sac", "pk-td3", "pk-pg")}
         return all(r >= 0.5 for r in ratios.values()), ", ".join(f"{k} {v:.2f}" for k, v in ratios.items())
-    add("CartPole: no PK agent's IQM evaluation falls below half its prior's", "(not stated)", cartpole_floor)
+    add("CartPole: no PK agent's IQM evaluation falls below half its prior's", "(our check; not in the paper)", cartpole_floor)
 
     def pg(variant):
         row, ref = cartpole.loc[named("pk-pg", variant)], cartpole.loc["pg"]
@@ -440,7 +452,7 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
             holds &= bool(ours <= lqr)
             texts.append(f"{start} {ours:.2f} vs {lqr:.2f}")
         return holds, "; ".join(texts)
-    add("Mecanum: PK-SAC no worse than its prior, the nominal LQR, from either start", "(not stated)", prior_kept)
+    add("Mecanum: PK-SAC no worse than its prior, the nominal LQR, from either start", "(our check; not in the paper)", prior_kept)
 
     def smooth(variant):
         label = "PK-SAC (as printed)" if variant else "PK-SAC"

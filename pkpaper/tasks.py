@@ -124,7 +124,7 @@ def _mecanum_effective_gains(config: mecanum.PlantConfig) -> dict:
 TASKS: dict[str, Task] = {
     CARTPOLE: Task(
         model=CartPoleModel,
-        # Chosen so that the classical LQR designed on this model fails within about 100 steps
+        # Chosen so that the classical LQR designed on this model fails early
         # (the paper's "values that render the system unstable under a classic LQR controller").
         initial_psi={"masscart": 0.1, "masspole": 0.01, "length": 0.2},
         true_psi=dict(CARTPOLE_TRUE),
@@ -139,10 +139,8 @@ TASKS: dict[str, Task] = {
         initial_psi={"mass_cart": 12.0, "mass_pole1": 3.5, "mass_pole2": 5.0, "length_pole1": 0.55, "length_pole2": 0.7},
         true_psi=dict(IDP_TRUE),
         # the paper's reward linearised at the upright (tip position, weight 1 on the cart only
-        # through x_tip) and a tiny R; with MuJoCo's exact parameters the closed loop's slowest
-        # mode is a lightly weighted cart drift with |λ| = 0.966 per 0.05 s step (≈ 1.5 s time
-        # constant), so from tilted starts the cart runs into the ±1 m rail before it returns:
-        # see IDP_RAIL_AWARE
+        # through x_tip) and a tiny R; the cart's drift is lightly weighted, so from tilted starts
+        # the cart can reach the ±1 m rail before it returns (see IDP_RAIL_AWARE)
         Q=_idp_state_weight(0.6, 0.6),
         R=np.array([[1e-4]]),
         tau=0.05,
@@ -177,9 +175,8 @@ RAIL_AWARE_CART_WEIGHT = 10.0
 IDP_RAIL_AWARE = replace(TASKS[DOUBLE_PENDULUM],
                          Q=TASKS[DOUBLE_PENDULUM].Q + RAIL_AWARE_CART_WEIGHT * np.diag([1.0, 0, 0, 0, 0, 0]))
 """The double pendulum with a "rail-aware" LQR weight, a reference beyond the paper: a heavier cart
-position term speeds up the slow cart mode (|λ| 0.966 → 0.936 with the exact parameters), so the
-cart stays off the rail from starts where the task's own LQR hits it (``python
-benchmarks/lqr_baselines.py``). The weight is the smallest of 3, 10, 30, 100 with the highest
-balance share on the widened starts (evaluation seeds 10 000–10 019, exact parameters): 80 %,
-95 %, 95 %, 95 % (the task's own Q: 80 %)."""
+position term speeds up the slow cart mode, so that the cart stays off the rail from starts where
+the task's own LQR hits it. The weight was the smallest of 3, 10, 30 and 100 with the highest
+balance rate of the exact-ψ LQR on the widened starts (evaluation seeds 10 000–10 019); how it
+fares is in :mod:`pkpaper.experiments.lqr_baselines`."""
 

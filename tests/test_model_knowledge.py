@@ -141,3 +141,17 @@ def test_command_line_trains_a_named_model_from_its_psi(tmp_path):
     with pytest.raises(SystemExit):
         main(["train", "--env", CARTPOLE, "--algo", "td3", "--steps", "10", "--out", str(tmp_path), "--variant", "v",
               "--psi", "masscart=1.0"])
+
+
+def test_the_reactionless_prior_balances_like_the_exact_one():
+    """Why PRIOR_ONLY does not train CartPole's reactionless model: its LQR, clipped and squashed,
+    keeps the pole up for the whole episode as the exact model's does."""
+    from pkpaper.lqr import LQRPolicy, evaluate
+
+    task = TASKS[CARTPOLE]
+    reactionless = model_knowledge.structural_condition(CARTPOLE, "reactionless").initial_psi
+    for model, psi in (("", dict(task.true_psi)), ("reactionless", reactionless)):
+        controller = task.with_knowledge(model, psi).controller()
+        for saturation in ("clip", "tanh"):
+            episodes = evaluate(LQRPolicy(controller, -1, 1, saturation), CARTPOLE, 3, seed=model_knowledge.EVAL_SEED)
+            assert (episodes["length"] == 500).all(), (model, saturation)

@@ -99,6 +99,18 @@ def test_every_algorithm_trains_from_the_cli(tmp_path, capsys):
      "--address needs --backend ray"),
     (["reproduce", "--workers", "0"], "must be a positive integer"),
     (["reproduce", "nonsense"], "unknown experiment"),
+    (["train", "--env", CARTPOLE, "--algo", "pk-sac", "--steps", "10", "--out", "x", "--set", "residual_penalty=-1"],
+     "Recipe.residual_penalty must be ≥ 0, got -1"),
+    (["train", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--set", "residual_penalty=0"],
+     "belong to the PK recipe; sac has no prior"),
+    (["train", "--env", CARTPOLE, "--algo", "td3", "--steps", "10", "--out", "x", "--set", "lr=0"],
+     "TD3Config.lr must be > 0, got 0"),
+    (["train", "--env", CARTPOLE, "--algo", "td3", "--steps", "10", "--out", "x", "--set", "act_noise=1.5"],
+     "TD3Config.act_noise must be in (0, 1], got 1.5"),
+    (["train", "--env", CARTPOLE, "--algo", "sac", "--steps", "10", "--out", "x", "--set", "buffer_size=-5"],
+     "SACConfig.buffer_size must be an integer ≥ 1, got -5"),
+    (["train", "--env", CARTPOLE, "--algo", "ppo", "--steps", "10", "--out", "x", "--set", "steps_per_epoch=0"],
+     "PPOConfig.steps_per_epoch must be an integer ≥ 1, got 0"),
 ])
 def test_bad_arguments_get_a_message_not_a_traceback(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_info:

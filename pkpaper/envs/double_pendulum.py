@@ -46,25 +46,16 @@ class InvertedDoublePendulumQuadraticEnv(InvertedDoublePendulumEnv):
     scored decides what an agent learns; ``protocol`` picks one of :data:`PROTOCOLS`:
 
     * ``"charged"`` (default): the episode terminates at the fall, and the terminal reward adds
-      :data:`FALL_COST` (11.52) for every step left until ``horizon``, the cost of resting fallen
-      (tip hanging down) for the rest of the episode. Falling is never cheaper than staying
-      fallen, and a failure costs at most ≈ 11.5 × horizon plus what was spent before the fall:
-      the exact-ψ LQR's failures from the widened starts cost −1.43 … −1.55 × 10⁴, the order of
-      the paper's −1.0 … −1.2 × 10⁴ for LQR, against −3 … −118 for its balanced episodes.
-    * ``"gymnasium"``: gymnasium's rule, termination at the fall with no charge. Hazard: it
-      *rewards falling*. The exact-ψ LQR's failures end after 15–26 steps at −3.0 … −4.3 × 10³, so
-      its mean is −771 although it balances 80 % of the starts, while a deliberate, gentle fall
-      costs only what is spent before it: PK-SAC and PK-TD3 learned within 1 000–2 000 steps to
-      fall in 8–25 steps at −190 … −400 (2 seeds, reported in issue #11), a better "return" than
-      the balancing prior's.
-    * ``"fixed_horizon"``: no termination, every step costs its reward. Hazard: after a fall the
-      saturated controller keeps pumping energy into the swinging poles, so one failure costs
-      −1.65 … −1.82 × 10⁷ (the same LQR episodes) and dominates any average; zero force, which
-      balances nothing, scores −4.5 × 10⁵ on average, better than the exact LQR's −3.4 × 10⁶.
+      :data:`FALL_COST` for every step left until ``horizon``, the cost of resting fallen (tip
+      hanging down) for the rest of the episode: falling is never cheaper than staying fallen.
+    * ``"gymnasium"``: gymnasium's rule, termination at the fall with no charge. Hazard: an
+      early fall costs only what was spent before it, so it can score better than balancing.
+    * ``"fixed_horizon"``: no termination, every step costs its reward. Hazard: after a fall a
+      saturated controller keeps pumping energy into the swinging poles, and one failed episode
+      dominates any average.
 
-    Numbers, except where stated: 20 widened starts (evaluation seeds 10 000–10 019), ``python
-    benchmarks/lqr_baselines.py``; the exact-ψ LQR balances 16 of them on every protocol. Zero
-    force costs −1.4 × 10⁴ on the charged protocol, against the exact LQR's −3.0 × 10³.
+    What each protocol pays the classical LQRs and zero force is measured by
+    :mod:`pkpaper.experiments.lqr_baselines` (``docs/results.md``).
 
     ``horizon`` must equal the ``max_episode_steps`` of the time limit (1000 in the registration):
     pass both when changing either.

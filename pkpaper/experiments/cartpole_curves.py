@@ -1,8 +1,8 @@
 """Fig. 3 (left) of the paper: training curves on the continuous CartPole from the wrong initial ψ.
 
 SAC, TD3, PG and their PK variants, 5 seeds, on ``pkpaper/CartPoleContinuous-v0``; the PK actors
-start from the deliberately wrong ψ of :data:`pkpaper.tasks.TASKS` (the LQR designed on it survives
-≈ 100 steps). Budgets: 20 000 steps for the off-policy agents (SAC/TD3 keep Spinning Up's 10 000
+start from the deliberately wrong ψ of :data:`pkpaper.tasks.TASKS`, on which the classical LQR
+fails early (the paper's "values that render the system unstable under a classic LQR"). Budgets: 20 000 steps for the off-policy agents (SAC/TD3 keep Spinning Up's 10 000
 random warm-up steps, PK agents none), 100 000 for the policy-gradient pair, whose epochs are
 4 000 steps. Deterministic evaluation: 5 episodes every 500 steps (every epoch for PG). Each PK agent
 runs with the recipe (:mod:`pkpaper.recipe`) and as printed (variant ``paper``).

@@ -3,13 +3,12 @@ three hard initial states, with the paper's three initial velocities (cart, pole
 
 Initial positions. The paper gives only the velocities and says that LQR "struggles to maintain
 control under certain challenging initial conditions, failing to keep the system within the
-environmental constraints". From the upright, centred configuration those velocities are trivial
-for any LQR (cost ≈ −1), so both poles start tilted by :data:`TILT` (pole 1 at +TILT, pole 2
-aligned with it, cart centred; :func:`~pkpaper.envs.double_pendulum.tilted_start`). The rule:
-TILT is the smallest multiple of 0.05 rad at which the exact-parameter LQR falls from all three
-velocities (at 0.15 rad it balances all three at ≈ −36; at 0.20 it runs into the rail and falls
-after 35–36 steps), so the table asks for the mildest start that defeats the LQR, as the paper
-describes. ``tests/test_envs_and_lqr.py`` checks the rule against MuJoCo.
+environmental constraints". From the upright, centred configuration those velocities are easy for
+any LQR, so both poles start tilted by :data:`TILT` (pole 1 at +TILT, pole 2 aligned with it, cart
+centred; :func:`~pkpaper.envs.double_pendulum.tilted_start`). The rule: TILT is the smallest
+multiple of 0.05 rad at which the exact-parameter LQR falls from all three velocities, so the table
+asks for the mildest start that defeats the LQR, as the paper describes.
+``tests/test_envs_and_lqr.py`` checks the rule against MuJoCo.
 
 Policies: the final actors of the ``idp_curves`` PK runs (5 seeds each), acting deterministically;
 the LQR with MuJoCo's exact parameters (the paper's "LQR"); beyond the paper, the rail-aware LQR of

@@ -71,9 +71,10 @@ STRUCTURAL = {DOUBLE_PENDULUM: ("centre-mass", "tip-mass")}
 
 PRIOR_ONLY = {CARTPOLE: ("reactionless",)}
 """Structurally wrong models whose prior is evaluated but not trained: the LQR on CartPole's
-reactionless model scores 500 in each of its 20 episodes, clipped and squashed, as the exact one
-does (``model_knowledge_priors.csv``), so its runs would repeat the ε = 0 condition's. (A CartPole model without the θ̇² term would not even change
-the prior: that term's derivatives vanish at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
+reactionless model balances as the exact one does (its row in ``model_knowledge_priors.csv``, which
+``tests/test_model_knowledge.py`` checks), so its runs would repeat the ε = 0 condition's. (A
+CartPole model without the θ̇² term would not even change the prior: that term's derivatives vanish
+at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
 
 SHARED = {CARTPOLE: "wrong", DOUBLE_PENDULUM: "task"}
 """The condition name of each task's curve-experiment PK runs (its :attr:`~pkpaper.tasks.Task.initial_psi`)."""
