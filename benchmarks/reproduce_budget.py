@@ -36,10 +36,11 @@ TOTALS = RESULTS.with_name("reproduce_budget_totals.csv")
 
 def suites() -> dict[str, list]:
     """Suite name → its unique jobs, in the order the sweep submits them; a study's are those that
-    ``make reproduce`` does not train already (its shared runs are stored with the paper's)."""
+    ``make reproduce`` does not train already (its shared runs are stored with the paper's); a study
+    that trains nothing is left out."""
     artifacts = sweep_order(EXPERIMENTS)
-    return {"make reproduce": artifacts,
-            **{study: [job for job in sweep_order((study,)) if job not in artifacts] for study in STUDIES}}
+    studies = {study: [job for job in sweep_order((study,)) if job not in artifacts] for study in STUDIES}
+    return {"make reproduce": artifacts, **{study: jobs for study, jobs in studies.items() if jobs}}
 
 
 def clock(seconds: float) -> str:
