@@ -10,6 +10,7 @@ from pathlib import Path
 
 import torch
 
+from pkpaper import dlqr
 from pkpaper.runner import ALGORITHMS, BACKENDS, Job, run, sweep
 
 
@@ -118,6 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     if args.command == "train":
         torch.set_num_threads(args.threads)
+        if jobs[0].is_pk and not args.quiet:
+            print(f"K(ψ): the DARE, the gain and their gradient run on the {dlqr.kernel()} kernel "
+                  f"({'compiled by numba' if dlqr.kernel() == 'numba' else 'NumPy, numba not installed'})")
         print(run(jobs[0], args.out, progress=not args.quiet))
     else:
         try:

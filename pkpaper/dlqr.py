@@ -45,11 +45,43 @@ Z₃ = (Aᵀ⊗Aᵀ)[(PB⊗PB)(M₂⊗M₂)(I + V_mm)(I_m ⊗ BᵀP) − (I + V_
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import scipy.linalg
 import torch
 
-__all__ = ["DareError", "dare", "lqr_gain", "solve_stein"]
+__all__ = ["DareError", "KERNELS", "dare", "kernel", "lqr_gain", "solve_stein"]
+
+KERNELS = ("numba", "numpy")
+"""The implementations of :func:`lqr_gain`'s default path (doubling solve, adjoint backward):
+``"numba"``, a compiled kernel for the solve, the gain and their adjoint (:mod:`pkpaper._dlqr_numba`),
+and ``"numpy"``, this module's NumPy core, the oracle it is tested against."""
+
+
+def _available_kernel() -> str:
+    chosen = os.environ.get("PKPAPER_DLQR_KERNEL", "")
+    if chosen and chosen not in KERNELS:
+        raise ValueError(f"PKPAPER_DLQR_KERNEL must be one of {', '.join(KERNELS)}, got {chosen!r}")
+    if chosen == "numpy":
+        return "numpy"
+    try:
+        import pkpaper._dlqr_numba  # noqa: F401
+    except ImportError:
+        if chosen == "numba":
+            raise
+        return "numpy"
+    return "numba"
+
+
+_KERNEL = _available_kernel()
+
+
+def kernel() -> str:
+    """The kernel :func:`lqr_gain` runs by default: ``"numba"`` where numba is installed, else
+    ``"numpy"``; the environment variable ``PKPAPER_DLQR_KERNEL`` forces one. Each training run
+    records it in its JSON."""
+    return _KERNEL
 
 _SDA_MAX_ITERATIONS = 60
 _SDA_TOLERANCE = 1e-13
@@ -322,6 +354,40 @@ class _DareFunction(torch.autograd.Function):
         return (*(torch.from_numpy(g) for g in grads), None, None, None)
 
 
+class _LqrFunction(torch.autograd.Function):
+    """(K, P) = lqr_gain(A, B, Q, R) on a flat float64 batch by the compiled kernel: the certified
+    solve, K and, backward, their adjoint in one call each. A batch with an element the kernel does
+    not certify goes to the NumPy core, whose SciPy fallback and errors then apply."""
+
+    @staticmethod
+    def forward(ctx, A, B, Q, R, batch_shape):
+        from pkpaper import _dlqr_numba
+
+        a, b, q, r = (M.numpy() for M in (A, B, Q, R))
+        try:
+            P, K, ok = _dlqr_numba.solve(a, b, q, r)
+        except np.linalg.LinAlgError:  # a singular doubling step: the NumPy core says why
+            ok = np.zeros(len(a), dtype=bool)
+        if not ok.all():
+            P = _solve_and_certify(a, b, q, r, "doubling", batch_shape)
+            K = _gain(a, b, r, P)
+        P, K = torch.from_numpy(P), torch.from_numpy(K)
+        ctx.save_for_backward(A, B, R, P, K)
+        return K, P
+
+    @staticmethod
+    def backward(ctx, grad_K, grad_P):
+        from pkpaper import _dlqr_numba
+
+        A, B, R, P, K = ctx.saved_tensors
+        grad_K = torch.zeros_like(K) if grad_K is None else grad_K
+        grad_P = torch.zeros_like(P) if grad_P is None else grad_P
+        grads = _dlqr_numba.backward(*(M.detach().numpy() for M in (A, B, R, P, K)),
+                                     np.ascontiguousarray(grad_K.detach().numpy()),
+                                     np.ascontiguousarray(grad_P.detach().numpy()))
+        return (*(torch.from_numpy(g) for g in grads), None)
+
+
 def _broadcast(A, B, Q, R):
     for name, M in (("A", A), ("B", B), ("Q", Q), ("R", R)):
         if not isinstance(M, torch.Tensor):
@@ -396,15 +462,26 @@ def lqr_gain(
     R: torch.Tensor,
     solver: str = "doubling",
     backward: str = "adjoint",
+    kernel: str | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Discrete LQR gain K = (R + BᵀPB)⁻¹BᵀPA (paper eq. 4 and eq. 17) and the DARE solution P.
 
     The optimal input is u = −K(x − x_d) + u_d. Shapes, dtypes and errors as in :func:`dare`;
-    K has shape (..., m, n). K is formed from P with ordinary torch operations, so gradients
-    flow to A, B, Q and R both directly and through P.
+    K has shape (..., m, n). Gradients flow to A, B, Q and R both directly and through P.
+
+    `kernel` (default :func:`kernel`) picks the implementation of the default solver and
+    backward: ``"numba"`` runs the solve, K and their adjoint as compiled calls, ``"numpy"`` forms
+    K from P with ordinary torch operations on top of :func:`dare`'s NumPy core. Both certify
+    alike and raise the same errors; their results agree to rounding (tested).
     """
+    kernel = _KERNEL if kernel is None else kernel
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
     A64, B64, Q64, R64, batch_shape, dtype = _broadcast(A, B, Q, R)
+    n, m = B64.shape[-2:]
+    if kernel == "numba" and (solver, backward) == ("doubling", "adjoint"):
+        K, P = _LqrFunction.apply(A64, B64, _symmetric(Q64), _symmetric(R64), batch_shape)
+        return K.reshape(*batch_shape, m, n).to(dtype), P.reshape(*batch_shape, n, n).to(dtype)
     P = _solve_flat(A64, B64, Q64, R64, solver, backward, batch_shape)
     K = _gain(A64, B64, _symmetric(R64), P)
-    n, m = B64.shape[-2:]
     return K.reshape(*batch_shape, m, n).to(dtype), P.reshape(*batch_shape, n, n).to(dtype)

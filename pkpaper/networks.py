@@ -78,6 +78,10 @@ class ActorHooks:
     def calibrate_exploration(self, policy, env, seed: int) -> dict | None:
         return None
 
+    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
+        """Told by the forward pass which residual it computed on `obs`, so that a regulariser on
+        the same batch can reuse it instead of a second pass; a plain actor ignores it."""
+
 
 def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
     if not bool(torch.isfinite(act).all()):
@@ -105,6 +109,7 @@ class DeterministicActor(ActorHooks, nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.net(obs)
         if self.prior is not None:
+            self._saw_residual(obs, z)
             z = z + self.prior(obs) / self.act_limit
         return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
 
@@ -141,6 +146,7 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
         features = self.trunk(obs)
         mu = self.mu_layer(features)
         if self.prior is not None:
+            self._saw_residual(obs, mu)
             mu = mu + self.prior(obs) / self.act_limit
         log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max)
         std = log_std.exp()
@@ -196,6 +202,7 @@ class GaussianActor(ActorHooks, nn.Module):
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         mu = self.net(obs)
         if self.prior is not None:
+            self._saw_residual(obs, mu)
             mu = mu + self.prior(obs)
         return _check_finite(mu, type(self).__name__)
 

@@ -86,16 +86,30 @@ class RecipeHooks:
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
         self._log_psi0 = [p.detach().clone() for p in self.prior.model.log_psi.values()]
+        self._seen_residual: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
+        # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty
+        self._seen_residual = (obs, residual) if torch.is_grad_enabled() and residual.requires_grad else None
+
+    def __getstate__(self) -> dict:
+        # a residual in the graph cannot be copied or pickled
+        return {**super().__getstate__(), "_seen_residual": None}
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
         """β·s·mean(δu(obs)²) + w·s·Σ(log ψ − log ψ₀)² with s = `scale` detached, as float32, or
-        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm)."""
+        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm).
+
+        δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
+        was on this very batch (the actor loss's own), so the residual network runs once per update."""
         beta, weight = self.recipe.residual_penalty, self.recipe.psi_penalty
+        seen, self._seen_residual = self._seen_residual, None
         if not (beta or weight):
             return None
         penalty = torch.zeros((), dtype=torch.float64)
         if beta:
-            penalty = penalty + beta * self.residual(obs).pow(2).mean()
+            residual = seen[1] if seen is not None and seen[0] is obs else self.residual(obs)
+            penalty = penalty + beta * residual.pow(2).mean()
         if weight:
             drift = sum((p - p0).pow(2) for p, p0 in zip(self.prior.model.log_psi.values(), self._log_psi0))
             penalty = penalty + weight * drift

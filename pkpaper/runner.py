@@ -39,6 +39,7 @@ import torch
 from tqdm.auto import tqdm
 
 import pkpaper.envs  # noqa: F401  (registers the environments)
+from pkpaper import dlqr
 from pkpaper.agents import PPO, SAC, TD3, VPG, PPOConfig, SACConfig, TD3Config, VPGConfig, seed_everything
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.agents.on_policy import train_on_policy
@@ -54,7 +55,7 @@ _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 
 VARIANT_LABELS = {"paper": "as printed"}
 """Display names of job variants; other variants are shown by their name."""
-_VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas")
+_VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba")
 
 
 @dataclass(frozen=True)
@@ -212,10 +213,17 @@ def blas_info() -> dict:
             **{name: os.environ.get(name, "") for name in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}}
 
 
+def _version(name: str) -> str | None:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def provenance() -> dict:
     """Python, package versions, git commit (and whether the tree had uncommitted changes), torch
-    threads, the BLAS kernel (:func:`blas_info`)."""
-    versions = {name: metadata.version(name) for name in _VERSIONED}
+    threads, the BLAS kernel (:func:`blas_info`) and the DARE kernel (:func:`pkpaper.dlqr.kernel`)."""
+    versions = {name: _version(name) for name in _VERSIONED}
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
                                 cwd=Path(__file__).parent).stdout.strip()
@@ -224,7 +232,8 @@ def provenance() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit, dirty = None, None
     return {"python": platform.python_version(), "versions": versions, "commit": commit, "dirty": dirty,
-            "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **blas_info()}
+            "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **blas_info(),
+            "dlqr_kernel": dlqr.kernel()}
 
 
 def run(job: Job, out: Path, progress: bool = True) -> Path:

@@ -177,3 +177,81 @@ def test_shape_errors_are_clear():
     A, B, Q, R = random_system(3, 1, seed=0)
     with pytest.raises(ValueError, match="Q has trailing shape"):
         dare(A, B, Q[:2, :2], R)
+
+
+# ----------------------------------------------------------------------------------------------
+# the compiled kernel against the NumPy core, its oracle
+
+from pkpaper import dlqr  # noqa: E402
+
+KERNELS = pytest.mark.parametrize("kernel", dlqr.KERNELS)
+
+
+def test_the_default_kernel_is_reported_and_compiled_where_numba_is_installed():
+    pytest.importorskip("numba")
+    assert dlqr.kernel() == "numba"
+
+
+@pytest.mark.parametrize("n,m", [(2, 1), (4, 1), (6, 1), (6, 2), (12, 2)])
+def test_the_kernels_agree_to_rounding(n, m):
+    """K, P and every gradient of a loss on both, for a batch: the compiled kernel within 1e-9 of the
+    NumPy core (relative to the largest entry)."""
+    systems = [random_system(n, m, seed) for seed in range(3)]
+    weights = torch.randn(3, m, n, dtype=F64, generator=torch.Generator().manual_seed(n)), \
+        torch.randn(3, n, n, dtype=F64, generator=torch.Generator().manual_seed(m))
+    results = {}
+    for kernel in dlqr.KERNELS:
+        inputs = [torch.stack(parts).requires_grad_() for parts in zip(*systems)]
+        K, P = lqr_gain(*inputs, kernel=kernel)
+        ((weights[0] * K).sum() + (weights[1] * P).sum()).backward()
+        results[kernel] = [K.detach(), P.detach(), *(x.grad for x in inputs)]
+    for compiled, oracle in zip(*results.values()):
+        assert float((compiled - oracle).abs().max() / oracle.abs().max()) < 1e-9
+
+
+@KERNELS
+def test_each_kernel_matches_python_control(kernel):
+    A, B, Q, R = random_system(6, 1, seed=7)
+    K, P = lqr_gain(A, B, Q, R, kernel=kernel)
+    K_ref, P_ref, _ = control.dlqr(A.numpy(), B.numpy(), Q.numpy(), R.numpy())
+    np.testing.assert_allclose(K.numpy(), K_ref, rtol=1e-9)
+    np.testing.assert_allclose(P.numpy(), P_ref, rtol=1e-9)
+
+
+@KERNELS
+def test_each_kernel_passes_gradcheck(kernel):
+    inputs = [M.clone().requires_grad_() for M in random_system(3, 2, seed=3)]
+    assert torch.autograd.gradcheck(lambda *x: lqr_gain(*x, kernel=kernel), inputs)
+
+
+@KERNELS
+def test_each_kernel_raises_the_oracles_errors(kernel):
+    cases = []
+    A = torch.diag(torch.tensor([1.5, 0.5], dtype=F64))
+    cases.append((A, torch.tensor([[0.0], [1.0]], dtype=F64), torch.eye(2, dtype=F64), torch.eye(1, dtype=F64)))
+    good, bad = torch.eye(2, dtype=F64) * 0.5, torch.diag(torch.tensor([2.0, 0.5], dtype=F64))
+    cases.append((torch.stack([good, good, bad]), torch.tensor([[0.0], [1.0]], dtype=F64), torch.eye(2, dtype=F64),
+                  torch.eye(1, dtype=F64)))
+    A, B, Q, R = random_system(3, 1, seed=0)
+    cases += [(A, B, Q, -R), (A, B, -Q, R), (A.clone().fill_(float("nan")), B, Q, R)]
+    for case in cases:
+        with pytest.raises(DareError) as oracle:
+            lqr_gain(*case, kernel="numpy")
+        with pytest.raises(DareError) as compiled:
+            lqr_gain(*case, kernel=kernel)
+        assert str(compiled.value) == str(oracle.value)
+
+
+def test_an_uncertified_element_goes_to_the_oracle_and_its_scipy_fallback():
+    """Not detectable: doubling alone converges to a non-stabilising P, which the certification
+    rejects; the NumPy core's SciPy fallback then gives the stabilising solution under either kernel."""
+    A = torch.diag(torch.tensor([2.0, 0.5], dtype=F64))
+    B, Q, R = torch.ones(2, 1, dtype=F64), torch.diag(torch.tensor([0.0, 1.0], dtype=F64)), torch.eye(1, dtype=F64)
+    P_ref = scipy.linalg.solve_discrete_are(A.numpy(), B.numpy(), Q.numpy(), R.numpy())
+    for kernel in dlqr.KERNELS:
+        np.testing.assert_allclose(lqr_gain(A, B, Q, R, kernel=kernel)[1].numpy(), P_ref, rtol=1e-9)
+
+
+def test_an_unknown_kernel_is_refused():
+    with pytest.raises(ValueError, match="kernel must be one of numba, numpy"):
+        lqr_gain(*random_system(2, 1, seed=0), kernel="cuda")

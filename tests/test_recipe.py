@@ -174,3 +174,46 @@ def test_ablation_quick_mode_end_to_end(tmp_path):
             for v in pk_ablation.QUICK_VARIANTS}
     assert set(logs["paper"]["algo"]) == {"pk-td3-ablation-paper"}
     assert logs["paper"]["act_noise"].dropna().eq(0.1).all()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_the_residual_penalty_reuses_the_actor_losss_own_residual(algo, monkeypatch):
+    """One pass of the residual network per actor update: the δu penalty takes the residual that
+    the actor loss's forward pass computed on the same batch, and its gradient is that of a fresh pass."""
+    torch.manual_seed(0)
+    controller = TASKS[CARTPOLE].controller()
+    if algo == "sac":
+        actor = PKSquashedGaussianActor(controller, 4, 1, 1.0)
+        head = actor.mu_layer
+        forward = lambda: actor(OBS, deterministic=True)[0]  # noqa: E731
+    elif algo == "td3":
+        actor = PKDeterministicActor(controller, 4, 1, 1.0)
+        head = actor.net[-2]
+        forward = lambda: actor(OBS)  # noqa: E731
+    else:
+        actor = PKGaussianActor(controller, 4, 1)
+        head = actor.net[-2]
+        forward = lambda: actor.distribution(OBS).mean  # noqa: E731
+    with torch.no_grad():  # a residual that is not zero, as after some updates
+        head.weight.normal_(0, 0.1)
+
+    def gradient(reuse: bool):
+        actor.zero_grad()
+        out = forward()
+        if not reuse:
+            actor._seen_residual = None
+        (out.sum() + actor.regularizer(OBS, torch.tensor(3.0))).backward()
+        return [p.grad.clone() for p in actor.parameters() if p.grad is not None]
+
+    fresh = gradient(reuse=False)
+    calls = []
+    monkeypatch.setattr(actor, "residual", lambda obs: calls.append(obs) or type(actor).residual(actor, obs))
+    reused = gradient(reuse=True)
+    assert calls == []
+    for a, b in zip(reused, fresh):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+    # another batch, or no forward pass with autograd before: a fresh pass
+    with torch.no_grad():
+        forward()
+    actor.regularizer(OBS, torch.tensor(1.0))
+    assert len(calls) == 1
