@@ -29,7 +29,7 @@ from pkpaper.agents import seed_everything
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.recipe import PAPER_AS_PRINTED
-from pkpaper.runner import Job, blas_info, build_agent
+from pkpaper.runner import Job, numerics, build_agent
 
 RESULTS = Path(__file__).resolve().parent / "results" / "agents.csv"
 WARMUP = 500
@@ -85,7 +85,7 @@ def main() -> None:
                                       for env, agent, s in zip(table["env"], table["agent"], table["steps_per_second"])]
     table["our_sac_vs_sb3_sac"] = [speed[(env, "sac")] / speed[(env, "sb3-sac")] if agent == "sac" else None
                                    for env, agent in zip(table["env"], table["agent"])]
-    table = table.assign(**blas_info(), torch_threads=torch.get_num_threads())
+    table = table.assign(**numerics(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.3f")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))

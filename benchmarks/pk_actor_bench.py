@@ -23,7 +23,7 @@ import torch
 from pkpaper.models.double_pendulum import GEAR, DoublePendulumModel, observation_to_state
 from pkpaper.networks import SquashedGaussianActor
 from pkpaper.pk import PKController, PKSquashedGaussianActor
-from pkpaper.runner import blas_info
+from pkpaper.runner import numerics
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pk_actor.csv"
 OBS_DIM, ACT_DIM, BATCH = 9, 1, 100
@@ -68,7 +68,7 @@ def main() -> None:
     torch.set_num_threads(1)
     rows = [dict(actor=name, batch=BATCH, hidden="256x256", forward_backward_ms=1e3 * measure(actor, obs, args.repeats))
             for name, actor in actors().items()]
-    table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
+    table = pd.DataFrame(rows).assign(**numerics(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.4f")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")

@@ -35,7 +35,7 @@ import torch
 from pkpaper.agents import SAC
 from pkpaper.dlqr import lqr_gain
 from pkpaper.pk import PKSquashedGaussianActor
-from pkpaper.runner import blas_info
+from pkpaper.runner import numerics
 from pkpaper.tasks import TASKS
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pk_profile.csv"
@@ -185,7 +185,7 @@ def main() -> None:
              **in_training_ms(env_id, task.controller(), args.repeats),
              "recipe_restoring_penalty_forward_backward": restoring_penalty_ms(env_id, task.controller(), args.repeats)}
             for env_id, task in TASKS.items()]
-    table = pd.DataFrame(rows).assign(**blas_info(), torch_threads=torch.get_num_threads())
+    table = pd.DataFrame(rows).assign(**numerics(), torch_threads=torch.get_num_threads())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.4f")
     with pd.option_context("display.width", 200):

@@ -19,7 +19,7 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE
 from pkpaper.paths import SCRATCH
-from pkpaper.runner import Job, blas_info, sweep
+from pkpaper.runner import Job, numerics, sweep
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ray_sweep.csv"
 OUT = SCRATCH / "ray_sweep_bench"
@@ -35,7 +35,7 @@ def main() -> None:
         sweep(JOBS, out, workers=2, progress=False, backend=backend)
         rows.append({"backend": backend, "jobs": len(JOBS), "steps_per_job": JOBS[0].steps, "workers": 2,
                      "wall_s": time.perf_counter() - start})
-    table = pd.DataFrame(rows).assign(**blas_info())
+    table = pd.DataFrame(rows).assign(**numerics())
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.2f")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.1f}"))

@@ -16,7 +16,7 @@ of neighbours split PK's extra time per step into:
   second evaluation of the residual network, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 
 Then, for ``pk-*-paper``, INSIDE_PHASES more phases with timers around the certified DARE solve
-(``pkpaper.dlqr._solve_and_certify``) and its backward (``_DareFunction.backward``): their share of
+(the compiled kernel's ``solve``, or ``pkpaper.dlqr._solve_and_certify``) and its backward: their share of
 ``gain`` in training (``dare_solve``, ``dare_backward``, ms per step).
 
 The recipe's exploration calibration runs before training and is not part of the time per step,
@@ -46,7 +46,7 @@ from pkpaper.agents import seed_everything
 from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.recipe import PAPER_AS_PRINTED
-from pkpaper.runner import Job, blas_info, build_agent
+from pkpaper.runner import Job, numerics, build_agent
 
 RESULTS = Path(__file__).resolve().parent / "results"
 LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
@@ -132,7 +132,13 @@ def dare_share(env_id: str, base: str) -> dict[str, float]:
     for _ in range(WARMUP_PHASES):
         runner.phase()
     spent = {"dare_solve": 0.0, "dare_backward": 0.0}
-    originals = (dlqr._solve_and_certify, dlqr._DareFunction.backward)
+    # the NumPy core's solve and backward, and the compiled kernel's: whichever runs is timed
+    targets = [(dlqr, "_solve_and_certify", "dare_solve")]
+    if dlqr.kernel() == "numba":
+        from pkpaper import _dlqr_numba
+        targets += [(_dlqr_numba, "solve", "dare_solve"), (_dlqr_numba, "backward", "dare_backward")]
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in targets]
+    backward = dlqr._DareFunction.backward
 
     def timed(name, function):
         def call(*args):
@@ -141,13 +147,16 @@ def dare_share(env_id: str, base: str) -> dict[str, float]:
             spent[name] += time.perf_counter() - start
             return result
         return call
-    dlqr._solve_and_certify = timed("dare_solve", originals[0])
-    dlqr._DareFunction.backward = staticmethod(timed("dare_backward", originals[1]))
+    for (owner, name, part), (_, _, function) in zip(targets, originals):
+        setattr(owner, name, timed(part, function))
+    dlqr._DareFunction.backward = staticmethod(timed("dare_backward", backward))
     try:
         for _ in range(INSIDE_PHASES):
             runner.phase()
     finally:
-        dlqr._solve_and_certify, dlqr._DareFunction.backward = originals[0], staticmethod(originals[1])
+        for owner, name, function in originals:
+            setattr(owner, name, function)
+        dlqr._DareFunction.backward = staticmethod(backward)
     steps = INSIDE_PHASES * runner.every
     return {name: 1e3 * seconds / steps for name, seconds in spent.items()}
 
@@ -174,7 +183,7 @@ def main() -> None:
             tables.append(table)
             split.append({"env": env_id, "base": base, **parts(table, base), **dare_share(env_id, base)})
             print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"), flush=True)
-    info = {**blas_info(), "torch_threads": torch.get_num_threads()}
+    info = {**numerics(), "torch_threads": torch.get_num_threads()}
     RESULTS.mkdir(parents=True, exist_ok=True)
     pd.concat(tables).assign(**info).to_csv(RESULTS / "step_profile.csv", index=False, float_format="%.4f")
     split = pd.DataFrame(split).assign(**info)

@@ -24,6 +24,21 @@ STEIN_MAX_ITERATIONS = 64
 
 
 @njit(cache=True)
+def _mm(A, B):
+    """A @ B by loops: at these sizes a BLAS call's overhead exceeds the arithmetic."""
+    n, k = A.shape
+    m = B.shape[1]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for p in range(k):
+            a = A[i, p]
+            if a != 0.0:
+                for j in range(m):
+                    C[i, j] += a * B[p, j]
+    return C
+
+
+@njit(cache=True)
 def _symmetric(M):
     return 0.5 * (M + M.T)
 
@@ -31,6 +46,39 @@ def _symmetric(M):
 @njit(cache=True)
 def _frobenius(M):
     return np.sqrt((M * M).sum())
+
+
+@njit(cache=True)
+def _gesv(A, B):
+    """X with A X = B by Gaussian elimination with partial pivoting; (X, False) if A is singular."""
+    n = A.shape[0]
+    M = A.copy()
+    X = B.copy()
+    m = X.shape[1]
+    scale = np.abs(A).max()
+    for c in range(n):
+        pivot = c + np.argmax(np.abs(M[c:, c]))
+        if not np.abs(M[pivot, c]) > 1e-300 * max(scale, 1e-300):
+            return X, False
+        if pivot != c:
+            for j in range(n):
+                M[c, j], M[pivot, j] = M[pivot, j], M[c, j]
+            for j in range(m):
+                X[c, j], X[pivot, j] = X[pivot, j], X[c, j]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    M[r, j] -= f * M[c, j]
+                for j in range(m):
+                    X[r, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(m):
+            total = X[c, j]
+            for k in range(c + 1, n):
+                total -= M[c, k] * X[k, j]
+            X[c, j] = total / M[c, c]
+    return X, True
 
 
 @njit(cache=True)
@@ -44,29 +92,53 @@ def _valid_costs(Q, R) -> bool:
 
 
 @njit(cache=True)
-def _solve_one(A, B, Q, R):
-    """(P, K, certified) for one element."""
+def _stable(A) -> bool:
+    """ρ(A) < 1 − STABILITY_MARGIN, the NumPy core's test. ρ(A) ≤ ‖A^k‖^(1/k) for every k, so a
+    Frobenius norm of A^(2^j) below (1 − margin)^(2^j) proves it after a few squarings; where the
+    bound does not settle it, the eigenvalues decide, as in the NumPy core."""
+    M = A.copy()
+    bound = 1.0 - STABILITY_MARGIN
+    for _ in range(30):
+        M = _mm(M, M)
+        bound = bound * bound
+        norm = _frobenius(M)
+        if norm < bound:
+            return True
+        if not np.isfinite(norm) or norm > 1e150:
+            break
+    return np.abs(np.linalg.eigvals(A.astype(np.complex128))).max() < 1.0 - STABILITY_MARGIN
+
+
+@njit(cache=True)
+def _solve_one(A, B, Q, R, costs_checked):
+    """(P, K, certified) for one element; `costs_checked`: Q and R already passed :func:`_valid_costs`."""
     n, m = B.shape
     P = np.zeros((n, n))
     K = np.zeros((m, n))
-    if not (np.isfinite(A).all() and np.isfinite(B).all() and _valid_costs(Q, R)):
+    if not (np.isfinite(A).all() and np.isfinite(B).all() and (costs_checked or _valid_costs(Q, R))):
         return P, K, False
     eye = np.eye(n)
-    G = _symmetric(B @ np.linalg.solve(R, np.ascontiguousarray(B.T)))
+    RinvBt, ok = _gesv(R, np.ascontiguousarray(B.T))
+    if not ok:
+        return P, K, False
+    G = _symmetric(_mm(B, RinvBt))
     H = Q.copy()
     Ak = A.copy()
     converged = False
     AG = np.empty((n, 2 * n))
     for _ in range(SDA_MAX_ITERATIONS):
-        W = eye + G @ H
+        W = eye + _mm(G, H)
         AG[:, :n] = Ak
         AG[:, n:] = G
-        WinvAG = np.linalg.solve(W, AG)
+        WinvAG, ok = _gesv(W, AG)
+        if not ok:
+            return P, K, False
         WinvA = np.ascontiguousarray(WinvAG[:, :n])
         WinvG = np.ascontiguousarray(WinvAG[:, n:])
-        H_next = _symmetric(H + Ak.T @ H @ WinvA)
-        G = _symmetric(G + Ak @ WinvG @ Ak.T)
-        Ak = Ak @ WinvA
+        AkT = np.ascontiguousarray(Ak.T)
+        H_next = _symmetric(H + _mm(_mm(AkT, H), WinvA))
+        G = _symmetric(G + _mm(_mm(Ak, WinvG), AkT))
+        Ak = _mm(Ak, WinvA)
         change = _frobenius(H_next - H) / max(_frobenius(H_next), 1e-300)
         H = H_next
         if change < SDA_TOLERANCE:
@@ -75,14 +147,19 @@ def _solve_one(A, B, Q, R):
     if not (converged and np.isfinite(H).all()):
         return P, K, False
     P = H
-    AtPB = A.T @ P @ B
-    K = np.linalg.solve(R + B.T @ P @ B, np.ascontiguousarray(AtPB.T))
-    residual = Q + A.T @ P @ A - AtPB @ K - P
-    scale = _frobenius(Q) + _frobenius(A.T @ P @ A) + _frobenius(P)
+    At = np.ascontiguousarray(A.T)
+    Bt = np.ascontiguousarray(B.T)
+    PB = _mm(P, B)
+    AtPB = _mm(At, PB)
+    K, ok = _gesv(R + _mm(Bt, PB), np.ascontiguousarray(AtPB.T))
+    if not ok:
+        return P, K, False
+    AtPA = _mm(_mm(At, P), A)
+    residual = Q + AtPA - _mm(AtPB, K) - P
+    scale = _frobenius(Q) + _frobenius(AtPA) + _frobenius(P)
     if not _frobenius(residual) / max(scale, 1e-300) < RESIDUAL_TOLERANCE:
         return P, K, False
-    radius = np.abs(np.linalg.eigvals((A - B @ K).astype(np.complex128))).max()
-    return P, K, radius < 1.0 - STABILITY_MARGIN
+    return P, K, _stable(A - _mm(B, K))
 
 
 @njit(cache=True)
@@ -94,7 +171,9 @@ def solve(A, B, Q, R):
     K = np.empty((N, m, n))
     ok = np.empty(N, dtype=np.bool_)
     for i in range(N):
-        P[i], K[i], ok[i] = _solve_one(A[i], B[i], Q[i], R[i])
+        # a batch usually shares its costs: check each distinct (Q, R) once
+        same = i > 0 and ok[i - 1] and (Q[i] == Q[i - 1]).all() and (R[i] == R[i - 1]).all()
+        P[i], K[i], ok[i] = _solve_one(A[i], B[i], Q[i], R[i], same)
     return P, K, ok
 
 
@@ -104,9 +183,9 @@ def _stein(A, G):
     S = G.copy()
     power = A.copy()
     for _ in range(STEIN_MAX_ITERATIONS):
-        increment = power @ S @ power.T
+        increment = _mm(_mm(power, S), np.ascontiguousarray(power.T))
         S = S + increment
-        power = power @ power
+        power = _mm(power, power)
         if _frobenius(increment) <= 1e-16 * _frobenius(S):
             break
     return S
@@ -127,15 +206,16 @@ def backward(A, B, R, P, K, grad_K, grad_P):
     gR = np.empty((N, m, m))
     for i in range(N):
         a, b, r, p, k = A[i], B[i], R[i], P[i], K[i]
-        Y = np.linalg.solve(r + b.T @ p @ b, grad_K[i])
-        Z = Y @ k.T
-        pb = p @ b
-        g_p = grad_P[i] + b @ Y @ a.T - b @ Z @ b.T
-        a_cl = a - b @ k
+        at, bt, kt = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T), np.ascontiguousarray(k.T)
+        pb = _mm(p, b)
+        Y, _ = _gesv(r + _mm(bt, pb), np.ascontiguousarray(grad_K[i]))
+        Z = _mm(Y, kt)
+        g_p = grad_P[i] + _mm(_mm(b, Y), at) - _mm(_mm(b, Z), bt)
+        a_cl = a - _mm(b, k)
         S = _stein(a_cl, _symmetric(g_p))
-        pacls = p @ a_cl @ S
-        gA[i] = pb @ Y + 2.0 * pacls
-        gB[i] = p @ a @ Y.T - pb @ (Z + Z.T) - 2.0 * pacls @ k.T
+        pacls = _mm(_mm(p, a_cl), S)
+        gA[i] = _mm(pb, Y) + 2.0 * pacls
+        gB[i] = _mm(_mm(p, a), np.ascontiguousarray(Y.T)) - _mm(pb, Z + Z.T) - 2.0 * _mm(pacls, kt)
         gQ[i] = S
-        gR[i] = -Z + k @ S @ k.T
+        gR[i] = -Z + _mm(_mm(k, S), kt)
     return gA, gB, gQ, gR

@@ -356,14 +356,16 @@ class _DareFunction(torch.autograd.Function):
 
 class _LqrFunction(torch.autograd.Function):
     """(K, P) = lqr_gain(A, B, Q, R) on a flat float64 batch by the compiled kernel: the certified
-    solve, K and, backward, their adjoint in one call each. A batch with an element the kernel does
-    not certify goes to the NumPy core, whose SciPy fallback and errors then apply."""
+    solve, K and, backward, their adjoint in one call each; only the symmetric parts of Q and R
+    enter. A batch with an element the kernel does not certify goes to the NumPy core, whose SciPy
+    fallback and errors then apply."""
 
     @staticmethod
     def forward(ctx, A, B, Q, R, batch_shape):
         from pkpaper import _dlqr_numba
 
-        a, b, q, r = (M.numpy() for M in (A, B, Q, R))
+        a, b = A.numpy(), B.numpy()
+        q, r = np.ascontiguousarray(_symmetric(Q.numpy())), np.ascontiguousarray(_symmetric(R.numpy()))
         try:
             P, K, ok = _dlqr_numba.solve(a, b, q, r)
         except np.linalg.LinAlgError:  # a singular doubling step: the NumPy core says why
@@ -382,10 +384,11 @@ class _LqrFunction(torch.autograd.Function):
         A, B, R, P, K = ctx.saved_tensors
         grad_K = torch.zeros_like(K) if grad_K is None else grad_K
         grad_P = torch.zeros_like(P) if grad_P is None else grad_P
-        grads = _dlqr_numba.backward(*(M.detach().numpy() for M in (A, B, R, P, K)),
-                                     np.ascontiguousarray(grad_K.detach().numpy()),
-                                     np.ascontiguousarray(grad_P.detach().numpy()))
-        return (*(torch.from_numpy(g) for g in grads), None)
+        grad_A, grad_B, grad_Q, grad_R = _dlqr_numba.backward(
+            A.numpy(), B.numpy(), np.ascontiguousarray(_symmetric(R.numpy())), P.numpy(), K.numpy(),
+            np.ascontiguousarray(grad_K.detach().numpy()), np.ascontiguousarray(grad_P.detach().numpy()))
+        grads = (grad_A, grad_B, _symmetric(grad_Q), _symmetric(grad_R))
+        return (*(torch.from_numpy(np.ascontiguousarray(g)) for g in grads), None)
 
 
 def _broadcast(A, B, Q, R):
@@ -480,7 +483,7 @@ def lqr_gain(
     A64, B64, Q64, R64, batch_shape, dtype = _broadcast(A, B, Q, R)
     n, m = B64.shape[-2:]
     if kernel == "numba" and (solver, backward) == ("doubling", "adjoint"):
-        K, P = _LqrFunction.apply(A64, B64, _symmetric(Q64), _symmetric(R64), batch_shape)
+        K, P = _LqrFunction.apply(A64, B64, Q64, R64, batch_shape)
         return K.reshape(*batch_shape, m, n).to(dtype), P.reshape(*batch_shape, n, n).to(dtype)
     P = _solve_flat(A64, B64, Q64, R64, solver, backward, batch_shape)
     K = _gain(A64, B64, _symmetric(R64), P)

@@ -20,8 +20,10 @@ from pkpaper.paths import BENCHMARK_RESULTS, DOCS
 from pkpaper.plotting import save_figure, use_style
 
 TARGETS = {"PK-SAC / SAC per training step": ("≤", 1.1), "PK-TD3 / TD3 per training step": ("≤", 1.1),
+           "K(ψ) forward + backward in training, ms per step": ("≤", 0.5),
            "PK actor / MLP actor, forward + backward": ("≤", 1.5), "our SAC / SB3 SAC, steps per second": ("≥", 1.0),
-           "make reproduce on 2 workers, replayed (h)": ("≤", 2.0)}
+           "make reproduce on 2 workers, replayed (h)": ("≤", 2.0),
+           "exploration calibration, % of a 5 000-step run": ("≤", 5.0)}
 """The performance targets (issue #23 of this project) per measure: comparison and bound."""
 
 STEP_PARTS = {"base": "baseline step", "prior_apply": "prior û applied (constant K)", "gain": "K(ψ)",
@@ -41,8 +43,11 @@ def _read(results: Path, name: str) -> pd.DataFrame:
 
 
 def targets_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
-    """Each target's measure on CartPole and the double pendulum (or once), its bound and whether it is met."""
+    """Each target's measure (CartPole and the double pendulum, SAC before TD3, where it has several),
+    its bound and whether it is met."""
     profile = _read(results, "step_profile.csv").set_index(["env", "variant"])["time_per_step_vs_base"]
+    parts = _read(results, "step_parts.csv")
+    calibration = _read(results, "calibration.csv")
     actor = _read(results, "pk_actor.csv").set_index("actor")["forward_backward_ms"]
     agents = _read(results, "agents.csv")
     totals = _read(results, "reproduce_budget_totals.csv").set_index("suite")
@@ -50,9 +55,12 @@ def targets_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     measured = {
         "PK-SAC / SAC per training step": [profile[(env, "pk-sac")] for env in envs],
         "PK-TD3 / TD3 per training step": [profile[(env, "pk-td3")] for env in envs],
+        "K(ψ) forward + backward in training, ms per step": list(parts.sort_values(["base", "env"])["gain"]),
         "PK actor / MLP actor, forward + backward": [actor["pk"] / actor["mlp"]],
         "our SAC / SB3 SAC, steps per second": list(agents["our_sac_vs_sb3_sac"].dropna()),
         "make reproduce on 2 workers, replayed (h)": [totals.loc["make reproduce", "replayed_wall_s_2_workers"] / 3600],
+        "exploration calibration, % of a 5 000-step run": list(100 * calibration[calibration["env"].isin(envs)]
+                                                             .sort_values(["algo", "env"])["share_of_5000_step_run"]),
     }
     rows = []
     for measure, values in measured.items():
@@ -68,6 +76,36 @@ def step_parts_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     parts = _read(results, "step_parts.csv")
     table = parts.assign(task=parts["env"].map(TASKS), agent=parts["base"].str.upper())
     return table.set_index(["task", "agent"])[[c for c in STEP_PARTS if c != "base"]].rename(columns=STEP_PARTS)
+
+
+def calibration_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """The exploration calibration per task and PK agent: seconds, the σ it chose, the agent's time
+    per training step, and the calibration's share of a 5 000-step run."""
+    table = _read(results, "calibration.csv")
+    return pd.DataFrame({"task": table["env"].map(TASKS), "agent": table["algo"].str.upper(),
+                         "calibration (s)": table["calibration_s"].map(lambda x: f"{x:.2f}"),
+                         "σ / a_max": table["sigma_fraction"].map(lambda x: f"{x:g}"),
+                         "training step (ms)": table["step_ms"].map(lambda x: f"{x:.2f}"),
+                         "share of 5 000 steps": table["share_of_5000_step_run"].map(lambda x: f"{100 * x:.1f} %")})
+
+
+def gain_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """K(ψ) outside training per task (``benchmarks/pk_profile.py``, ms per call): the linearisation,
+    the solve without autograd, and forward + backward at a new ψ."""
+    profile = _read(results, "pk_profile.csv").set_index("task")
+    columns = {"linearize_closed_form_forward_backward": "linearisation, forward + backward",
+               "gain_no_grad_solve": "K without autograd", "gain_forward_backward_new_psi": "K forward + backward",
+               "gain_per_sac_update_between_sac_updates": "per SAC update, between SAC updates"}
+    table = profile[list(columns)].rename(columns=columns).map(lambda x: f"{float(x):.2f}")
+    table.index = table.index.map(TASKS)
+    table.index.name = "task"
+    return table
+
+
+def kernels(results: Path = BENCHMARK_RESULTS) -> str:
+    """The DARE and BLAS kernels recorded in the step profile."""
+    row = _read(results, "step_profile.csv").iloc[0]
+    return f"DARE kernel `{row.get('dlqr_kernel', 'numpy')}`, BLAS `{row['blas']}`"
 
 
 def dlqr_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
@@ -109,17 +147,24 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "# Performance",
         "Generated by `python -m pkpaper docs` (part of `make figures`) from the CSVs in `benchmarks/results/`, which "
         "`make benchmarks` remeasures (provenance in `benchmarks/results/README.md`); do not edit by hand. Measured on "
-        "this project's 2-core CPU machine, one torch thread; ratios within one run are the meaningful numbers.",
+        f"this project's 2-core CPU machine, one torch thread ({kernels(results)}); ratios within one run are the "
+        "meaningful numbers.",
         "## Targets",
         markdown(targets_table(results), index=False),
         "Per training step: `benchmarks/step_profile.py` (the variants interleaved phase by phase, medians; PK with the "
         "recipe, calibration excluded). PK actor: `benchmarks/pk_actor_bench.py` (batch 100, 256×256, a new ψ each "
         "call). Our SAC against SB3's: `benchmarks/agent_bench.py`. `make reproduce`: `benchmarks/reproduce_budget.py` "
-        "replays the 2-worker pool from the stored runs' wall times.",
+        "replays the 2-worker pool from the stored runs' wall times. Calibration: `benchmarks/calibration_bench.py`.",
         "## Where PK's time per step goes",
         "Milliseconds per environment step, each part the difference between two of `step_profile.py`'s variants "
         "(the DARE's share timed inside training):",
         markdown(step_parts_table(results).map(lambda x: f"{x:.2f}")),
+        "K(ψ) outside training, per call (ms; the Mecanum task's gain table is 64 DAREs in one batch):",
+        markdown(gain_table(results)),
+        "## The exploration calibration",
+        "The recipe's calibration runs once before training; its episodes run in lockstep, one policy call per "
+        "step for all of them:",
+        markdown(calibration_table(results), index=False),
         "## The differentiable LQR layer",
         "`benchmarks/dlqr_bench.py`: forward + backward per call (ms, median) of `pkpaper.dlqr` against the paper's "
         "recipe (SciPy's solver looped over the batch, Proposition 1's Kronecker backward) and autograd through 200 "

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, evaluate_policy, validate
+from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, evaluate_in_lockstep, validate
 
 
 @dataclass
@@ -85,7 +85,7 @@ class RecipeHooks:
 
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
-        self._log_psi0 = [p.detach().clone() for p in self.prior.model.log_psi.values()]
+        self._log_psi0 = self.prior.model.log_psi.detach().clone()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor] | None = None
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
@@ -111,7 +111,7 @@ class RecipeHooks:
             residual = seen[1] if seen is not None and seen[0] is obs else self.residual(obs)
             penalty = penalty + beta * residual.pow(2).mean()
         if weight:
-            drift = sum((p - p0).pow(2) for p, p0 in zip(self.prior.model.log_psi.values(), self._log_psi0))
+            drift = (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
             penalty = penalty + weight * drift
         return (scale.detach() * penalty).to(torch.float32)
 
@@ -142,10 +142,12 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
     """The largest σ of :data:`EXPLORATION_GRID` (× the box's half-width) whose noisy policy keeps `keep`
     of the noiseless policy's return above the uniform-random policy's.
 
-    `act(obs)` is the deterministic policy; the noisy one adds N(0, σ²) per action dimension and
-    clips to the box (TD3's exploration; SAC's and PG's are the same to first order). Every
-    candidate runs `episodes` episodes from the same seeds (``seed`` onwards) with its own seeded
-    noise. If the policy is no better than uniform random, exploration cannot spoil it: the
+    `act(obs)` is the deterministic policy, called on a batch of observations (k, d); the noisy
+    one adds N(0, σ²) per action dimension and clips to the box (TD3's exploration; SAC's and PG's
+    are the same to first order). Every candidate runs `episodes` episodes from the same seeds
+    (``seed`` onwards), episode i with its own seeded noise, the episodes in lockstep on copies of
+    `env` (:func:`~pkpaper.agents.common.evaluate_in_lockstep`: one policy call per step for all of
+    them). If the policy is no better than uniform random, exploration cannot spoil it: the
     largest σ is taken. If none keeps enough, the smallest is taken.
 
     Returns ``{"sigma": σ in action units, "fraction": σ / half-width, "prior_return", "random_return",
@@ -153,25 +155,39 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
     """
     if not 0 < keep <= 1:
         raise ValueError(f"exploration_keep must be in (0, 1], got {keep}")
+    if env.spec is None:
+        raise ValueError("calibrate_exploration makes copies of the environment: it needs one made by gymnasium.make")
     space = env.action_space
     half_width = float(np.max((space.high - space.low) / 2))
-    random_space = gym.spaces.Box(space.low, space.high, dtype=space.dtype, seed=seed)
-    reference = evaluate_policy(act, env, episodes, seed)["return"]
-    floor = evaluate_policy(lambda obs: random_space.sample(), env, episodes, seed)["return"]
-    returns = {}
-    chosen = EXPLORATION_GRID[-1]
-    for k, fraction in enumerate(EXPLORATION_GRID):
-        noise = np.random.default_rng([seed, k])
-        noisy = lambda obs: np.clip(act(obs) + fraction * half_width * noise.standard_normal(space.shape),  # noqa: E731
-                                    space.low, space.high).astype(space.dtype)
-        returns[fraction] = evaluate_policy(noisy, env, episodes, seed)["return"]
-        if reference <= floor or returns[fraction] - floor >= keep * (reference - floor):
-            chosen = fraction
-            break
+    envs = [gym.make(env.spec) for _ in range(episodes)]
+
+    def evaluate(noise_key: int | None, scale: float = 0.0, uniform: bool = False) -> float:
+        """Mean return of the policy plus seeded noise (`noise_key` picks the generators), or of
+        uniform random actions."""
+        rngs = [np.random.default_rng([seed, noise_key, i]) for i in range(episodes)] if noise_key is not None else []
+
+        def policy(obs, running):
+            if uniform:
+                return np.stack([rngs[i].uniform(space.low, space.high).astype(space.dtype) for i in running])
+            actions = np.broadcast_to(np.asarray(act(obs)), (len(running), *space.shape))
+            if scale:
+                actions = actions + scale * np.stack([rngs[i].standard_normal(space.shape) for i in running])
+            return np.clip(actions, space.low, space.high).astype(space.dtype)
+        return evaluate_in_lockstep(policy, envs, seed)["return"]
+
+    try:
+        reference = evaluate(None)
+        floor = evaluate(len(EXPLORATION_GRID), uniform=True)
+        returns = {}
+        chosen = EXPLORATION_GRID[-1]
+        for k, fraction in enumerate(EXPLORATION_GRID):
+            returns[fraction] = evaluate(k, fraction * half_width)
+            if reference <= floor or returns[fraction] - floor >= keep * (reference - floor):
+                chosen = fraction
+                break
+    finally:
+        for copy in envs:
+            copy.close()
     return {"sigma": chosen * half_width, "fraction": chosen, "prior_return": reference, "random_return": floor,
             "returns": returns}
 
-
-def has_recipe(actor: nn.Module) -> bool:
-    """Whether `actor` carries a :class:`Recipe` (a PK actor)."""
-    return isinstance(actor, RecipeHooks)

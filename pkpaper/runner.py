@@ -203,13 +203,14 @@ def _atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
-def blas_info() -> dict:
-    """The BLAS kernel NumPy runs (threadpoolctl) and the OpenBLAS variables that select it: the
-    DARE's NumPy core, and so the last digits of every PK run, depend on them."""
+def numerics() -> dict:
+    """What the last digits of a PK run depend on: the DARE kernel (:func:`pkpaper.dlqr.kernel`),
+    the BLAS kernel NumPy runs (threadpoolctl) and the OpenBLAS variables that select it."""
     from threadpoolctl import threadpool_info
 
     info = next((i for i in threadpool_info() if i.get("user_api") == "blas"), {})
-    return {"blas": " ".join(str(info.get(k, "")) for k in ("internal_api", "version", "architecture")).strip(),
+    return {"dlqr_kernel": dlqr.kernel(),
+            "blas": " ".join(str(info.get(k, "")) for k in ("internal_api", "version", "architecture")).strip(),
             **{name: os.environ.get(name, "") for name in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}}
 
 
@@ -222,7 +223,7 @@ def _version(name: str) -> str | None:
 
 def provenance() -> dict:
     """Python, package versions, git commit (and whether the tree had uncommitted changes), torch
-    threads, the BLAS kernel (:func:`blas_info`) and the DARE kernel (:func:`pkpaper.dlqr.kernel`)."""
+    threads, and the kernels of :func:`numerics`."""
     versions = {name: _version(name) for name in _VERSIONED}
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
@@ -232,8 +233,7 @@ def provenance() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit, dirty = None, None
     return {"python": platform.python_version(), "versions": versions, "commit": commit, "dirty": dirty,
-            "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **blas_info(),
-            "dlqr_kernel": dlqr.kernel()}
+            "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **numerics()}
 
 
 def run(job: Job, out: Path, progress: bool = True) -> Path:

@@ -59,8 +59,13 @@ def test_a_pk_sac_update_solves_the_dare_once(monkeypatch):
     batch = {"obs": torch.randn(32, 4) * 0.05, "act": torch.rand(32, 1) * 2 - 1, "rew": torch.ones(32),
              "next_obs": torch.randn(32, 4) * 0.05, "done": torch.zeros(32)}
     solves = []
-    solve = dlqr._solve_and_certify
-    monkeypatch.setattr(dlqr, "_solve_and_certify", lambda *args: solves.append(1) or solve(*args))
+    if dlqr.kernel() == "numba":  # the compiled kernel's solve, or the NumPy core's
+        import pkpaper._dlqr_numba as owner
+        name = "solve"
+    else:
+        owner, name = dlqr, "_solve_and_certify"
+    solve = getattr(owner, name)
+    monkeypatch.setattr(owner, name, lambda *args: solves.append(1) or solve(*args))
     for k in range(3):
         psi = agent.actor.prior.model.psi()
         agent.update(batch)

@@ -143,4 +143,4 @@ def test_unicycle_linearisation_matches_finite_differences_and_carries_gradients
         fd = (model.dynamics(x + dx, u) - model.dynamics(x - dx, u)) / (2 * eps)
         torch.testing.assert_close(A[:, j], fd.detach(), atol=1e-8, rtol=1e-8)
     (A.sum() + B.sum()).backward()
-    assert all(p.grad is not None and p.grad.abs() > 0 for p in model.log_psi.values())
+    assert model.log_psi.grad is not None and bool((model.log_psi.grad.abs() > 0).all())

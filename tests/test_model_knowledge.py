@@ -71,7 +71,7 @@ def test_alternative_closed_form_jacobians_equal_autodiff(model):
     closed, autodiff = model.closed_form_jacobians(x, u), model.autodiff_jacobians(x, u)
     for ours, oracle in zip(closed, autodiff):
         torch.testing.assert_close(ours, oracle, rtol=1e-12, atol=1e-12)
-    grads = [torch.autograd.grad(A.sum() + 2 * B.sum(), list(model.log_psi.values())) for A, B in (closed, autodiff)]
+    grads = [torch.autograd.grad(A.sum() + 2 * B.sum(), model.log_psi) for A, B in (closed, autodiff)]
     for ours, oracle in zip(*grads):
         torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
 

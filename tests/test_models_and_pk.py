@@ -51,7 +51,7 @@ def test_closed_form_jacobians_equal_autodiff_in_value_and_psi_gradient(model, x
     grads = []
     for A, B in (closed, autodiff):
         loss = (weights[0] * A).sum() + (weights[1] * B).sum()
-        grads.append(torch.autograd.grad(loss, list(model.log_psi.values())))
+        grads.append(torch.autograd.grad(loss, model.log_psi))
     for ours, oracle in zip(closed, autodiff):
         torch.testing.assert_close(ours, oracle, rtol=1e-12, atol=1e-12)
     for ours, oracle in zip(*grads):
@@ -237,11 +237,10 @@ def test_gradients_reach_psi_but_not_known_parameters():
     obs = torch.randn(32, 4) * 0.1
     act, logp = actor(obs)
     (act.square().sum() + logp.sum()).backward()
-    for name, p in model.log_psi.items():
-        assert p.grad is not None and float(p.grad.abs()) > 0, name
+    assert model.log_psi.grad is not None and bool((model.log_psi.grad.abs() > 0).all())
     assert all(not b.requires_grad for b in model.buffers())
     trainable = {name for name, p in actor.named_parameters() if p.requires_grad}
-    assert {"prior.model.log_psi.masscart", "prior.model.log_psi.masspole", "prior.model.log_psi.length"} <= trainable
+    assert "prior.model.log_psi" in trainable and model.unknown_names == ("masscart", "masspole", "length")
     assert not any("gravity" in name for name in trainable)
 
 
@@ -265,14 +264,14 @@ def test_one_step_toward_the_true_gain_moves_psi_toward_the_truth(make_model, tr
     loss.backward()
     # a gradient step of fixed length 0.01 in log ψ: to first order it reduces the distance to
     # the truth whenever the loss is locally quadratic, g·(ψ − ψ*) ≈ |J(ψ − ψ*)|² ≥ 0
-    step = 0.01 / torch.cat([p.grad.reshape(1) for p in model.parameters()]).norm()
+    step = 0.01 / model.log_psi.grad.norm()
     torch.optim.SGD(model.parameters(), lr=float(step)).step()
     assert distance() < before
 
 
 def _psi_gradient(controller, weight):
     (controller.gain() * weight).sum().backward()
-    grad = torch.stack([p.grad.clone() for p in controller.model.parameters()])
+    grad = controller.model.log_psi.grad.clone()
     controller.model.zero_grad()
     return grad
 
@@ -312,6 +311,31 @@ def test_gain_is_cached_outside_autograd_and_refreshed_after_a_step():
         K1 = controller.gain()
         assert controller.gain() is K1
     with torch.no_grad():
-        model.log_psi["length"].add_(0.1)
+        model.log_psi[model.unknown_names.index("length")].add_(0.1)
         K2 = controller.gain()
     assert not torch.equal(K1, K2)
+
+
+def test_psi_is_one_vector_and_state_dicts_of_named_parameters_still_load():
+    """ψ is one parameter (one tensor for the optimiser); a state dict saved when each unknown
+    parameter was its own entry (``log_psi.<name>``, the stored runs' .pt files) loads into it."""
+    model = CartPoleModel(masscart=0.3, masspole=0.2, length=0.7)
+    assert [name for name, _ in model.named_parameters()] == ["log_psi"]
+    old = {f"log_psi.{name}": torch.tensor(float(np.log(value)), dtype=F64)
+           for name, value in {"length": 0.9, "masspole": 0.05, "masscart": 1.5}.items()}
+    old["gravity"] = model.gravity.clone()
+    model.load_state_dict(old)
+    assert model.psi() == pytest.approx({"masscart": 1.5, "masspole": 0.05, "length": 0.9})
+    with pytest.raises(RuntimeError, match="unknown parameters"):
+        model.load_state_dict({"log_psi.mass": torch.tensor(0.0, dtype=F64), "gravity": model.gravity})
+
+
+def test_a_stored_run_loads_with_the_psi_it_logged():
+    from pkpaper.experiments import cartpole_curves
+    from pkpaper.paths import DATA, runs_folder
+    from pkpaper.runner import load_agent, load_log
+
+    job = next(j for j in cartpole_curves.jobs(quick=False) if j.algo == "pk-td3" and j.seed == 0 and not j.variant)
+    psi = load_agent(job, runs_folder(DATA)).actor.prior.model.psi()
+    last = load_log(job, runs_folder(DATA)).iloc[-1]
+    assert psi == pytest.approx({name: last[f"psi_{name}"] for name in psi}, rel=1e-8)

@@ -47,13 +47,16 @@ def test_psi_penalty_pulls_log_psi_back_to_its_start_and_reaches_nothing_else():
     agent = pk_sac(residual_penalty=0.0, psi_penalty=0.5)
     log_psi = agent.actor.prior.model.log_psi
     assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0  # at ψ₀
+    length = agent.actor.prior.model.unknown_names.index("length")
     with torch.no_grad():
-        log_psi["length"] += 0.3
+        log_psi[length] += 0.3
     penalty = agent.actor.regularizer(OBS, torch.tensor(2.0))
     assert float(penalty.detach()) == pytest.approx(2.0 * 0.5 * 0.3**2, rel=1e-6)
-    reached = gradients(agent.actor, penalty)
-    assert reached["prior.model.log_psi.length"]
-    assert not any(reached[name] for name in reached if name != "prior.model.log_psi.length")
+    agent.actor.zero_grad()
+    penalty.backward()
+    assert log_psi.grad[length] > 0 and log_psi.grad.count_nonzero() == 1
+    assert all(p.grad is None or not p.grad.any() for name, p in agent.actor.named_parameters()
+               if name != "prior.model.log_psi")
 
 
 def test_switched_off_the_recipe_leaves_the_stock_algorithm():
@@ -156,10 +159,10 @@ def test_freezing_keeps_one_part_fixed_through_training():
     psi, actor = train(freeze_residual=True)
     assert actor.prior.model.psi() != psi and float(actor.residual(OBS).detach().abs().max()) == 0
     (group,) = actor.parameter_groups(1e-3)
-    assert len(group["params"]) == len(actor.prior.model.log_psi) and group["lr"] == 1e-3
+    assert group["params"] == [actor.prior.model.log_psi] and group["lr"] == 1e-3
     actor.recipe = Recipe(psi_lr=0.01)
     rest, psi_group = actor.parameter_groups(1e-3)
-    assert [p is q for p, q in zip(psi_group["params"], actor.prior.parameters())] == [True] * 3
+    assert psi_group["params"] == [actor.prior.model.log_psi]
     assert psi_group["lr"] == 0.01 and rest["lr"] == 1e-3 and len(rest["params"]) == len(actor.residual_parameters())
 
 

@@ -61,6 +61,29 @@ def evaluate_policy(act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episo
     return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)), "completed": float(np.mean(completed))}
 
 
+def evaluate_in_lockstep(act: Callable[[np.ndarray, np.ndarray], np.ndarray], envs: list[gym.Env], seed: int) -> dict:
+    """One episode in each of `envs` (reset with seeds seed, seed + 1, …), run in lockstep so
+    that the policy is called once per step on the batch of episodes still running:
+    ``act(obs, episodes)`` maps observations (k, d) and those episodes' indices (k,) to actions
+    (k, a). The statistics of :func:`evaluate_policy` over the episodes."""
+    obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(envs)]
+    returns, lengths = np.zeros(len(envs)), np.zeros(len(envs))
+    terminated = np.zeros(len(envs), dtype=bool)
+    running = list(range(len(envs)))
+    while running:
+        actions = act(np.stack([obs[i] for i in running]), np.array(running))
+        still = []
+        for i, action in zip(running, actions):
+            obs[i], reward, terminated[i], truncated, _ = envs[i].step(action)
+            returns[i] += float(reward)
+            lengths[i] += 1
+            if not (terminated[i] or truncated):
+                still.append(i)
+        running = still
+    return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)),
+            "completed": float(np.mean(~terminated))}
+
+
 def initial_exploration(agent, env: gym.Env, seed: int) -> dict | None:
     """Ask `agent`'s actor for its initial exploration scale before training
     (``actor.calibrate_exploration(policy, env, seed)``: ``None`` for a plain MLP actor, and for an

@@ -1,9 +1,10 @@
 """The partial-knowledge model f_app(x, u; ψ) of the paper (§IV-A, eq. 8–9).
 
 A :class:`PartialModel` keeps its *known* structure and parameters fixed (registered as buffers)
-and exposes its *unknown* physical parameters ψ as trainable ``nn.Parameter``s. Positive physical
-quantities (masses, lengths, gains) are trained through their logarithm, so ψ stays positive
-whatever step an optimiser takes. The model knows nothing of LQR or RL: it provides the dynamics,
+and exposes its *unknown* physical parameters ψ as one trainable vector ``log_psi`` (one
+``nn.Parameter``, so an optimiser steps it as one tensor). Positive physical quantities (masses,
+lengths, gains) are trained through their logarithm, so ψ stays positive whatever step an
+optimiser takes. The model knows nothing of LQR or RL: it provides the dynamics,
 their in-graph linearisation (eq. 12) and the Euler discretisation (eq. 13).
 """
 
@@ -26,7 +27,8 @@ class PartialModel(nn.Module):
 
     Args:
         known: parameters fixed a priori; stored as float64 buffers and never trained.
-        unknown: initial values of the unknown, positive parameters ψ; trained through their log.
+        unknown: initial values of the unknown, positive parameters ψ; trained through their log,
+            the vector ``log_psi`` in the order of :attr:`unknown_names`.
         discrete: whether :meth:`dynamics` returns the next state x⁺ (a discrete-time model,
             paper eq. 14) rather than the time derivative ẋ.
     """
@@ -47,21 +49,33 @@ class PartialModel(nn.Module):
         self.unknown_names = tuple(unknown)
         for name, value in known.items():
             self.register_buffer(name, torch.tensor(float(value), dtype=torch.float64))
-        self.log_psi = nn.ParameterDict(
-            {name: nn.Parameter(torch.tensor(math.log(value), dtype=torch.float64)) for name, value in unknown.items()}
-        )
+        self._index = {name: i for i, name in enumerate(self.unknown_names)}
+        self.log_psi = nn.Parameter(torch.tensor([math.log(value) for value in unknown.values()], dtype=torch.float64))
 
     def parameter(self, name: str) -> torch.Tensor:
         """The physical value of a known or unknown parameter (a 0-d tensor, in the graph)."""
-        if name in self.log_psi:
-            return self.log_psi[name].exp()
+        if name in self._index:
+            return self.log_psi[self._index[name]].exp()
         if name in self.known_names:
             return getattr(self, name)
         raise KeyError(f"{type(self).__name__} has no parameter {name!r}")
 
     def psi(self) -> dict[str, float]:
         """Current physical values of the unknown parameters ψ, for logging."""
-        return {name: float(self.log_psi[name].detach().exp()) for name in self.unknown_names}
+        return dict(zip(self.unknown_names, self.log_psi.detach().exp().tolist()))
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # state dicts saved before ψ was one vector hold one ``log_psi.<name>`` entry per unknown
+        # parameter: stack them in unknown_names order
+        named = {key.removeprefix(prefix + "log_psi."): key for key in list(state_dict)
+                 if key.startswith(prefix + "log_psi.")}
+        if named and prefix + "log_psi" not in state_dict:
+            if set(named) != set(self.unknown_names):
+                raise RuntimeError(f"the state dict's unknown parameters {sorted(named)} are not the "
+                                   f"{type(self).__name__}'s {list(self.unknown_names)}")
+            state_dict[prefix + "log_psi"] = torch.stack([state_dict.pop(named[name]).reshape(())
+                                                          for name in self.unknown_names])
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """ẋ = f_app(x, u; ψ) (continuous) or x⁺ (discrete), batched over leading dimensions."""
