@@ -46,7 +46,7 @@ ray: $(STAMP)
 test-ray: ray
 	$(BIN)/python -m pytest -q tests/test_ray.py
 
-# every timing script (about 30 min on an idle 2-core machine); then `make figures` redraws the page
+# every timing script (about 20 min on an idle 2-core machine); then `make figures` redraws the page
 BENCHMARKS := dlqr_bench env_bench pk_actor_bench pk_profile step_profile agent_bench calibration_bench ray_sweep_bench \
               reproduce_budget
 benchmarks: ray

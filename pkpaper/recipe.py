@@ -26,6 +26,7 @@ the agents in :mod:`pkpaper.agents` train any actor without knowing of the recip
 from __future__ import annotations
 
 from collections.abc import Callable
+import dataclasses
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -159,7 +160,9 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
         raise ValueError("calibrate_exploration makes copies of the environment: it needs one made by gymnasium.make")
     space = env.action_space
     half_width = float(np.max((space.high - space.low) / 2))
-    envs = [gym.make(env.spec) for _ in range(episodes)]
+    # copies without the order and API checks, which cost per step and check nothing new here
+    spec = dataclasses.replace(env.spec, order_enforce=False, disable_env_checker=True)
+    envs = [gym.make(spec) for _ in range(episodes)]
 
     def evaluate(noise_key: int | None, scale: float = 0.0, uniform: bool = False) -> float:
         """Mean return of the policy plus seeded noise (`noise_key` picks the generators), or of

@@ -1,18 +1,23 @@
-"""Does a code change keep every result bit for bit? Short runs of every PK algorithm on every task,
-trained at one commit, compared with the same runs trained at another.
+"""Does a code change keep the results? Short runs of every PK algorithm on every task, trained at
+one commit, compared with the same runs trained at another: bit for bit (the default), or within a
+relative tolerance (``--rtol``) for a change that alters only the summation order, such as the
+compiled DARE kernel against the NumPy core (``PKPAPER_DLQR_KERNEL=numpy`` runs the oracle).
 
 A speed-up that keeps the floating-point path keeps every stored run valid; one that changes the
 summation order does not, and every stored run it touches must be regenerated (see
-``stored_run_check.py``, which compares HEAD with the stored runs themselves, over more steps and
-only for the artifacts' own runs). Usage, from the repository root::
+``stored_run_check.py``). Training amplifies a last-digit difference from the first gradient
+updates on, so a tolerance holds for the evaluations before learning has moved the policy apart and
+says little after: ``compare`` prints, per run, the first step whose evaluation differs beyond it.
+Usage, from the repository root::
 
     python tools/same_results_check.py run OUT_NEW
     git worktree add /tmp/old <old commit>
     cd /tmp/old && PYTHONPATH=/tmp/old python <its copy of this script> run OUT_OLD
     python tools/same_results_check.py compare OUT_OLD OUT_NEW
 
-``compare`` checks every logged column but the wall time, and the saved state
-dicts, tensor by tensor; it prints one line per run and exits with 1 if any differs.
+``compare`` checks every logged column but the wall time (numbers within ``--rtol``, the rest
+exactly) and, bit for bit only, the saved state dicts; it prints one line per run and exits with 1
+if any differs.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import torch
 
@@ -48,15 +54,29 @@ def equal(a, b) -> bool:
     return a == b
 
 
-def compare(old: Path, new: Path) -> bool:
+def first_difference(a: pd.DataFrame, b: pd.DataFrame, rtol: float) -> int | None:
+    """The first step at which the logs differ beyond `rtol` (numbers) or at all (text); None if none."""
+    if list(a.columns) != list(b.columns) or len(a) != len(b):
+        return -1
+    numeric = [c for c in a.columns if pd.api.types.is_numeric_dtype(a[c]) and c != "step"]
+    close = np.isclose(a[numeric].to_numpy(float), b[numeric].to_numpy(float), rtol=rtol, atol=0.0, equal_nan=True)
+    text = [c for c in a.columns if c not in numeric]
+    same = close.all(axis=1) & (a[text].astype(str).to_numpy() == b[text].astype(str).to_numpy()).all(axis=1)
+    return None if same.all() else int(a["step"].iloc[int(np.argmin(same))])
+
+
+def compare(old: Path, new: Path, rtol: float = 0.0) -> bool:
     same = True
     for job in jobs():
         a, b = job.stem(old), job.stem(new)
-        logs = [pd.read_csv(stem.with_suffix(".csv"), dtype=str).drop(columns="wall_time") for stem in (a, b)]
-        states = [torch.load(stem.with_suffix(".pt"), weights_only=False) for stem in (a, b)]
-        identical = logs[0].equals(logs[1]) and equal(*states)
-        same &= identical
-        print(f"{'identical' if identical else 'DIFFERENT'}  {job.env_id} {job.name}")
+        logs = [pd.read_csv(stem.with_suffix(".csv")).drop(columns="wall_time") for stem in (a, b)]
+        step = first_difference(*logs, rtol)
+        if rtol == 0.0:
+            states = [torch.load(stem.with_suffix(".pt"), weights_only=False) for stem in (a, b)]
+            step = step if equal(*states) or step is not None else job.steps
+        same &= step is None
+        verdict = "same" if step is None else f"DIFFERENT from step {step}"
+        print(f"{verdict:>28}  {job.env_id} {job.name}")
     return same
 
 
@@ -67,10 +87,11 @@ def main() -> None:
     compare_parser = commands.add_parser("compare")
     compare_parser.add_argument("old", type=Path)
     compare_parser.add_argument("new", type=Path)
+    compare_parser.add_argument("--rtol", type=float, default=0.0, help="relative tolerance on numbers (default 0: bit for bit)")
     args = parser.parse_args()
     if args.command == "run":
         sweep(jobs(), args.out, workers=2, progress=False)
-    elif not compare(args.old, args.new):
+    elif not compare(args.old, args.new, args.rtol):
         sys.exit(1)
 
 
