@@ -2,8 +2,8 @@
 
 For PK-SAC and PK-TD3 on each task, with the recipe's defaults: the wall time of the calibration
 (:func:`pkpaper.agents.common.initial_exploration`, which the training loop runs once before
-training) and the time per training step of the same agent (acting and updating, measured over
-STEPS steps after a warm-up, as ``agent_bench.py`` does). The share is calibration / (calibration +
+training) and the time per training step of the same agent (acting and updating, measured by
+``agent_bench.py``'s loop over ``--steps`` steps after a warm-up). The share is calibration / (calibration +
 5 000 steps). Usage::
 
     python benchmarks/calibration_bench.py [--steps 1000]
@@ -14,21 +14,23 @@ writes benchmarks/results/calibration.csv.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import pandas as pd
 import torch
 
-from pkpaper.agents import seed_everything, train_off_policy
+from pkpaper.agents import seed_everything
 from pkpaper.agents.common import initial_exploration
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
 from pkpaper.runner import Job, build_agent, numerics
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from agent_bench import ours  # noqa: E402  (the training loop's steps per second, calibration cancelled out)
+
 RESULTS = Path(__file__).resolve().parent / "results" / "calibration.csv"
 RUN_STEPS = 5000
-LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50, "calibrate_exploration": False}
-WARMUP = 300
 
 
 def calibration_s(env_id: str, algo: str) -> tuple[float, float]:
@@ -42,19 +44,6 @@ def calibration_s(env_id: str, algo: str) -> tuple[float, float]:
     return time.perf_counter() - start, result["fraction"]
 
 
-def step_ms(env_id: str, algo: str, steps: int) -> float:
-    """ms per training step (acting and updating) without calibration or evaluation."""
-    def timed(total: int) -> float:
-        job = Job(env_id, algo, 0, total, config=LOOP)
-        seed_everything(0)
-        env, eval_env = job.make_env(), job.make_env()
-        agent, _ = build_agent(job, env)
-        start = time.perf_counter()
-        train_off_policy(agent, env, eval_env, total, seed=0, eval_every=10**9, eval_episodes=1, progress=False)
-        return time.perf_counter() - start
-    return 1e3 * (timed(WARMUP + steps) - timed(WARMUP)) / steps
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=1000)
@@ -64,7 +53,7 @@ def main() -> None:
     for env_id in (CARTPOLE, DOUBLE_PENDULUM, MECANUM):
         for algo in ("pk-sac", "pk-td3"):
             seconds, fraction = calibration_s(env_id, algo)
-            per_step = step_ms(env_id, algo, args.steps)
+            per_step = 1e3 / ours(env_id, algo, args.steps)
             rows.append({"env": env_id, "algo": algo, "calibration_s": seconds, "sigma_fraction": fraction,
                          "step_ms": per_step, "share_of_5000_step_run": seconds / (seconds + RUN_STEPS * per_step / 1e3)})
             print(rows[-1])
