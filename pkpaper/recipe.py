@@ -25,14 +25,13 @@ the agents in :mod:`pkpaper.agents` train any actor without knowing of the recip
 
 from __future__ import annotations
 
-from collections.abc import Callable
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import torch
-from torch import nn
 
 from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, evaluate_in_lockstep, validate
 

@@ -71,11 +71,11 @@ def compare(old: Path, new: Path, rtol: float = 0.0) -> bool:
         a, b = job.stem(old), job.stem(new)
         logs = [pd.read_csv(stem.with_suffix(".csv")).drop(columns="wall_time") for stem in (a, b)]
         step = first_difference(*logs, rtol)
-        if rtol == 0.0:
-            states = [torch.load(stem.with_suffix(".pt"), weights_only=False) for stem in (a, b)]
-            step = step if equal(*states) or step is not None else job.steps
-        same &= step is None
-        verdict = "same" if step is None else f"DIFFERENT from step {step}"
+        states_differ = rtol == 0.0 and not equal(*(torch.load(stem.with_suffix(".pt"), weights_only=False)
+                                                    for stem in (a, b)))
+        same &= step is None and not states_differ
+        verdict = (f"DIFFERENT from step {step}" if step is not None
+                   else "logs same, state dicts DIFFERENT" if states_differ else "same")
         print(f"{verdict:>28}  {job.env_id} {job.name}")
     return same
 
