@@ -142,7 +142,7 @@ def balance_curves(logs: pd.DataFrame) -> pd.DataFrame:
 
 def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
     """The paper's claim beside ours: the PK agents at 1 000 steps, SAC and TD3 at 80 000."""
-    labels = {name: label for name, label in zip(("pk-sac", "pk-td3", "sac", "td3"), ("PK-SAC", "PK-TD3", "SAC", "TD3"))}
+    labels = {name: name.upper() for name in ("pk-sac", "pk-td3", "sac", "td3")}
 
     def at(label, step):
         row = evaluations.loc[(label, step)]
