@@ -66,7 +66,9 @@ class ActorHooks:
       objective's scale (SAC/TD3: mean |Q|; PG/PPO: mean |Â|), or ``None``;
     * ``parameter_groups(lr)`` — the parameter groups of the actor's Adam optimiser;
     * ``calibrate_exploration(policy, env, seed)`` — a dict whose ``"sigma"`` (action units) is the
-      exploration scale to start from, or ``None`` to keep the algorithm's own.
+      exploration scale to start from, or ``None`` to keep the algorithm's own;
+    * ``trains(updates)`` — whether an off-policy agent's update number `updates` (from 0) steps
+      the actor (else only the critics learn).
     """
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
@@ -77,6 +79,9 @@ class ActorHooks:
 
     def calibrate_exploration(self, policy, env, seed: int) -> dict | None:
         return None
+
+    def trains(self, updates: int) -> bool:
+        return True
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
         """Told by the forward pass which residual it computed on `obs`, so that a regulariser on

@@ -197,6 +197,8 @@ class PKGaussianActor(RecipeHooks, GaussianActor):
     """VPG/PPO actor with mean û + δμ(x) and a state-independent log σ; `recipe` as in
     :class:`PKDeterministicActor`."""
 
+    _MEAN_IN_ACTION_UNITS = True
+
     def __init__(self, controller: PKController, obs_dim: int, act_dim: int, recipe: Recipe | None = None, **kwargs):
         super().__init__(obs_dim, act_dim, prior=controller, **kwargs)
         self._init_recipe(recipe)

@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, evaluate_in_lockstep, validate
+from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, STEPS, evaluate_in_lockstep, validate
 
 
 @dataclass
@@ -50,17 +50,29 @@ class Recipe:
     exploration_keep: float = 0.5
     """Share of the prior's return (above the uniform-random policy's) that the noisy prior must
     keep; in (0, 1]."""
-    psi_lr: float | None = None
-    """Adam learning rate of log ψ; ``None``: the actor's own; else > 0."""
+    residual_in_exploration_units: bool = False
+    """Measure δu in the penalty in units of the calibrated exploration scale (the fraction f = σ/a_max
+    for SAC and TD3, σ itself for PG and PPO): β·s·mean((δu/f)²). The replay data spans about ±σ around
+    the prior, so σ is the scale on which the critic has seen actions. Without a calibration the unit is 1."""
+    trust_scaled: bool = False
+    """Multiply both penalties by the trust t = max(0, 2w − 1) in the prior, w the share of the
+    calibration's episodes in which the noiseless prior's return beats the uniform-random policy's from
+    the same start: 1 for a prior that always does better than chance, 0 for one no better than a coin
+    flip. Without a calibration t = 1."""
+    critic_warmup: int = 0
+    """Gradient updates of the off-policy agents during which only the critics learn (the actor, ψ and
+    SAC's α wait), so that the actor's first steps follow a critic fitted to the prior's data; ≥ 0.
+    PG and PPO refit their value function on fresh data each epoch and do not use it."""
+    psi_lr_scale: float = 1.0
+    """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
     """Keep ψ at its initial value (ablation "δu only")."""
     freeze_residual: bool = False
     """Keep δu at zero (ablation "ψ only"); SAC's σ still trains."""
 
     def __post_init__(self):
-        validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT)
-        if self.psi_lr is not None:
-            validate(self, psi_lr=POSITIVE)
+        validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
+                 critic_warmup=STEPS, psi_lr_scale=POSITIVE)
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "calibrate_exploration": False}
@@ -83,10 +95,22 @@ class RecipeHooks:
     :class:`~pkpaper.pk.PKController`), ``residual(obs)`` and ``residual_parameters()``; call
     :meth:`_init_recipe` at the end of ``__init__``, which takes ψ₀ as ψ is then."""
 
+    _MEAN_IN_ACTION_UNITS = False
+    """Whether the actor forms its mean in action units (PG/PPO) rather than pre-tanh multiples of a_max."""
+
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
         self._log_psi0 = self.prior.model.log_psi.detach().clone()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor] | None = None
+        # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
+        self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
+        self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # actors saved before the calibration's measurements were kept have neither: the defaults
+        for name in ("recipe_unit", "recipe_trust"):
+            state_dict.setdefault(prefix + name, getattr(self, name).clone())
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
         # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty
@@ -97,8 +121,9 @@ class RecipeHooks:
         return {**super().__getstate__(), "_seen_residual": None}
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
-        """β·s·mean(δu(obs)²) + w·s·Σ(log ψ − log ψ₀)² with s = `scale` detached, as float32, or
-        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm).
+        """t·(β·s·mean((δu(obs)/f)²) + w·s·Σ(log ψ − log ψ₀)²) with s = `scale` detached, as float32, or
+        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm); f is
+        δu's unit and t the trust (both 1 unless the recipe asks for them and a calibration measured them).
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
         was on this very batch (the actor loss's own), so the residual network runs once per update."""
@@ -109,33 +134,44 @@ class RecipeHooks:
         penalty = torch.zeros((), dtype=torch.float64)
         if beta:
             residual = seen[1] if seen is not None and seen[0] is obs else self.residual(obs)
-            penalty = penalty + beta * residual.pow(2).mean()
+            unit = self.recipe_unit if self.recipe.residual_in_exploration_units else 1.0
+            penalty = penalty + beta * (residual / unit).pow(2).mean()
         if weight:
             drift = (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
             penalty = penalty + weight * drift
-        return (scale.detach() * penalty).to(torch.float32)
+        trust = self.recipe_trust if self.recipe.trust_scaled else 1.0
+        return (trust * scale.detach() * penalty).to(torch.float32)
+
+    def trains(self, updates: int) -> bool:
+        """Whether the agent's update number `updates` (counted from 0) steps the actor: not during
+        the recipe's critic warm-up."""
+        return updates >= self.recipe.critic_warmup
 
     def parameter_groups(self, lr: float) -> list[dict]:
         """Adam's parameter groups: the parameters in their usual order minus those the recipe
-        freezes, at `lr`; with ``psi_lr``, ψ in a second group at that rate."""
+        freezes, at `lr`; with ``psi_lr_scale`` ≠ 1, ψ in a second group at ``psi_lr_scale``·`lr`."""
         frozen: set[int] = set()
         if self.recipe.freeze_psi:
             frozen |= {id(p) for p in self.prior.parameters()}
         if self.recipe.freeze_residual:
             frozen |= {id(p) for p in self.residual_parameters()}
         trained = [p for p in self.parameters() if id(p) not in frozen]
-        if self.recipe.psi_lr is None:
+        if self.recipe.psi_lr_scale == 1:
             return [{"params": trained, "lr": lr}]
         psi = {id(p) for p in self.prior.parameters()}
         return [{"params": [p for p in trained if id(p) not in psi], "lr": lr},
-                {"params": [p for p in trained if id(p) in psi], "lr": self.recipe.psi_lr}]
+                {"params": [p for p in trained if id(p) in psi], "lr": self.recipe.psi_lr_scale * lr}]
 
     def calibrate_exploration(self, policy: Callable[[np.ndarray], np.ndarray], env: gym.Env, seed: int) -> dict | None:
         """:func:`calibrate_exploration` of the deterministic `policy` on `env` if the recipe asks
-        for it (from seeds ``seed + CALIBRATION_SEED_OFFSET``), else ``None``."""
+        for it (from seeds ``seed + CALIBRATION_SEED_OFFSET``), else ``None``. Keeps δu's unit (σ in
+        the units the actor forms its mean in) and the trust in the prior from it."""
         if not self.recipe.calibrate_exploration:
             return None
-        return calibrate_exploration(policy, env, self.recipe.exploration_keep, seed + CALIBRATION_SEED_OFFSET)
+        result = calibrate_exploration(policy, env, self.recipe.exploration_keep, seed + CALIBRATION_SEED_OFFSET)
+        self.recipe_unit.fill_(result["sigma"] if self._MEAN_IN_ACTION_UNITS else result["fraction"])
+        self.recipe_trust.fill_(max(0.0, 2 * result["prior_wins"] - 1))
+        return result
 
 
 def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: int = CALIBRATION_EPISODES) -> dict:
@@ -151,7 +187,8 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
     largest σ is taken. If none keeps enough, the smallest is taken.
 
     Returns ``{"sigma": σ in action units, "fraction": σ / half-width, "prior_return", "random_return",
-    "returns": {fraction: mean return}}``.
+    "prior_wins": share of the episodes whose noiseless return beats the random policy's from the same
+    start, "returns": {fraction: mean return}}``.
     """
     if not 0 < keep <= 1:
         raise ValueError(f"exploration_keep must be in (0, 1], got {keep}")
@@ -163,9 +200,9 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
     spec = dataclasses.replace(env.spec, order_enforce=False, disable_env_checker=True)
     envs = [gym.make(spec) for _ in range(episodes)]
 
-    def evaluate(noise_key: int | None, scale: float = 0.0, uniform: bool = False) -> float:
-        """Mean return of the policy plus seeded noise (`noise_key` picks the generators), or of
-        uniform random actions."""
+    def evaluate(noise_key: int | None, scale: float = 0.0, uniform: bool = False) -> np.ndarray:
+        """Each episode's return under the policy plus seeded noise (`noise_key` picks the
+        generators), or under uniform random actions."""
         rngs = [np.random.default_rng([seed, noise_key, i]) for i in range(episodes)] if noise_key is not None else []
 
         def policy(obs, running):
@@ -175,15 +212,15 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
             if scale:
                 actions = actions + scale * np.stack([rngs[i].standard_normal(space.shape) for i in running])
             return np.clip(actions, space.low, space.high).astype(space.dtype)
-        return evaluate_in_lockstep(policy, envs, seed)["return"]
+        return evaluate_in_lockstep(policy, envs, seed)["returns"]
 
     try:
-        reference = evaluate(None)
-        floor = evaluate(len(EXPLORATION_GRID), uniform=True)
+        prior, uniform = evaluate(None), evaluate(len(EXPLORATION_GRID), uniform=True)
+        reference, floor = float(prior.mean()), float(uniform.mean())
         returns = {}
         chosen = EXPLORATION_GRID[-1]
         for k, fraction in enumerate(EXPLORATION_GRID):
-            returns[fraction] = evaluate(k, fraction * half_width)
+            returns[fraction] = float(evaluate(k, fraction * half_width).mean())
             if reference <= floor or returns[fraction] - floor >= keep * (reference - floor):
                 chosen = fraction
                 break
@@ -191,5 +228,5 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
         for copy in envs:
             copy.close()
     return {"sigma": chosen * half_width, "fraction": chosen, "prior_return": reference, "random_return": floor,
-            "returns": returns}
+            "prior_wins": float(np.mean(prior > uniform)), "returns": returns}
 

@@ -103,7 +103,8 @@ def test_the_baseline_agents_know_nothing_of_the_recipe():
 
 @pytest.mark.parametrize("field, value, allowed", [
     ("residual_penalty", -1.0, "≥ 0"), ("psi_penalty", -1e-3, "≥ 0"), ("exploration_keep", 0.0, r"in \(0, 1\]"),
-    ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr", 0.0, "> 0")])
+    ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr_scale", 0.0, "> 0"),
+    ("critic_warmup", -1, "an integer ≥ 0"), ("critic_warmup", 1.5, "an integer ≥ 0")])
 def test_recipe_values_out_of_range_are_refused(field, value, allowed):
     with pytest.raises(ValueError, match=f"Recipe.{field} must be {allowed}, got"):
         Recipe(**{field: value})
@@ -160,10 +161,10 @@ def test_freezing_keeps_one_part_fixed_through_training():
     assert actor.prior.model.psi() != psi and float(actor.residual(OBS).detach().abs().max()) == 0
     (group,) = actor.parameter_groups(1e-3)
     assert group["params"] == [actor.prior.model.log_psi] and group["lr"] == 1e-3
-    actor.recipe = Recipe(psi_lr=0.01)
+    actor.recipe = Recipe(psi_lr_scale=0.1)
     rest, psi_group = actor.parameter_groups(1e-3)
     assert psi_group["params"] == [actor.prior.model.log_psi]
-    assert psi_group["lr"] == 0.01 and rest["lr"] == 1e-3 and len(rest["params"]) == len(actor.residual_parameters())
+    assert psi_group["lr"] == pytest.approx(1e-4) and rest["lr"] == 1e-3 and len(rest["params"]) == len(actor.residual_parameters())
 
 
 def test_ablation_quick_mode_end_to_end(tmp_path):
@@ -220,3 +221,68 @@ def test_the_residual_penalty_reuses_the_actor_losss_own_residual(algo, monkeypa
         forward()
     actor.regularizer(OBS, torch.tensor(1.0))
     assert len(calls) == 1
+
+
+def test_the_calibration_sets_the_residual_unit_and_the_trust_in_the_prior():
+    """δu's unit is the calibrated σ in the units the actor forms its mean in; the trust is
+    2w − 1 (≥ 0) for w the share of episodes the prior wins against uniform random actions."""
+    env = gym.make(CARTPOLE)
+    balancing = LQRPolicy(TASKS[CARTPOLE].controller(TASKS[CARTPOLE].true_psi), -1, 1)
+    pushing = lambda obs: np.ones((len(obs), 1), np.float32)  # noqa: E731  falls sooner than random actions do
+    for policy, trust in ((balancing, 1.0), (pushing, 0.0)):
+        actor = PKSquashedGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0,
+                                        Recipe(residual_in_exploration_units=True, trust_scaled=True))
+        result = actor.calibrate_exploration(policy, env, seed=3)
+        assert float(actor.recipe_trust) == trust == max(0.0, 2 * result["prior_wins"] - 1)
+        assert float(actor.recipe_unit) == result["fraction"]
+    gaussian = PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(residual_in_exploration_units=True))
+    result = gaussian.calibrate_exploration(balancing, gym.make(CARTPOLE), seed=3)
+    assert float(gaussian.recipe_unit) == result["sigma"]
+
+
+def test_the_penalty_in_exploration_units_and_scaled_by_trust():
+    base = pk_sac(psi_penalty=0.5)
+    scaled = pk_sac(psi_penalty=0.5, residual_in_exploration_units=True, trust_scaled=True)
+    for agent in (base, scaled):
+        with torch.no_grad():
+            agent.actor.prior.model.log_psi += 0.2
+    scaled.actor.recipe_unit.fill_(0.05)
+    scaled.actor.recipe_trust.fill_(0.6)
+    residual = base.actor.residual(OBS).detach()
+    by_hand = 3.0 * 0.6 * ((residual / 0.05).pow(2).mean() + 0.5 * 3 * 0.2**2)
+    assert float(scaled.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(float(by_hand), rel=1e-5)
+    assert float(base.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(
+        float(3.0 * (residual.pow(2).mean() + 0.5 * 3 * 0.2**2)), rel=1e-5)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_during_the_critic_warmup_only_the_critics_learn(algo):
+    torch.manual_seed(0)
+    recipe = Recipe(critic_warmup=4)
+    if algo == "sac":
+        agent = SAC(4, 1, 1.0, SACConfig(), actor=PKSquashedGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, recipe))
+    else:
+        agent = TD3(4, 1, 1.0, TD3Config(policy_delay=1),
+                    actor=PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, recipe))
+    rng = np.random.default_rng(0)
+    batch = {"obs": OBS, "act": torch.as_tensor(rng.uniform(-1, 1, (32, 1)), dtype=torch.float32),
+             "rew": torch.ones(32), "next_obs": OBS, "done": torch.zeros(32)}
+
+    def snapshot(module):
+        return [p.detach().clone() for p in module.parameters()]
+
+    actor, critic = snapshot(agent.actor), snapshot(agent.q1)
+    for _ in range(4):
+        agent.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(actor, agent.actor.parameters()))
+    assert not all(torch.equal(a, b) for a, b in zip(critic, agent.q1.parameters()))
+    agent.update(batch)
+    assert not all(torch.equal(a, b) for a, b in zip(actor, agent.actor.parameters()))
+
+
+def test_an_actor_saved_before_the_calibration_was_kept_loads():
+    actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
+    old = {k: v for k, v in actor.state_dict().items() if not k.startswith("recipe_")}
+    actor.recipe_unit.fill_(0.1)
+    actor.load_state_dict(old)
+    assert float(actor.recipe_unit) == 0.1 and float(actor.recipe_trust) == 1.0

@@ -57,6 +57,7 @@ class SAC:
         self.log_alpha = torch.tensor(float(np.log(config.alpha)), requires_grad=config.autotune_alpha)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr) if config.autotune_alpha else None
         self.target_entropy = -float(act_dim)
+        self.updates = 0
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         with torch.no_grad():
@@ -84,7 +85,10 @@ class SAC:
         self.q_optimizer.zero_grad()
         loss_q.backward()
         self.q_optimizer.step()
-        info = {"loss_q": float(loss_q.detach()), **self._update_actor(o, alpha)}
+        info = {"loss_q": float(loss_q.detach())}
+        if self.actor.trains(self.updates):
+            info.update(self._update_actor(o, alpha))
+        self.updates += 1
         self._update_targets()
         return info
 

@@ -84,24 +84,29 @@ class TD3:
         self.q_optimizer.zero_grad()
         loss_q.backward()
         self.q_optimizer.step()
-        self.updates += 1
         info = {"loss_q": float(loss_q.detach())}
+        trains = self.actor.trains(self.updates)
+        self.updates += 1
         if self.updates % c.policy_delay == 0:
-            for p in self.q_params:
-                p.requires_grad_(False)
-            q_pi = self.q1(o, self.actor(o))
-            loss_pi = -q_pi.mean()
-            penalty = self.actor.regularizer(o, q_pi.abs().mean())
-            if penalty is not None:
-                loss_pi = loss_pi + penalty
-            self.pi_optimizer.zero_grad()
-            loss_pi.backward()
-            self.pi_optimizer.step()
-            for p in self.q_params:
-                p.requires_grad_(True)
+            if trains:
+                info["loss_pi"] = self._update_actor(o)
             with torch.no_grad():
                 for net, targ in ((self.actor, self.actor_targ), (self.q1, self.q1_targ), (self.q2, self.q2_targ)):
                     for p, p_targ in zip(net.parameters(), targ.parameters()):
                         p_targ.mul_(c.polyak).add_((1 - c.polyak) * p)
-            info["loss_pi"] = float(loss_pi.detach())
         return info
+
+    def _update_actor(self, o: torch.Tensor) -> float:
+        for p in self.q_params:
+            p.requires_grad_(False)
+        q_pi = self.q1(o, self.actor(o))
+        loss_pi = -q_pi.mean()
+        penalty = self.actor.regularizer(o, q_pi.abs().mean())
+        if penalty is not None:
+            loss_pi = loss_pi + penalty
+        self.pi_optimizer.zero_grad()
+        loss_pi.backward()
+        self.pi_optimizer.step()
+        for p in self.q_params:
+            p.requires_grad_(True)
+        return float(loss_pi.detach())

@@ -33,7 +33,7 @@ from pathlib import Path
 import pandas as pd
 
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
-                                 model_knowledge, pendulum_validation, pk_ablation)
+                                 model_knowledge, pendulum_validation, pk_ablation, recipe_selection)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
 from pkpaper.runner import Job, provenance, sweep
@@ -51,7 +51,8 @@ def _estimated_cost(job: Job) -> float:
 
 _MODULES = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
             "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation, "model_knowledge": model_knowledge,
-            "lqr_baselines": lqr_baselines, "pendulum_validation": pendulum_validation}
+            "lqr_baselines": lqr_baselines, "pendulum_validation": pendulum_validation,
+            "recipe_selection": recipe_selection}
 
 
 def _experiments() -> dict[str, Experiment]:
@@ -62,9 +63,9 @@ EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_track
 """The paper's artifacts: the default of :func:`reproduce` (``make reproduce``), in the order their
 summaries are written."""
 
-STUDIES = ("pk_ablation", "model_knowledge", "lqr_baselines", "pendulum_validation")
+STUDIES = ("recipe_selection", "pk_ablation", "model_knowledge", "lqr_baselines", "pendulum_validation")
 """Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`: the
-recipe's ablation, the model-knowledge study, and two validations (the classical LQR baselines with
+selection of the recipe's setting, the recipe's ablation, the model-knowledge study, and two validations (the classical LQR baselines with
 the double pendulum's protocols; our SAC and TD3 against a peer)."""
 
 

@@ -1,0 +1,126 @@
+"""Selection of the PK recipe's setting on the development tasks, CartPole and the double pendulum.
+
+Every candidate of :data:`CANDIDATES` trains PK-SAC and PK-TD3 on the continuous CartPole from the
+task's wrong ψ (5 000 steps, evaluated every 250) and on the double pendulum with its widened
+starts (8 000 steps, evaluated every 500), 5 evaluation episodes each, on the development seeds
+:data:`SEEDS` (100–104), which the paper's artifacts (seeds 0–4) do not use. One setting serves
+every task and agent. The Mecanum task is held out: it is run once, with the chosen setting, by
+the artifacts' rerun.
+
+The candidates share the parts that answer the double pendulum's collapse, each a measured
+quantity rather than a constant fitted to a task: δu penalised in units of the calibrated
+exploration σ (``residual_in_exploration_units``), ψ at a tenth of the actor's learning rate
+(``psi_lr_scale``), and both penalties scaled by the calibration's trust in the prior
+(``trust_scaled``, 1 for a prior that beats random actions from every start). They differ in the
+δu penalty's weight β ∈ {1, 0.1} and in the critic warm-up ∈ {0, 1 000} updates.
+
+The rule that picks the setting, fixed before the runs (:func:`choose`):
+
+1. *Admissible*: on CartPole, PK-SAC and PK-TD3 each reach 475 in every seed; on the double
+   pendulum, for PK-SAC and PK-TD3 the IQM balance rate over seeds at every evaluation after step 0
+   is at least the prior's (the IQM at step 0) − 0.1.
+2. *Score*: the mean over PK-SAC and PK-TD3 of the double pendulum's IQM balance rate over the
+   evaluations from step 5 000 on, minus the prior's. The admissible candidate with the highest
+   score is chosen; ties go to the earlier candidate in :data:`CANDIDATES`.
+3. If no candidate is admissible, the one with the fewest failed conditions of 1, then the score.
+
+Summary: ``recipe_selection.csv``, one row per run and evaluation (candidate, env, algo, seed,
+step, return, balance rate ``completed``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.paths import runs_folder
+from pkpaper.runner import Job, load_log
+from pkpaper.stats import iqm
+
+SHARED = {"residual_in_exploration_units": True, "psi_lr_scale": 0.1, "trust_scaled": True}
+"""The parts every candidate has."""
+
+CANDIDATES = {
+    "beta1": {**SHARED, "residual_penalty": 1.0, "critic_warmup": 0},
+    "beta1-warmup": {**SHARED, "residual_penalty": 1.0, "critic_warmup": 1000},
+    "beta01": {**SHARED, "residual_penalty": 0.1, "critic_warmup": 0},
+    "beta01-warmup": {**SHARED, "residual_penalty": 0.1, "critic_warmup": 1000},
+    "stored": {},
+}
+"""Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
+defaults of :class:`~pkpaper.recipe.Recipe`), for reference."""
+
+PREFIX = "select-"
+"""Job variants are ``select-<candidate>``."""
+
+ALGORITHMS = ("pk-sac", "pk-td3")
+SEEDS = (100, 101, 102, 103, 104)
+STEPS = {CARTPOLE: 5_000, DOUBLE_PENDULUM: 8_000}
+EVAL_EVERY = {CARTPOLE: 250, DOUBLE_PENDULUM: 500}
+EVAL_EPISODES = 5
+THRESHOLD = 475
+"""CartPole's solved return (of 500)."""
+BALANCE_SLACK = 0.1
+"""How far below the prior's balance rate the IQM may fall at an evaluation (rule 1)."""
+SCORED_FROM = 5_000
+"""The double pendulum's evaluations from this step on make the score (rule 2)."""
+QUICK_STEPS = 1000
+
+
+def jobs(quick: bool) -> list[Job]:
+    if quick:
+        return [Job(DOUBLE_PENDULUM, "pk-td3", SEEDS[0], QUICK_STEPS, config=CANDIDATES["beta1-warmup"],
+                    eval_every=500, eval_episodes=1, variant=PREFIX + "beta1-warmup")]
+    return [Job(env, algo, seed, STEPS[env], config=config, eval_every=EVAL_EVERY[env], eval_episodes=EVAL_EPISODES,
+                variant=PREFIX + name)
+            for name, config in CANDIDATES.items() for env in (DOUBLE_PENDULUM, CARTPOLE) for algo in ALGORITHMS
+            for seed in SEEDS]
+
+
+def summarise(out: Path, quick: bool) -> None:
+    frames = []
+    for job in jobs(quick):
+        evals = load_log(job, runs_folder(out)).query("kind == 'eval'")
+        frames.append(evals[["step", "return", "completed"]].assign(
+            candidate=job.variant.removeprefix(PREFIX), env=job.env_id, algo=job.algo, seed=job.seed))
+    table = pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed"]]
+    table.to_csv(Path(out) / "recipe_selection.csv", index=False, float_format="%.6g")
+
+
+def assess(table: pd.DataFrame) -> pd.DataFrame:
+    """Per candidate (rows of ``recipe_selection.csv``): the conditions of rule 1, how many fail,
+    and the score of rule 2, in :data:`CANDIDATES` order (candidates absent from `table` left out)."""
+    rows = []
+    for name in [c for c in CANDIDATES if c in set(table["candidate"])]:
+        runs = table[table["candidate"] == name]
+        row = {"candidate": name}
+        gains = []
+        for algo in ALGORITHMS:
+            cartpole = runs[(runs["env"] == CARTPOLE) & (runs["algo"] == algo)]
+            reached = cartpole.groupby("seed")["return"].max() >= THRESHOLD
+            row[f"{algo} CartPole 475"] = f"{int(reached.sum())}/{len(reached)}"
+            row[f"{algo} CartPole ok"] = bool(reached.all()) and len(reached) == len(SEEDS)
+            pendulum = runs[(runs["env"] == DOUBLE_PENDULUM) & (runs["algo"] == algo)]
+            curve = pendulum.groupby("step")["completed"].apply(iqm)
+            prior = float(curve.loc[0])
+            row[f"{algo} prior balance"] = prior
+            row[f"{algo} lowest balance"] = float(curve.loc[curve.index > 0].min())
+            row[f"{algo} kept"] = bool(row[f"{algo} lowest balance"] >= prior - BALANCE_SLACK)
+            gains.append(float(curve.loc[curve.index >= SCORED_FROM].mean()) - prior)
+            row[f"{algo} gain"] = gains[-1]
+        row["failed"] = sum(not row[f"{algo} {part}"] for algo in ALGORITHMS for part in ("CartPole ok", "kept"))
+        row["score"] = float(np.mean(gains))
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("candidate")
+
+
+def choose(table: pd.DataFrame) -> str:
+    """The candidate the rule picks (module docstring) from the rows of ``recipe_selection.csv``."""
+    assessed = assess(table)
+    order = {name: i for i, name in enumerate(CANDIDATES)}
+    ranked = sorted(assessed.index, key=lambda name: (assessed.loc[name, "failed"], -assessed.loc[name, "score"],
+                                                      order[name]))
+    return ranked[0]
