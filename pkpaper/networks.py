@@ -62,8 +62,9 @@ def _diagnostics(residual: torch.Tensor, prior: torch.Tensor | None, std: torch.
 class ActorHooks:
     """What an agent asks of its actor beyond acting; the answers of an actor that adds nothing.
 
-    * ``regularizer(obs, scale)`` — a term for the actor loss on the batch `obs`, given the
-      objective's scale (SAC/TD3: mean |Q|; PG/PPO: mean |Â|), or ``None``;
+    * ``regularizer(obs, scale, critic)`` — a term for the actor loss on the batch `obs`, given the
+      objective's scale (SAC/TD3: mean |Q|; PG/PPO: mean |Â|) and, from SAC and TD3, the critic
+      ``critic(actions) -> Q(obs, actions)`` of shape (B,) (``None`` from PG/PPO), or ``None``;
     * ``parameter_groups(lr)`` — the parameter groups of the actor's Adam optimiser;
     * ``calibrate_exploration(policy, env, seed)`` — a dict whose ``"sigma"`` (action units) is the
       exploration scale to start from, or ``None`` to keep the algorithm's own;
@@ -71,7 +72,7 @@ class ActorHooks:
       the actor (else only the critics learn).
     """
 
-    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
+    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
         return None
 
     def parameter_groups(self, lr: float) -> list[dict]:
@@ -83,9 +84,10 @@ class ActorHooks:
     def trains(self, updates: int) -> bool:
         return True
 
-    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
-        """Told by the forward pass which residual it computed on `obs`, so that a regulariser on
-        the same batch can reuse it instead of a second pass; a plain actor ignores it."""
+    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
+        """Told by the forward pass which residual and prior (both in the units the mean is formed
+        in) it computed on `obs`, so that a regulariser on the same batch can reuse them instead of
+        a second pass; a plain actor ignores it."""
 
 
 def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
@@ -114,8 +116,9 @@ class DeterministicActor(ActorHooks, nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.net(obs)
         if self.prior is not None:
-            self._saw_residual(obs, z)
-            z = z + self.prior(obs) / self.act_limit
+            prior = self.prior(obs) / self.act_limit
+            self._saw_residual(obs, z, prior)
+            z = z + prior
         return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
 
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
@@ -151,8 +154,9 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
         features = self.trunk(obs)
         mu = self.mu_layer(features)
         if self.prior is not None:
-            self._saw_residual(obs, mu)
-            mu = mu + self.prior(obs) / self.act_limit
+            prior = self.prior(obs) / self.act_limit
+            self._saw_residual(obs, mu, prior)
+            mu = mu + prior
         log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max)
         std = log_std.exp()
         u = mu if deterministic else mu + std * torch.randn_like(mu)
@@ -207,8 +211,9 @@ class GaussianActor(ActorHooks, nn.Module):
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         mu = self.net(obs)
         if self.prior is not None:
-            self._saw_residual(obs, mu)
-            mu = mu + self.prior(obs)
+            prior = self.prior(obs)
+            self._saw_residual(obs, mu, prior)
+            mu = mu + prior
         return _check_finite(mu, type(self).__name__)
 
     def distribution(self, obs: torch.Tensor) -> Normal:

@@ -63,6 +63,11 @@ class Recipe:
     """Gradient updates of the off-policy agents during which only the critics learn (the actor, ψ and
     SAC's α wait), so that the actor's first steps follow a critic fitted to the prior's data; ≥ 0.
     PG and PPO refit their value function on fresh data each epoch and do not use it."""
+    q_filter: bool = False
+    """Apply the δu penalty only on the states where the critic values the prior's action above the
+    actor's (the Q-filter of Nair et al. 2018, "Overcoming exploration in RL with demonstrations"): the
+    restoring force lets go wherever the critic has learnt that the residual does better, so that a
+    weak prior does not cage the agent. SAC and TD3 only: PG and PPO have no critic of actions."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -112,18 +117,20 @@ class RecipeHooks:
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
-    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor) -> None:
+    def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
         # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty
-        self._seen_residual = (obs, residual) if torch.is_grad_enabled() and residual.requires_grad else None
+        grad = torch.is_grad_enabled() and residual.requires_grad
+        self._seen_residual = (obs, residual, prior) if grad else None
 
     def __getstate__(self) -> dict:
         # a residual in the graph cannot be copied or pickled
         return {**super().__getstate__(), "_seen_residual": None}
 
-    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor) -> torch.Tensor | None:
-        """t·(β·s·mean((δu(obs)/f)²) + w·s·Σ(log ψ − log ψ₀)²) with s = `scale` detached, as float32, or
-        ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm); f is
-        δu's unit and t the trust (both 1 unless the recipe asks for them and a calibration measured them).
+    def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
+        """t·(β·s·mean(m·(δu(obs)/f)²) + w·s·Σ(log ψ − log ψ₀)²) with s = `scale` detached, as float32,
+        or ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm); f is
+        δu's unit and t the trust (both 1 unless the recipe asks for them and a calibration measured
+        them); m is 1, or with ``q_filter`` and a `critic` the indicator Q(s, a_prior) > Q(s, a).
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
         was on this very batch (the actor loss's own), so the residual network runs once per update."""
@@ -133,14 +140,27 @@ class RecipeHooks:
             return None
         penalty = torch.zeros((), dtype=torch.float64)
         if beta:
-            residual = seen[1] if seen is not None and seen[0] is obs else self.residual(obs)
+            residual, prior = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
             unit = self.recipe_unit if self.recipe.residual_in_exploration_units else 1.0
-            penalty = penalty + beta * (residual / unit).pow(2).mean()
+            squares = (residual / unit).pow(2)
+            if self.recipe.q_filter and critic is not None:
+                squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
+            penalty = penalty + beta * squares.mean()
         if weight:
             drift = (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
             penalty = penalty + weight * drift
         trust = self.recipe_trust if self.recipe.trust_scaled else 1.0
         return (trust * scale.detach() * penalty).to(torch.float32)
+
+    @torch.no_grad()
+    def _prior_preferred(self, obs, residual, prior, critic) -> torch.Tensor:
+        """1 where the critic values the prior's deterministic action above the actor's, else 0
+        (the Q-filter of Nair et al. 2018); actions are a_max·tanh of the pre-tanh mean."""
+        if prior is None:
+            prior = self.prior(obs) / self.act_limit
+        prior_action = self.act_limit * torch.tanh(prior)
+        actor_action = self.act_limit * torch.tanh(prior + residual)
+        return (critic(prior_action) > critic(actor_action)).to(residual.dtype)
 
     def trains(self, updates: int) -> bool:
         """Whether the agent's update number `updates` (counted from 0) steps the actor: not during

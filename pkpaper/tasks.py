@@ -14,13 +14,14 @@ from typing import Callable
 import numpy as np
 import torch
 
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM, PENDULUM
 from pkpaper.envs import mecanum
 from pkpaper.envs.cartpole import FORCE_SCALE
 from pkpaper.models import (CartPoleModel, DoublePendulumModel, LumpedMassDoublePendulumModel, PartialModel,
-                            ReactionlessCartPoleModel, UnicycleModel)
+                            PendulumModel, ReactionlessCartPoleModel, UnicycleModel)
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
+from pkpaper.models import pendulum
 from pkpaper.pk import PKController, PKTrackingController, identity
 
 
@@ -165,6 +166,18 @@ TASKS: dict[str, Task] = {
         env_kwargs={"config": "sim"},
         tracking={"reference": _mecanum_reference, "grid": np.linspace(0, 2 * math.pi, 64, endpoint=False),
                   "schedule": lambda state: state[..., 0], "period": 2 * math.pi, "error": _mecanum_error},
+    ),
+    # beyond the paper: a swing-up, which an LQR at the upright cannot do (a weak prior); the model and
+    # weights of the README's quick start
+    PENDULUM: Task(
+        model=PendulumModel,
+        initial_psi={"mass": 0.5, "length": 0.6},
+        true_psi=dict(pendulum.TRUE_PARAMETERS),
+        Q=np.diag([10.0, 1.0]),
+        R=np.array([[0.1]]),
+        tau=0.05,
+        action_scale=1.0,
+        obs_to_state=pendulum.observation_to_state,
     ),
 }
 

@@ -286,3 +286,21 @@ def test_an_actor_saved_before_the_calibration_was_kept_loads():
     actor.recipe_unit.fill_(0.1)
     actor.load_state_dict(old)
     assert float(actor.recipe_unit) == 0.1 and float(actor.recipe_trust) == 1.0
+
+
+def test_the_q_filter_keeps_the_residual_penalty_where_the_critic_prefers_the_prior():
+    """Nair et al. (2018)'s Q-filter: the δu penalty counts on a state only if Q(s, a_prior) > Q(s, a)."""
+    agent = pk_sac(psi_penalty=0.0, q_filter=True)
+    actor = agent.actor
+    with torch.no_grad():
+        prior = actor.prior(OBS) / actor.act_limit
+        residual = actor.residual(OBS)
+        prior_action, actor_action = torch.tanh(prior), torch.tanh(prior + residual)
+    near = lambda target: (lambda act: -(act - target).pow(2).sum(-1))  # noqa: E731  a critic peaked at target
+    everywhere = float(3.0 * residual.pow(2).mean())
+    assert float(actor.regularizer(OBS, torch.tensor(3.0), near(prior_action)).detach()) == pytest.approx(everywhere, rel=1e-5)
+    assert float(actor.regularizer(OBS, torch.tensor(3.0), near(actor_action)).detach()) == 0.0
+    half = torch.where(torch.arange(len(OBS))[:, None] % 2 == 0, prior_action, actor_action)
+    by_hand = float(3.0 * (residual.pow(2)[::2].sum() / residual.numel()))
+    assert float(actor.regularizer(OBS, torch.tensor(3.0), near(half)).detach()) == pytest.approx(by_hand, rel=1e-5)
+    assert float(actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(everywhere, rel=1e-5)  # no critic

@@ -98,7 +98,8 @@ class SAC:
         pi, logp = self.actor(o)
         q_pi = torch.min(self.q1(o, pi), self.q2(o, pi))
         loss_pi = (alpha * logp - q_pi).mean()
-        penalty = self.actor.regularizer(o, q_pi.abs().mean())
+        penalty = self.actor.regularizer(o, q_pi.abs().mean(),
+                                         lambda act: torch.min(self.q1(o, act), self.q2(o, act)))
         if penalty is not None:
             loss_pi = loss_pi + penalty
         self.pi_optimizer.zero_grad()

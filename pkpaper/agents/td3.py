@@ -101,7 +101,7 @@ class TD3:
             p.requires_grad_(False)
         q_pi = self.q1(o, self.actor(o))
         loss_pi = -q_pi.mean()
-        penalty = self.actor.regularizer(o, q_pi.abs().mean())
+        penalty = self.actor.regularizer(o, q_pi.abs().mean(), lambda act: self.q1(o, act))
         if penalty is not None:
             loss_pi = loss_pi + penalty
         self.pi_optimizer.zero_grad()

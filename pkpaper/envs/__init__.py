@@ -13,6 +13,8 @@ from pkpaper.envs.mecanum import EPISODE_STEPS as MECANUM_STEPS
 CARTPOLE = "pkpaper/CartPoleContinuous-v0"
 DOUBLE_PENDULUM = "pkpaper/InvertedDoublePendulumQuadratic-v0"
 MECANUM = "pkpaper/MecanumTrack-v0"
+PENDULUM = "Pendulum-v1"
+"""gymnasium's own pendulum swing-up (not registered here), a task beyond the paper."""
 
 _ENVIRONMENTS = {
     CARTPOLE: ("pkpaper.envs.cartpole:CartPoleContinuousEnv", 500),
@@ -24,4 +26,4 @@ for _id, (_entry_point, _steps) in _ENVIRONMENTS.items():
     if _id not in registry:
         register(id=_id, entry_point=_entry_point, max_episode_steps=_steps)
 
-__all__ = ["CARTPOLE", "DOUBLE_PENDULUM", "MECANUM"]
+__all__ = ["CARTPOLE", "DOUBLE_PENDULUM", "MECANUM", "PENDULUM"]

@@ -7,12 +7,17 @@ starts (8 000 steps, evaluated every 500), 5 evaluation episodes each, on the de
 every task and agent. The Mecanum task is held out: it is run once, with the chosen setting, by
 the artifacts' rerun.
 
-The candidates share the parts that answer the double pendulum's collapse, each a measured
-quantity rather than a constant fitted to a task: δu penalised in units of the calibrated
-exploration σ (``residual_in_exploration_units``), ψ at a tenth of the actor's learning rate
-(``psi_lr_scale``), and both penalties scaled by the calibration's trust in the prior
-(``trust_scaled``, 1 for a prior that beats random actions from every start). They differ in the
-δu penalty's weight β ∈ {1, 0.1} and in the critic warm-up ∈ {0, 1 000} updates.
+The candidates share two parts that answer the double pendulum's collapse, each set by a quantity
+the package measures rather than a constant fitted to a task: δu penalised in units of the
+calibrated exploration σ (``residual_in_exploration_units``: the replay data spans about ±σ around
+the prior) and ψ at a tenth of the actor's learning rate (``psi_lr_scale``: Adam moves log ψ by
+about its learning rate per update whatever the gradient's size). They differ in how the restoring
+force lets go where the prior is weak, and in whether the critic learns alone first:
+
+* ``trust``: both penalties scaled by the calibration's trust in the prior (``trust_scaled``);
+* ``qfilter``: the δu penalty only where the critic prefers the prior's action (``q_filter``);
+* ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
+* ``stored``: the recipe the stored runs were trained with, for reference.
 
 The rule that picks the setting, fixed before the runs (:func:`choose`):
 
@@ -40,18 +45,18 @@ from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
 from pkpaper.stats import iqm
 
-SHARED = {"residual_in_exploration_units": True, "psi_lr_scale": 0.1, "trust_scaled": True}
-"""The parts every candidate has."""
+SHARED = {"residual_in_exploration_units": True, "psi_lr_scale": 0.1}
+"""The parts every candidate but ``stored`` has."""
 
 CANDIDATES = {
-    "beta1": {**SHARED, "residual_penalty": 1.0, "critic_warmup": 0},
-    "beta1-warmup": {**SHARED, "residual_penalty": 1.0, "critic_warmup": 1000},
-    "beta01": {**SHARED, "residual_penalty": 0.1, "critic_warmup": 0},
-    "beta01-warmup": {**SHARED, "residual_penalty": 0.1, "critic_warmup": 1000},
+    "trust": {**SHARED, "trust_scaled": True},
+    "trust-warmup": {**SHARED, "trust_scaled": True, "critic_warmup": 1000},
+    "qfilter": {**SHARED, "q_filter": True},
+    "qfilter-warmup": {**SHARED, "q_filter": True, "critic_warmup": 1000},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
-defaults of :class:`~pkpaper.recipe.Recipe`), for reference."""
+defaults of :class:`~pkpaper.recipe.Recipe`)."""
 
 PREFIX = "select-"
 """Job variants are ``select-<candidate>``."""
@@ -72,8 +77,8 @@ QUICK_STEPS = 1000
 
 def jobs(quick: bool) -> list[Job]:
     if quick:
-        return [Job(DOUBLE_PENDULUM, "pk-td3", SEEDS[0], QUICK_STEPS, config=CANDIDATES["beta1-warmup"],
-                    eval_every=500, eval_episodes=1, variant=PREFIX + "beta1-warmup")]
+        return [Job(DOUBLE_PENDULUM, "pk-td3", SEEDS[0], QUICK_STEPS, config=CANDIDATES["qfilter-warmup"],
+                    eval_every=500, eval_episodes=1, variant=PREFIX + "qfilter-warmup")]
     return [Job(env, algo, seed, STEPS[env], config=config, eval_every=EVAL_EVERY[env], eval_episodes=EVAL_EPISODES,
                 variant=PREFIX + name)
             for name, config in CANDIDATES.items() for env in (DOUBLE_PENDULUM, CARTPOLE) for algo in ALGORITHMS
