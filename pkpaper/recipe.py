@@ -26,6 +26,7 @@ the agents in :mod:`pkpaper.agents` train any actor without knowing of the recip
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -68,6 +69,14 @@ class Recipe:
     actor's (the Q-filter of Nair et al. 2018, "Overcoming exploration in RL with demonstrations"): the
     restoring force lets go wherever the critic has learnt that the residual does better, so that a
     weak prior does not cage the agent. SAC and TD3 only: PG and PPO have no critic of actions."""
+    action_radius: float | None = None
+    """If set, a trust region on the whole policy instead of separate forces: the actor's mean (prior
+    and residual together) is held to rms((μ(s) − μ₀(s))/f) ≤ action_radius over each batch, μ₀ the
+    initial prior's mean and f the calibrated exploration unit (as in ``residual_in_exploration_units``),
+    by a Lagrange multiplier λ on λ·s·mean(((μ − μ₀)/f)²) that grows while the batch lies outside
+    and shrinks while it lies inside (:data:`MULTIPLIER_RATE`). The calibration chose σ as the noise the
+    prior tolerates, so a policy within about σ of it keeps the prior; with ``trust_scaled`` the radius
+    is action_radius / t (no bound where the prior is no better than chance). > 0."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -78,6 +87,8 @@ class Recipe:
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
                  critic_warmup=STEPS, psi_lr_scale=POSITIVE)
+        if self.action_radius is not None:
+            validate(self, action_radius=POSITIVE)
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "calibrate_exploration": False}
@@ -86,6 +97,10 @@ the paper prints them."""
 
 EXPLORATION_GRID = (0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
 """Candidate exploration scales σ, as fractions of the action box's half-width, largest first."""
+
+MULTIPLIER_RATE = 0.01
+"""Per update, the action trust region's multiplier is multiplied by exp(rate·(D/r² − 1)), D the batch's
+mean squared deviation and r the radius: ×e per 100 updates at D = 2r², ÷e per 100 updates at D = 0."""
 
 CALIBRATION_EPISODES = 10
 """Episodes per candidate σ (and for the noiseless and uniform-random references)."""
@@ -110,10 +125,12 @@ class RecipeHooks:
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
+        self.register_buffer("recipe_multiplier", torch.ones((), dtype=torch.float64))
+        self.register_buffer("recipe_gain0", self.prior.gain().detach().clone())
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # actors saved before the calibration's measurements were kept have neither: the defaults
-        for name in ("recipe_unit", "recipe_trust"):
+        for name in ("recipe_unit", "recipe_trust", "recipe_multiplier", "recipe_gain0"):
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
@@ -127,37 +144,60 @@ class RecipeHooks:
         return {**super().__getstate__(), "_seen_residual": None}
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
-        """t·(β·s·mean(m·(δu(obs)/f)²) + w·s·Σ(log ψ − log ψ₀)²) with s = `scale` detached, as float32,
-        or ``None`` when both weights are 0 (so the loss is left untouched: the paper's algorithm); f is
-        δu's unit and t the trust (both 1 unless the recipe asks for them and a calibration measured
-        them); m is 1, or with ``q_filter`` and a `critic` the indicator Q(s, a_prior) > Q(s, a).
+        """s·(t·(β·mean(m·(δu(obs)/f)²) + w·Σ(log ψ − log ψ₀)²) + λ·mean(((μ − μ₀)/f)²)) with s = `scale`
+        detached, as float32, or ``None`` when the recipe adds nothing (so the loss is left untouched:
+        the paper's algorithm). f is δu's unit and t the trust (both 1 unless the recipe asks for them
+        and a calibration measured them); m is 1, or with ``q_filter`` and a `critic` the indicator
+        Q(s, a_prior) > Q(s, a); the last term is the trust region of ``action_radius``.
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
         was on this very batch (the actor loss's own), so the residual network runs once per update."""
-        beta, weight = self.recipe.residual_penalty, self.recipe.psi_penalty
+        beta, weight, radius = self.recipe.residual_penalty, self.recipe.psi_penalty, self.recipe.action_radius
         seen, self._seen_residual = self._seen_residual, None
-        if not (beta or weight):
+        if not (beta or weight or radius):
             return None
-        penalty = torch.zeros((), dtype=torch.float64)
-        if beta:
+        if beta or radius:
             residual, prior = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
+        forces = torch.zeros((), dtype=torch.float64)
+        if beta:
             unit = self.recipe_unit if self.recipe.residual_in_exploration_units else 1.0
             squares = (residual / unit).pow(2)
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
-            penalty = penalty + beta * squares.mean()
+            forces = forces + beta * squares.mean()
         if weight:
-            drift = (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
-            penalty = penalty + weight * drift
-        trust = self.recipe_trust if self.recipe.trust_scaled else 1.0
-        return (trust * scale.detach() * penalty).to(torch.float32)
+            forces = forces + weight * (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
+        penalty = (self.recipe_trust if self.recipe.trust_scaled else 1.0) * forces
+        if radius:
+            penalty = penalty + self._trust_region(obs, residual, prior)
+        return (scale.detach() * penalty).to(torch.float32)
+
+    def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
+        """The prior's contribution to the mean, in the units the actor forms it in, with gain `K`
+        (default K(ψ))."""
+        action = self.prior(obs) if K is None else self.prior.apply(obs, K)
+        return action if self._MEAN_IN_ACTION_UNITS else action / self.act_limit
+
+    def _trust_region(self, obs, residual, prior) -> torch.Tensor:
+        """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``)."""
+        if prior is None:
+            prior = self._prior_mean(obs)
+        with torch.no_grad():
+            initial = self._prior_mean(obs, self.recipe_gain0)
+        deviation = ((prior + residual - initial) / self.recipe_unit).pow(2).mean()
+        trust = float(self.recipe_trust) if self.recipe.trust_scaled else 1.0
+        if trust == 0:  # a prior no better than chance: no bound
+            return deviation * 0.0
+        radius = self.recipe.action_radius / trust
+        self.recipe_multiplier.mul_(math.exp(MULTIPLIER_RATE * (float(deviation.detach()) / radius**2 - 1)))
+        return self.recipe_multiplier * deviation
 
     @torch.no_grad()
     def _prior_preferred(self, obs, residual, prior, critic) -> torch.Tensor:
         """1 where the critic values the prior's deterministic action above the actor's, else 0
         (the Q-filter of Nair et al. 2018); actions are a_max·tanh of the pre-tanh mean."""
         if prior is None:
-            prior = self.prior(obs) / self.act_limit
+            prior = self._prior_mean(obs)
         prior_action = self.act_limit * torch.tanh(prior)
         actor_action = self.act_limit * torch.tanh(prior + residual)
         return (critic(prior_action) > critic(actor_action)).to(residual.dtype)

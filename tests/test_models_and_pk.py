@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from pkpaper.models import CartPoleModel, DoublePendulumModel, UnicycleModel
+from pkpaper.models import CartPoleModel, DoublePendulumModel, PendulumModel, UnicycleModel
+from pkpaper.models import pendulum
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
 from pkpaper.pk import PKController, PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
@@ -93,6 +94,22 @@ def test_cartpole_euler_step_equals_gymnasium(action):
         with torch.no_grad():
             predicted = torch.from_numpy(state) + 0.02 * model.dynamics(torch.from_numpy(state), force)
         np.testing.assert_allclose(predicted.numpy(), np.array(env.state), rtol=1e-12, atol=1e-12)
+
+
+def test_pendulum_acceleration_and_observation_equal_gymnasiums():
+    """Pendulum-v1 steps θ̇⁺ = θ̇ + θ̈·dt (then clips θ̇ to ±8): the model's θ̈ at the true ψ is that θ̈."""
+    env = gym.make("Pendulum-v1").unwrapped
+    obs, _ = env.reset(seed=4)
+    model = PendulumModel(**pendulum.TRUE_PARAMETERS)
+    for torque in (1.5, -2.0, 0.3, 0.0, -0.7):
+        theta, theta_dot = env.state
+        np.testing.assert_allclose(pendulum.observation_to_state(torch.as_tensor(obs, dtype=F64)).numpy(),
+                                   [np.arctan2(np.sin(theta), np.cos(theta)), theta_dot], atol=1e-6)
+        obs, *_ = env.step(np.array([torque], np.float32))
+        with torch.no_grad():
+            rates = model.dynamics(torch.tensor([theta, theta_dot], dtype=F64), torch.tensor([torque], dtype=F64))
+        assert float(rates[0]) == theta_dot
+        np.testing.assert_allclose(float(rates[1]), (env.state[1] - theta_dot) / env.dt, rtol=1e-5)
 
 
 def mujoco_idp():

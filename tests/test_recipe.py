@@ -304,3 +304,29 @@ def test_the_q_filter_keeps_the_residual_penalty_where_the_critic_prefers_the_pr
     by_hand = float(3.0 * (residual.pow(2)[::2].sum() / residual.numel()))
     assert float(actor.regularizer(OBS, torch.tensor(3.0), near(half)).detach()) == pytest.approx(by_hand, rel=1e-5)
     assert float(actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(everywhere, rel=1e-5)  # no critic
+
+
+def test_the_action_trust_region_measures_the_whole_mean_against_the_initial_prior():
+    from pkpaper.lqr import LQRPolicy
+    from pkpaper.recipe import MULTIPLIER_RATE
+    agent = pk_sac(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0)
+    actor = agent.actor
+    initial = LQRPolicy(TASKS[CARTPOLE].controller(), -1, 1)  # the untrained prior, an independent copy
+    with torch.no_grad():
+        actor.prior.model.log_psi += 0.1
+    actor.recipe_unit.fill_(0.05)
+    with torch.no_grad():
+        mean = actor.prior(OBS) / actor.act_limit + actor.residual(OBS)
+        start = torch.as_tensor(initial.controller(OBS)) / actor.act_limit
+    deviation = float(((mean - start) / 0.05).pow(2).mean())
+    assert deviation > 1  # outside the radius: the multiplier grows
+    penalty = float(actor.regularizer(OBS, torch.tensor(2.0)).detach())
+    multiplier = np.exp(MULTIPLIER_RATE * (deviation - 1))
+    assert float(actor.recipe_multiplier) == pytest.approx(multiplier, rel=1e-9)
+    assert penalty == pytest.approx(2.0 * multiplier * deviation, rel=1e-5)
+    actor.recipe_unit.fill_(1e3)  # far inside: it shrinks
+    actor.regularizer(OBS, torch.tensor(2.0))
+    assert float(actor.recipe_multiplier) < multiplier
+    actor.recipe = Recipe(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0, trust_scaled=True)
+    actor.recipe_trust.fill_(0.0)  # a prior no better than chance is not bounded
+    assert float(actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0

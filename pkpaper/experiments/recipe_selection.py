@@ -16,6 +16,11 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
 
 * ``trust``: both penalties scaled by the calibration's trust in the prior (``trust_scaled``);
 * ``qfilter``: the δu penalty only where the critic prefers the prior's action (``q_filter``);
+* ``region``: no separate forces; instead one trust region on the whole policy mean around the
+  initial prior's, of radius σ divided by the trust (``action_radius``, ``trust_scaled``), with ψ's
+  slow learning rate (``region``) or the actor's own (``region-fastpsi``). Added after the first
+  runs of the others showed δu held at zero and ψ drifting until the prior fell (the rule above
+  was not changed);
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -53,6 +58,9 @@ CANDIDATES = {
     "trust-warmup": {**SHARED, "trust_scaled": True, "critic_warmup": 1000},
     "qfilter": {**SHARED, "q_filter": True},
     "qfilter-warmup": {**SHARED, "q_filter": True, "critic_warmup": 1000},
+    "region": {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": 1.0, "trust_scaled": True,
+               "psi_lr_scale": 0.1},
+    "region-fastpsi": {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": 1.0, "trust_scaled": True},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
