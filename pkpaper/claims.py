@@ -19,7 +19,7 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
-                                 model_knowledge, pendulum_validation, pk_ablation)
+                                 model_knowledge, pendulum_validation, pk_ablation, recipe_selection)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
@@ -234,6 +234,28 @@ def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:
 
 # ---------------------------------------------------------------------------------------------
 # the studies beyond the paper
+
+def selection_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The recipe selection's rule per candidate (``recipe_selection.csv``): CartPole's seeds reaching
+    475, the double pendulum's prior, lowest and scored IQM balance rates, failed conditions, score,
+    and which candidate the rule chose."""
+    assessed = recipe_selection.assess(table)
+    chosen = recipe_selection.choose(table)
+    rows = {}
+    for name, row in assessed.iterrows():
+        cells = {}
+        for algo in recipe_selection.ALGORITHMS:
+            label = algo.upper()
+            cells[f"{label} CartPole ≥ 475"] = row[f"{algo} CartPole 475"]
+            cells[f"{label} double pendulum: prior → lowest (gain)"] = (
+                f"{share(row[f'{algo} prior balance'])} → {share(row[f'{algo} lowest balance'])} "
+                f"({row[f'{algo} gain']:+.2f})" if pd.notna(row[f"{algo} prior balance"]) else "not run")
+        cells["failed conditions"] = int(row["failed"])
+        cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
+        cells["chosen"] = "**yes**" if name == chosen else ""
+        rows[name] = cells
+    return pd.DataFrame(rows).T
+
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
     """:func:`pkpaper.experiments.pk_ablation.aggregate` plus the lowest point of each IQM curve
@@ -500,6 +522,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["policy_gradient"] = policy_gradient_table(load_runs(model_knowledge.ppo_jobs(quick=False) + pg_jobs, data))
     tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
     tables["pendulum"] = pendulum_table(load_table("pendulum_validation.csv", data))
+    tables["selection"] = selection_table(load_table("recipe_selection.csv", data))
     return tables
 
 
@@ -544,6 +567,11 @@ def render_results(data: Path = DATA) -> str:
         markdown(mecanum_table(t["mecanum"]).T),
         "Action smoothness from the lower start (total variation per episode, mean and std over seeds):",
         markdown(t["variation"].map(lambda x: f"{x:.2f}")),
+        "## Selection of the recipe's setting",
+        "`pkpaper/experiments/recipe_selection.py` states the candidates and the rule, fixed before the runs; "
+        "development tasks CartPole and the double pendulum, seeds 100–104. Balance rates are IQMs over seeds; "
+        "the gain is the double pendulum's mean IQM balance rate from step 5 000 on minus the prior's.",
+        markdown(t["selection"]),
         "## Ablation of the recipe (CartPole)",
         "`notebooks/05_pk_ablation.ipynb`; settings in `pkpaper/experiments/pk_ablation.py`. Per variant: seeds "
         "reaching 475 (median step), and the worst evaluation after step 0 over the prior's (IQM over seeds).",

@@ -77,6 +77,9 @@ class Recipe:
     and shrinks while it lies inside (:data:`MULTIPLIER_RATE`). The calibration chose σ as the noise the
     prior tolerates, so a policy within about σ of it keeps the prior; with ``trust_scaled`` the radius
     is action_radius / t (no bound where the prior is no better than chance). > 0."""
+    region_of: str = "policy"
+    """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
+    ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -89,6 +92,8 @@ class Recipe:
                  critic_warmup=STEPS, psi_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
+        if self.region_of not in ("policy", "prior"):
+            raise ValueError(f"Recipe.region_of must be 'policy' or 'prior', got {self.region_of!r}")
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "calibrate_exploration": False}
@@ -179,12 +184,14 @@ class RecipeHooks:
         return action if self._MEAN_IN_ACTION_UNITS else action / self.act_limit
 
     def _trust_region(self, obs, residual, prior) -> torch.Tensor:
-        """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``)."""
+        """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``); μ the
+        whole mean or the prior's part (``region_of``)."""
         if prior is None:
             prior = self._prior_mean(obs)
         with torch.no_grad():
             initial = self._prior_mean(obs, self.recipe_gain0)
-        deviation = ((prior + residual - initial) / self.recipe_unit).pow(2).mean()
+        moved = prior - initial if self.recipe.region_of == "prior" else prior + residual - initial
+        deviation = (moved / self.recipe_unit).pow(2).mean()
         trust = float(self.recipe_trust) if self.recipe.trust_scaled else 1.0
         if trust == 0:  # a prior no better than chance: no bound
             return deviation * 0.0

@@ -330,3 +330,14 @@ def test_the_action_trust_region_measures_the_whole_mean_against_the_initial_pri
     actor.recipe = Recipe(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0, trust_scaled=True)
     actor.recipe_trust.fill_(0.0)  # a prior no better than chance is not bounded
     assert float(actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0
+
+
+def test_the_trust_region_of_the_prior_ignores_the_residual():
+    agent = pk_sac(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0, region_of="prior")
+    assert float(agent.actor.residual(OBS).abs().max()) > 0
+    assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0  # ψ = ψ₀
+    with torch.no_grad():
+        agent.actor.prior.model.log_psi += 0.1
+    assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) > 0
+    with pytest.raises(ValueError, match="region_of"):
+        Recipe(region_of="residual")

@@ -44,3 +44,12 @@ def test_without_an_admissible_candidate_the_fewest_failures_win_then_the_score(
                          + runs("qfilter", ONE_SHORT, {0: 0.6, 500: 0.6, 5000: 0.9})
                          + runs("stored", ONE_SHORT, {0: 0.6, 500: 0.0, 5000: 1.0}))
     assert selection.choose(table) == "qfilter"
+
+
+def test_a_pruned_candidate_counts_what_it_did_not_run_as_failed():
+    table = pd.DataFrame(runs("trust", SOLVED, {0: 0.6, 500: 0.6, 5000: 0.3}))  # falls: 2 failed
+    pruned = pd.DataFrame(runs("region", SOLVED, {0: 0.6, 500: 0.0, 5000: 0.0}))
+    pruned = pruned[(pruned["env"] == DOUBLE_PENDULUM) & (pruned["algo"] == "pk-sac")]
+    assessed = selection.assess(pd.concat([table, pruned]))
+    assert assessed.loc["region", "failed"] == 4 and assessed.loc["region", "pk-td3 CartPole 475"] == "not run"
+    assert selection.choose(pd.concat([table, pruned])) == "trust"

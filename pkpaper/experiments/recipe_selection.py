@@ -18,9 +18,13 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
 * ``qfilter``: the δu penalty only where the critic prefers the prior's action (``q_filter``);
 * ``region``: no separate forces; instead one trust region on the whole policy mean around the
   initial prior's, of radius σ divided by the trust (``action_radius``, ``trust_scaled``), with ψ's
-  slow learning rate (``region``) or the actor's own (``region-fastpsi``). Added after the first
-  runs of the others showed δu held at zero and ψ drifting until the prior fell (the rule above
-  was not changed);
+  slow learning rate. Added after the first runs of the others showed δu held at zero and ψ
+  drifting until the prior fell (a twin with ψ at the actor's rate was dropped, before any of its
+  runs, when these fell);
+* ``-psiregion``: the trust region on the prior's change only (``region_of="prior"``), beside the δu
+  penalty. Added when the ``trust`` runs showed δu held near zero while ψ improved the prior by about
+  σ of action change and then drifted on until the prior fell, and the ``region`` runs showed a
+  constant δu of about σ enough to make it fall;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -33,6 +37,9 @@ The rule that picks the setting, fixed before the runs (:func:`choose`):
    evaluations from step 5 000 on, minus the prior's. The admissible candidate with the highest
    score is chosen; ties go to the earlier candidate in :data:`CANDIDATES`.
 3. If no candidate is admissible, the one with the fewest failed conditions of 1, then the score.
+4. (Added after the first runs, to spend the budget on candidates still in the running.) A candidate
+   whose double-pendulum PK-SAC runs already fail condition 1 is not run further (:data:`PRUNED`); the
+   conditions it was not run on count as failed.
 
 Summary: ``recipe_selection.csv``, one row per run and evaluation (candidate, env, algo, seed,
 step, return, balance rate ``completed``).
@@ -60,11 +67,17 @@ CANDIDATES = {
     "qfilter-warmup": {**SHARED, "q_filter": True, "critic_warmup": 1000},
     "region": {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": 1.0, "trust_scaled": True,
                "psi_lr_scale": 0.1},
-    "region-fastpsi": {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": 1.0, "trust_scaled": True},
+    "trust-psiregion": {**SHARED, "trust_scaled": True, "action_radius": 1.0, "region_of": "prior"},
+    "trust-warmup-psiregion": {**SHARED, "trust_scaled": True, "critic_warmup": 1000, "action_radius": 1.0,
+                               "region_of": "prior"},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
 defaults of :class:`~pkpaper.recipe.Recipe`)."""
+
+PRUNED = ("qfilter", "qfilter-warmup", "region")
+"""Candidates run on the double pendulum with PK-SAC only: there the IQM balance rate fell from the
+prior's 0.8 to 0 (rule 4)."""
 
 PREFIX = "select-"
 """Job variants are ``select-<candidate>``."""
@@ -90,7 +103,7 @@ def jobs(quick: bool) -> list[Job]:
     return [Job(env, algo, seed, STEPS[env], config=config, eval_every=EVAL_EVERY[env], eval_episodes=EVAL_EPISODES,
                 variant=PREFIX + name)
             for name, config in CANDIDATES.items() for env in (DOUBLE_PENDULUM, CARTPOLE) for algo in ALGORITHMS
-            for seed in SEEDS]
+            for seed in SEEDS if name not in PRUNED or (env, algo) == (DOUBLE_PENDULUM, "pk-sac")]
 
 
 def summarise(out: Path, quick: bool) -> None:
@@ -114,9 +127,13 @@ def assess(table: pd.DataFrame) -> pd.DataFrame:
         for algo in ALGORITHMS:
             cartpole = runs[(runs["env"] == CARTPOLE) & (runs["algo"] == algo)]
             reached = cartpole.groupby("seed")["return"].max() >= THRESHOLD
-            row[f"{algo} CartPole 475"] = f"{int(reached.sum())}/{len(reached)}"
+            row[f"{algo} CartPole 475"] = f"{int(reached.sum())}/{len(reached)}" if len(reached) else "not run"
             row[f"{algo} CartPole ok"] = bool(reached.all()) and len(reached) == len(SEEDS)
             pendulum = runs[(runs["env"] == DOUBLE_PENDULUM) & (runs["algo"] == algo)]
+            if pendulum.empty:
+                row.update({f"{algo} prior balance": np.nan, f"{algo} lowest balance": np.nan, f"{algo} kept": False,
+                            f"{algo} gain": np.nan})
+                continue
             curve = pendulum.groupby("step")["completed"].apply(iqm)
             prior = float(curve.loc[0])
             row[f"{algo} prior balance"] = prior
@@ -125,7 +142,7 @@ def assess(table: pd.DataFrame) -> pd.DataFrame:
             gains.append(float(curve.loc[curve.index >= SCORED_FROM].mean()) - prior)
             row[f"{algo} gain"] = gains[-1]
         row["failed"] = sum(not row[f"{algo} {part}"] for algo in ALGORITHMS for part in ("CartPole ok", "kept"))
-        row["score"] = float(np.mean(gains))
+        row["score"] = float(np.mean(gains)) if gains else np.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("candidate")
 
@@ -134,6 +151,6 @@ def choose(table: pd.DataFrame) -> str:
     """The candidate the rule picks (module docstring) from the rows of ``recipe_selection.csv``."""
     assessed = assess(table)
     order = {name: i for i, name in enumerate(CANDIDATES)}
-    ranked = sorted(assessed.index, key=lambda name: (assessed.loc[name, "failed"], -assessed.loc[name, "score"],
-                                                      order[name]))
+    score = assessed["score"].fillna(-np.inf)
+    ranked = sorted(assessed.index, key=lambda name: (assessed.loc[name, "failed"], -score[name], order[name]))
     return ranked[0]
