@@ -96,9 +96,10 @@ class Recipe:
             raise ValueError(f"Recipe.region_of must be 'policy' or 'prior', got {self.region_of!r}")
 
 
-PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "calibrate_exploration": False}
+PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": None, "calibrate_exploration": False,
+                    "critic_warmup": 0, "psi_lr_scale": 1.0}
 """Recipe overrides that switch it off: the PK agents with their algorithms' stock settings, as
-the paper prints them."""
+the paper prints them (with no force and no trust region, the fields that only shape them do nothing)."""
 
 EXPLORATION_GRID = (0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
 """Candidate exploration scales σ, as fractions of the action box's half-width, largest first."""
