@@ -388,10 +388,8 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
         if job.is_pk:
             base = table.loc[table["algo"] == job.base_algo, final]
             row["level with its base?"] = "yes" if iqm(runs[final]) >= iqm_interval(base)[1] else "no"
-        else:
-            row["level with its base?"] = ""
         rows[job.label] = row
-    return pd.DataFrame(rows).T
+    return pd.DataFrame(rows).T.fillna("")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -587,9 +585,8 @@ def render_results(data: Path = DATA) -> str:
         "## Validations",
         "The classical LQR baselines and the double pendulum's fall protocols (`pkpaper/experiments/lqr_baselines.py`):",
         markdown(t["lqr_baselines"], index=False),
-        "`Pendulum-v1`, a task no setting was chosen on (`pkpaper/experiments/pendulum_validation.py`; deterministic "
-        "evaluation return, higher is better): our SAC and TD3 against Stable-Baselines3's, and the PK agents on a weak "
-        "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm:",
+        "Our SAC and TD3 against Stable-Baselines3's on `Pendulum-v1` (`pkpaper/experiments/pendulum_validation.py`; "
+        "deterministic evaluation return, higher is better):",
         markdown(t["pendulum"]),
     ]
     return "\n\n".join(sections) + "\n"
