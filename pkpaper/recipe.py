@@ -1,12 +1,18 @@
 """The PK training recipe: how a PK actor keeps its LQR prior while an RL algorithm trains it.
 
-The paper trains the PK actor with its algorithm's stock settings (§V-A). The recipe adds three
-parts, each a field of :class:`Recipe`, each off in :data:`PAPER_AS_PRINTED`
-(``docs/recipe.md`` explains why; ``notebooks/05_pk_ablation.ipynb`` measures each part):
+The paper trains the PK actor with its algorithm's stock settings (§V-A). The recipe adds parts, each
+a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.md`` explains why;
+``notebooks/05_pk_ablation.ipynb`` measures each part):
 
-* ``residual_penalty`` β — a restoring force on δu: the actor loss gains β·s·mean(δu²);
+* ``residual_penalty`` β — a restoring force on δu: the actor loss gains β·s·mean((δu/f)²), f = 1 or,
+  with ``residual_in_exploration_units``, the calibrated exploration scale;
 * ``psi_penalty`` w — a restoring force on ψ: + w·s·Σ (log ψ − log ψ₀)², a Gaussian prior on
-  log ψ around its initial value;
+  log ψ around its initial value; ``psi_lr_scale`` slows ψ's learning rate;
+* ``action_radius`` — a trust region on the policy's mean (or the prior's part of it) around the
+  initial prior's, held by a Lagrange multiplier;
+* ``trust_scaled``, ``q_filter`` — how the forces let go where the prior is weak: scaled by the
+  calibration's trust in the prior, or only where the critic prefers the prior's action;
+* ``critic_warmup`` — critic-only updates before the actor's first step;
 * ``calibrate_exploration`` — before training, the largest exploration scale σ of
   :data:`EXPLORATION_GRID` under which the noisy prior keeps ``exploration_keep`` of its return
   (measured between the uniform-random policy and the noiseless prior) becomes the agent's
@@ -18,9 +24,9 @@ measured in the units the actor forms its mean in (pre-tanh multiples of a_max f
 action units for PG/PPO).
 
 The recipe belongs to the PK actor (:mod:`pkpaper.pk`), not to the algorithm: an actor offers
-``regularizer(obs, scale)``, ``parameter_groups(lr)`` and ``calibrate_exploration(policy, env,
-seed)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with "nothing to add", so
-the agents in :mod:`pkpaper.agents` train any actor without knowing of the recipe.
+``regularizer(obs, scale, critic)``, ``parameter_groups(lr)``, ``calibrate_exploration(policy, env,
+seed)`` and ``trains(updates)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with
+"nothing to add", so the agents in :mod:`pkpaper.agents` train any actor without knowing of the recipe.
 """
 
 from __future__ import annotations
@@ -55,6 +61,11 @@ class Recipe:
     """Measure δu in the penalty in units of the calibrated exploration scale (the fraction f = σ/a_max
     for SAC and TD3, σ itself for PG and PPO): β·s·mean((δu/f)²). The replay data spans about ±σ around
     the prior, so σ is the scale on which the critic has seen actions. Without a calibration the unit is 1."""
+    exploration_reference: float = 1.0
+    """With ``residual_in_exploration_units``, the exploration fraction that makes one unit: δu is
+    measured in units of f / exploration_reference, so that a prior which tolerates this much
+    exploration gets the penalty of ``residual_penalty`` unscaled, and a more fragile one a stronger
+    one; in (0, 1]."""
     trust_scaled: bool = False
     """Multiply both penalties by the trust t = max(0, 2w − 1) in the prior, w the share of the
     calibration's episodes in which the noiseless prior's return beats the uniform-random policy's from
@@ -89,6 +100,7 @@ class Recipe:
 
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
+                 exploration_reference=OPEN_UNIT,
                  critic_warmup=STEPS, psi_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
@@ -166,7 +178,8 @@ class RecipeHooks:
             residual, prior = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
         forces = torch.zeros((), dtype=torch.float64)
         if beta:
-            unit = self.recipe_unit if self.recipe.residual_in_exploration_units else 1.0
+            unit = (self.recipe_unit / self.recipe.exploration_reference if self.recipe.residual_in_exploration_units
+                    else 1.0)
             squares = (residual / unit).pow(2)
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]

@@ -104,7 +104,7 @@ def test_the_baseline_agents_know_nothing_of_the_recipe():
 @pytest.mark.parametrize("field, value, allowed", [
     ("residual_penalty", -1.0, "≥ 0"), ("psi_penalty", -1e-3, "≥ 0"), ("exploration_keep", 0.0, r"in \(0, 1\]"),
     ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr_scale", 0.0, "> 0"),
-    ("critic_warmup", -1, "an integer ≥ 0"), ("critic_warmup", 1.5, "an integer ≥ 0")])
+    ("critic_warmup", -1, "an integer ≥ 0"), ("exploration_reference", 0.0, r"in \(0, 1\]"), ("critic_warmup", 1.5, "an integer ≥ 0")])
 def test_recipe_values_out_of_range_are_refused(field, value, allowed):
     with pytest.raises(ValueError, match=f"Recipe.{field} must be {allowed}, got"):
         Recipe(**{field: value})
@@ -251,6 +251,10 @@ def test_the_penalty_in_exploration_units_and_scaled_by_trust():
     residual = base.actor.residual(OBS).detach()
     by_hand = 3.0 * 0.6 * ((residual / 0.05).pow(2).mean() + 0.5 * 3 * 0.2**2)
     assert float(scaled.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(float(by_hand), rel=1e-5)
+    scaled.actor.recipe = Recipe(psi_penalty=0.5, residual_in_exploration_units=True, trust_scaled=True,
+                                 exploration_reference=0.25)
+    by_hand = 3.0 * 0.6 * ((residual / 0.2).pow(2).mean() + 0.5 * 3 * 0.2**2)  # unit 0.05 / 0.25
+    assert float(scaled.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(float(by_hand), rel=1e-5)
     assert float(base.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(
         float(3.0 * (residual.pow(2).mean() + 0.5 * 3 * 0.2**2)), rel=1e-5)
 
@@ -334,7 +338,7 @@ def test_the_action_trust_region_measures_the_whole_mean_against_the_initial_pri
 
 def test_the_trust_region_of_the_prior_ignores_the_residual():
     agent = pk_sac(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0, region_of="prior")
-    assert float(agent.actor.residual(OBS).abs().max()) > 0
+    assert float(agent.actor.residual(OBS).detach().abs().max()) > 0
     assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) == 0.0  # ψ = ψ₀
     with torch.no_grad():
         agent.actor.prior.model.log_psi += 0.1

@@ -83,7 +83,7 @@ def test_every_algorithm_trains_from_the_cli(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,message", [
     (["train", "--env", "Nope-v0", "--algo", "sac", "--steps", "10", "--out", "x"], "unknown environment 'Nope-v0'"),
-    (["train", "--env", "Pendulum-v1", "--algo", "pk-sac", "--steps", "10", "--out", "x"], "needs a partial model"),
+    (["train", "--env", "MountainCarContinuous-v0", "--algo", "pk-sac", "--steps", "10", "--out", "x"], "needs a partial model"),
     (["train", "--env", "Pendulum-v1", "--algo", "sax", "--steps", "10", "--out", "x"], "invalid choice: 'sax'"),
     (["train", "--env", "Pendulum-v1", "--algo", "pg", "--steps", "10", "--out", "x", "--set", "start_steps=0"],
      "VPGConfig has no field(s) ['start_steps']"),

@@ -25,6 +25,11 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
   penalty. Added when the ``trust`` runs showed δu held near zero while ψ improved the prior by about
   σ of action change and then drifted on until the prior fell, and the ``region`` runs showed a
   constant δu of about σ enough to make it fall;
+* ``widest-psiregion``: as ``trust-psiregion``, but δu measured in units of σ relative to the widest
+  σ of the calibration's grid (``exploration_reference`` 0.3), so that a prior tolerating the widest
+  exploration gets the stored recipe's δu penalty and a fragile one up to 225 times more. Added when
+  the candidates in σ units held CartPole's weak prior (return about 90 of 500) below 475 in every
+  seed, where ``stored`` reached 500;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -70,6 +75,8 @@ CANDIDATES = {
     "trust-psiregion": {**SHARED, "trust_scaled": True, "action_radius": 1.0, "region_of": "prior"},
     "trust-warmup-psiregion": {**SHARED, "trust_scaled": True, "critic_warmup": 1000, "action_radius": 1.0,
                                "region_of": "prior"},
+    "widest-psiregion": {**SHARED, "exploration_reference": 0.3, "trust_scaled": True, "action_radius": 1.0,
+                         "region_of": "prior"},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
