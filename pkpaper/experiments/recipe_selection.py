@@ -30,6 +30,9 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
   exploration gets the stored recipe's δu penalty and a fragile one up to 225 times more. Added when
   the candidates in σ units held CartPole's weak prior (return about 90 of 500) below 475 in every
   seed, where ``stored`` reached 500;
+* ``psiregion-fastpsi``: as ``trust-psiregion`` with ψ at the actor's learning rate. Added when
+  CartPole's logs showed its solutions carried by ψ (the pole length 0.2 → 0.8 m within 3 000 steps
+  in ``stored``, 0.2 → 0.32 m in 5 000 at a tenth of the rate), far inside the trust region;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -77,6 +80,8 @@ CANDIDATES = {
                                "region_of": "prior"},
     "widest-psiregion": {**SHARED, "exploration_reference": 0.3, "trust_scaled": True, "action_radius": 1.0,
                          "region_of": "prior"},
+    "psiregion-fastpsi": {"residual_in_exploration_units": True, "trust_scaled": True, "action_radius": 1.0,
+                          "region_of": "prior"},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
