@@ -257,6 +257,14 @@ def selection_table(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).T
 
 
+def selection_verdict(table: pd.DataFrame) -> str:
+    """One sentence from :func:`selection_table`: which candidates meet every condition, and the choice."""
+    admissible = [name for name, row in table.iterrows() if row["failed conditions"] == 0]
+    chosen = table.index[table["chosen"] != ""][0]
+    return (f"Candidates meeting every condition: {', '.join(admissible) if admissible else 'none'}; the rule chose "
+            f"`{chosen}`" + ("." if admissible else f", with {table.loc[chosen, 'failed conditions']} failed conditions."))
+
+
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
     """:func:`pkpaper.experiments.pk_ablation.aggregate` plus the lowest point of each IQM curve
     after step 0 over its value at step 0."""
@@ -566,10 +574,12 @@ def render_results(data: Path = DATA) -> str:
         "Action smoothness from the lower start (total variation per episode, mean and std over seeds):",
         markdown(t["variation"].map(lambda x: f"{x:.2f}")),
         "## Selection of the recipe's setting",
-        "`pkpaper/experiments/recipe_selection.py` states the candidates and the rule, fixed before the runs; "
-        "development tasks CartPole and the double pendulum, seeds 100–104. Balance rates are IQMs over seeds; "
-        "the gain is the double pendulum's mean IQM balance rate from step 5 000 on minus the prior's.",
+        "`pkpaper/experiments/recipe_selection.py` states the candidates (with why each later one was added) and "
+        "the rule (conditions 1–3 fixed before the runs, the pruning of rule 4 added during them); development tasks "
+        "CartPole and the double pendulum, seeds 100–104. Balance rates are IQMs over seeds; the gain is the double "
+        "pendulum's mean IQM balance rate from step 5 000 on minus the prior's.",
         markdown(t["selection"]),
+        selection_verdict(t["selection"]),
         "## Ablation of the recipe (CartPole)",
         "`notebooks/05_pk_ablation.ipynb`; settings in `pkpaper/experiments/pk_ablation.py`. Per variant: seeds "
         "reaching 475 (median step), and the worst evaluation after step 0 over the prior's (IQM over seeds).",
