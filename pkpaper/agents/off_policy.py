@@ -8,12 +8,14 @@ through exactly the same code.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
+import torch
 from tqdm.auto import tqdm
 
 from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
@@ -47,6 +49,34 @@ class OffPolicyConfig:
     def __post_init__(self):
         validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
                  update_after=STEPS, update_every=COUNT, hidden=LAYERS)
+
+
+@contextmanager
+def frozen(parameters: Iterable[torch.nn.Parameter]) -> Iterator[None]:
+    """The critics' parameters without gradients while the actor's loss is formed (Spinning Up's
+    trick: the actor step must not pay for, or touch, the critics' gradients)."""
+    parameters = list(parameters)
+    for p in parameters:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in parameters:
+            p.requires_grad_(True)
+
+
+def actor_step(actor, optimizer: torch.optim.Optimizer, loss: torch.Tensor, obs: torch.Tensor, q: torch.Tensor,
+               critic: Callable[[torch.Tensor], torch.Tensor]) -> float:
+    """One step of `optimizer` on the actor's `loss` plus the actor's own ``regularizer(obs, mean |q|,
+    critic)`` (:class:`~pkpaper.networks.ActorHooks`: a PK actor's recipe; nothing for an MLP actor);
+    returns the loss."""
+    penalty = actor.regularizer(obs, q.abs().mean(), critic)
+    if penalty is not None:
+        loss = loss + penalty
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
 
 
 def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, seed: int, eval_every: int = 1000,

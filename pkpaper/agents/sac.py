@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pkpaper.agents.common import POSITIVE, validate
-from pkpaper.agents.off_policy import OffPolicyConfig
+from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, frozen
 from pkpaper.networks import QCritic, SquashedGaussianActor
 
 
@@ -93,27 +93,18 @@ class SAC:
         return info
 
     def _update_actor(self, o: torch.Tensor, alpha: torch.Tensor) -> dict[str, float]:
-        for p in self.q_params:
-            p.requires_grad_(False)
-        pi, logp = self.actor(o)
-        q_pi = torch.min(self.q1(o, pi), self.q2(o, pi))
-        loss_pi = (alpha * logp - q_pi).mean()
-        penalty = self.actor.regularizer(o, q_pi.abs().mean(),
-                                         lambda act: torch.min(self.q1(o, act), self.q2(o, act)))
-        if penalty is not None:
-            loss_pi = loss_pi + penalty
-        self.pi_optimizer.zero_grad()
-        loss_pi.backward()
-        self.pi_optimizer.step()
-        for p in self.q_params:
-            p.requires_grad_(True)
+        with frozen(self.q_params):
+            pi, logp = self.actor(o)
+            q_pi = torch.min(self.q1(o, pi), self.q2(o, pi))
+            loss_pi = actor_step(self.actor, self.pi_optimizer, (alpha * logp - q_pi).mean(), o, q_pi,
+                                 lambda act: torch.min(self.q1(o, act), self.q2(o, act)))
 
         if self.alpha_optimizer is not None:
             loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
             self.alpha_optimizer.zero_grad()
             loss_alpha.backward()
             self.alpha_optimizer.step()
-        return {"loss_pi": float(loss_pi.detach())}
+        return {"loss_pi": loss_pi}
 
     def _update_targets(self) -> None:
         polyak = self.config.polyak

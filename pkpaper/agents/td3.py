@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pkpaper.agents.common import COUNT, NON_NEGATIVE, OPEN_UNIT, validate
-from pkpaper.agents.off_policy import OffPolicyConfig
+from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, frozen
 from pkpaper.networks import DeterministicActor, QCritic
 
 
@@ -97,16 +97,6 @@ class TD3:
         return info
 
     def _update_actor(self, o: torch.Tensor) -> float:
-        for p in self.q_params:
-            p.requires_grad_(False)
-        q_pi = self.q1(o, self.actor(o))
-        loss_pi = -q_pi.mean()
-        penalty = self.actor.regularizer(o, q_pi.abs().mean(), lambda act: self.q1(o, act))
-        if penalty is not None:
-            loss_pi = loss_pi + penalty
-        self.pi_optimizer.zero_grad()
-        loss_pi.backward()
-        self.pi_optimizer.step()
-        for p in self.q_params:
-            p.requires_grad_(True)
-        return float(loss_pi.detach())
+        with frozen(self.q_params):
+            q_pi = self.q1(o, self.actor(o))
+            return actor_step(self.actor, self.pi_optimizer, -q_pi.mean(), o, q_pi, lambda act: self.q1(o, act))
