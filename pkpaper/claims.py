@@ -23,7 +23,6 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
-from pkpaper.runner import Job
 from pkpaper.stats import improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold, total_variation
 
 # ---------------------------------------------------------------------------------------------
@@ -381,23 +380,15 @@ def lqr_baselines_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
-    """Every agent on Pendulum-v1 (IQM [95 %] over seeds of the evaluation return at step 0 and at
-    each reported step) beside the peer's return, and whether a PK agent ends level with its base
-    algorithm (its final IQM at or above the lower end of the base's interval)."""
+    """Our SAC and TD3 on Pendulum-v1 (IQM [95 %] over seeds at each reported step) beside the
+    peer's return."""
     steps = [c for c in table.columns if c.startswith("eval_")]
-    final = steps[-1]
     rows = {}
-    for name, runs in table.groupby("algo", sort=False):
-        job = Job(pendulum_validation.ENV, name.removesuffix("-" + PAPER_VARIANT), 0, 1,
-                  variant=PAPER_VARIANT if name.endswith("-" + PAPER_VARIANT) else "")
-        row = {(f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " ")):
-               interval(*iqm_interval(runs[c])) for c in steps}
-        row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
-        if job.is_pk:
-            base = table.loc[table["algo"] == job.base_algo, final]
-            row["level with its base?"] = "yes" if iqm(runs[final]) >= iqm_interval(base)[1] else "no"
-        rows[job.label] = row
-    return pd.DataFrame(rows).T.fillna("")
+    for algo, runs in table.groupby("algo"):
+        rows[algo.upper()] = {**{f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " "):
+                                 interval(*iqm_interval(runs[c])) for c in steps},
+                              "SB3 (rl-baselines3-zoo)": f"{pendulum_validation.PEER[algo]:.0f}"}
+    return pd.DataFrame(rows).T
 
 
 # ---------------------------------------------------------------------------------------------

@@ -85,9 +85,8 @@ class Recipe:
     and residual together) is held to rms((μ(s) − μ₀(s))/f) ≤ action_radius over each batch, μ₀ the
     initial prior's mean and f the calibrated exploration unit (as in ``residual_in_exploration_units``),
     by a Lagrange multiplier λ on λ·s·mean(((μ − μ₀)/f)²) that grows while the batch lies outside
-    and shrinks while it lies inside (:data:`MULTIPLIER_RATE`). The calibration chose σ as the noise the
-    prior tolerates, so a policy within about σ of it keeps the prior; with ``trust_scaled`` the radius
-    is action_radius / t (no bound where the prior is no better than chance). > 0."""
+    and shrinks while it lies inside (:data:`MULTIPLIER_RATE`); with ``trust_scaled`` the radius is
+    action_radius / t (no bound where the prior is no better than chance). > 0."""
     region_of: str = "policy"
     """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
     ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
@@ -139,7 +138,7 @@ class RecipeHooks:
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
         self._log_psi0 = self.prior.model.log_psi.detach().clone()
-        self._seen_residual: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))

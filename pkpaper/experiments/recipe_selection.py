@@ -7,7 +7,7 @@ starts (8 000 steps, evaluated every 500), 5 evaluation episodes each, on the de
 every task and agent. The Mecanum task is held out: it is run once, with the chosen setting, by
 the artifacts' rerun.
 
-The candidates share two parts that answer the double pendulum's collapse, each set by a quantity
+Most candidates share two parts that answer the double pendulum's collapse, each set by a quantity
 the package measures rather than a constant fitted to a task: δu penalised in units of the
 calibrated exploration σ (``residual_in_exploration_units``: the replay data spans about ±σ around
 the prior) and ψ at a tenth of the actor's learning rate (``psi_lr_scale``: Adam moves log ψ by
@@ -18,25 +18,22 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
 * ``qfilter``: the δu penalty only where the critic prefers the prior's action (``q_filter``);
 * ``region``: no separate forces; instead one trust region on the whole policy mean around the
   initial prior's, of radius σ divided by the trust (``action_radius``, ``trust_scaled``), with ψ's
-  slow learning rate. Added after the first runs of the others showed δu held at zero and ψ
-  drifting until the prior fell (a twin with ψ at the actor's rate was dropped, before any of its
-  runs, when these fell);
+  slow learning rate. Added after the first runs of the others, whose logs showed δu held near zero
+  while ψ drifted until the prior fell (a twin with ψ at the actor's rate was dropped, before any of
+  its runs, when these fell);
 * ``-psiregion``: the trust region on the prior's change only (``region_of="prior"``), beside the δu
-  penalty. Added when the ``trust`` runs showed δu held near zero while ψ improved the prior by about
-  σ of action change and then drifted on until the prior fell, and the ``region`` runs showed a
-  constant δu of about σ enough to make it fall;
+  penalty. Added when the ``trust`` runs' logs showed ψ first improving the prior and then drifting
+  on until it fell, and the ``region`` runs' logs a near-constant δu within the radius felling it;
 * ``widest-psiregion``: as ``trust-psiregion``, but δu measured in units of σ relative to the widest
   σ of the calibration's grid (``exploration_reference`` 0.3), so that a prior tolerating the widest
-  exploration gets the stored recipe's δu penalty and a fragile one up to 225 times more. Added when
-  the candidates in σ units held CartPole's weak prior (return about 90 of 500) below 475 in every
-  seed, where ``stored`` reached 500;
+  exploration gets the stored recipe's δu penalty and a more fragile one a stronger one. Added when
+  the candidates in σ units failed CartPole's condition where ``stored`` met it;
 * ``psiregion-fastpsi``: as ``trust-psiregion`` with ψ at the actor's learning rate. Added when
-  CartPole's logs showed its solutions carried by ψ (the pole length 0.2 → 0.8 m within 3 000 steps
-  in ``stored``, 0.2 → 0.32 m in 5 000 at a tenth of the rate), far inside the trust region;
+  CartPole's logs showed its solutions carried by ψ's move, which the slow rate held back;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
-The rule that picks the setting, fixed before the runs (:func:`choose`):
+The rule that picks the setting (:func:`choose`; conditions 1–3 fixed before the runs):
 
 1. *Admissible*: on CartPole, PK-SAC and PK-TD3 each reach 475 in every seed; on the double
    pendulum, for PK-SAC and PK-TD3 the IQM balance rate over seeds at every evaluation after step 0
@@ -88,8 +85,8 @@ CANDIDATES = {
 defaults of :class:`~pkpaper.recipe.Recipe`)."""
 
 PRUNED = ("qfilter", "qfilter-warmup", "region")
-"""Candidates run on the double pendulum with PK-SAC only: there the IQM balance rate fell from the
-prior's 0.8 to 0 (rule 4)."""
+"""Candidates run on the double pendulum with PK-SAC only, whose runs there had failed condition 1
+(rule 4)."""
 
 PREFIX = "select-"
 """Job variants are ``select-<candidate>``."""

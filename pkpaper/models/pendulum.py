@@ -1,6 +1,6 @@
-"""Partial model of gymnasium's ``Pendulum-v1``: a task whose prior is weak by construction. An
-LQR designed at the upright balances the pendulum near the top, but cannot swing it up from the
-random starts ``Pendulum-v1`` draws (θ uniform on [−π, π)), which is what the task asks."""
+"""Partial model of gymnasium's ``Pendulum-v1``: a task for a weak prior. The PK module's LQR is
+designed at the upright, a local controller, while ``Pendulum-v1`` starts from any angle (θ uniform
+on [−π, π)) and asks for a swing-up."""
 
 from __future__ import annotations
 
