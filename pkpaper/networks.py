@@ -69,7 +69,9 @@ class ActorHooks:
     * ``calibrate_exploration(policy, env, seed)`` — a dict whose ``"sigma"`` (action units) is the
       exploration scale to start from, or ``None`` to keep the algorithm's own;
     * ``trains(updates)`` — whether an off-policy agent's update number `updates` (from 0) steps
-      the actor (else only the critics learn).
+      the actor (else only the critics learn);
+    * ``fit_model(batch, lr)`` — a supervised step of the actor's own model on an off-policy batch's
+      transitions (``obs``, ``act``, ``next_obs``) at learning rate `lr`, returning its loss, or ``None``.
     """
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
@@ -83,6 +85,9 @@ class ActorHooks:
 
     def trains(self, updates: int) -> bool:
         return True
+
+    def fit_model(self, batch: dict[str, torch.Tensor], lr: float) -> float | None:
+        return None
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
         """Told by the forward pass which residual and prior (both in the units the mean is formed

@@ -12,6 +12,7 @@ a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.m
   initial prior's, held by a Lagrange multiplier;
 * ``trust_scaled``, ``q_filter`` — how the forces let go where the prior is weak: scaled by the
   calibration's trust in the prior, or only where the critic prefers the prior's action;
+* ``psi_fit`` — ψ also fitted to the observed transitions (the partial model's one-step error);
 * ``critic_warmup`` — critic-only updates before the actor's first step;
 * ``calibrate_exploration`` — before training, the largest exploration scale σ of
   :data:`EXPLORATION_GRID` under which the noisy prior keeps ``exploration_keep`` of its return
@@ -25,7 +26,7 @@ action units for PG/PPO).
 
 The recipe belongs to the PK actor (:mod:`pkpaper.pk`), not to the algorithm: an actor offers
 ``regularizer(obs, scale, critic)``, ``parameter_groups(lr)``, ``calibrate_exploration(policy, env,
-seed)`` and ``trains(updates)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with
+seed)``, ``trains(updates)`` and ``fit_model(batch, lr)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with
 "nothing to add", so the agents in :mod:`pkpaper.agents` train any actor without knowing of the recipe.
 """
 
@@ -90,6 +91,16 @@ class Recipe:
     region_of: str = "policy"
     """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
     ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
+    psi_fit: bool = False
+    """Fit ψ to the transitions the agent trains on as well: after each update's critic step, one Adam
+    step (its own optimiser, at ``psi_fit_lr_scale`` times the actor's learning rate) on log ψ of the partial model's one-step
+    prediction error on the batch (:meth:`~pkpaper.pk.PKController.prediction_error`: the Euler step
+    of paper eq. 13, each state dimension in units of its spread). The RL gradient still reaches ψ
+    through the DARE; this pulls ψ toward values that explain the data. SAC and TD3 only: PG and
+    PPO keep no transitions."""
+    psi_fit_lr_scale: float = 10.0
+    """The learning rate of ``psi_fit``'s Adam steps as a multiple of the actor's: a least-squares fit of a
+    few parameters converges at a rate at which the actor's steps would not be stable; > 0."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -100,7 +111,7 @@ class Recipe:
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
                  exploration_reference=OPEN_UNIT,
-                 critic_warmup=STEPS, psi_lr_scale=POSITIVE)
+                 critic_warmup=STEPS, psi_lr_scale=POSITIVE, psi_fit_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
         if self.region_of not in ("policy", "prior"):
@@ -139,6 +150,7 @@ class RecipeHooks:
         self.recipe = recipe if recipe is not None else Recipe()
         self._log_psi0 = self.prior.model.log_psi.detach().clone()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        self._fit_optimizer: torch.optim.Optimizer | None = None
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
@@ -157,8 +169,8 @@ class RecipeHooks:
         self._seen_residual = (obs, residual, prior) if grad else None
 
     def __getstate__(self) -> dict:
-        # a residual in the graph cannot be copied or pickled
-        return {**super().__getstate__(), "_seen_residual": None}
+        # a residual in the graph cannot be copied or pickled; a copy's fit starts its own optimiser
+        return {**super().__getstate__(), "_seen_residual": None, "_fit_optimizer": None}
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
         """s·(t·(β·mean(m·(δu(obs)/f)²) + w·Σ(log ψ − log ψ₀)²) + λ·mean(((μ − μ₀)/f)²)) with s = `scale`
@@ -226,6 +238,20 @@ class RecipeHooks:
         """Whether the agent's update number `updates` (counted from 0) steps the actor: not during
         the recipe's critic warm-up."""
         return updates >= self.recipe.critic_warmup
+
+    def fit_model(self, batch: dict[str, torch.Tensor], lr: float) -> float | None:
+        """With ``psi_fit`` (and ψ not frozen), one step of ψ's own Adam optimiser (learning rate
+        ``psi_fit_lr_scale``·`lr`, set at the first call) on the model's one-step prediction error over the transitions
+        ``batch["obs"], batch["act"], batch["next_obs"]``; returns the error before the step, else ``None``."""
+        if not self.recipe.psi_fit or self.recipe.freeze_psi:
+            return None
+        if self._fit_optimizer is None:
+            self._fit_optimizer = torch.optim.Adam(self.prior.model.parameters(), lr=self.recipe.psi_fit_lr_scale * lr)
+        error = self.prior.prediction_error(batch["obs"], batch["act"], batch["next_obs"])
+        self._fit_optimizer.zero_grad()
+        error.backward()
+        self._fit_optimizer.step()
+        return float(error.detach())
 
     def parameter_groups(self, lr: float) -> list[dict]:
         """Adam's parameter groups: the parameters in their usual order minus those the recipe

@@ -86,6 +86,9 @@ class SAC:
         loss_q.backward()
         self.q_optimizer.step()
         info = {"loss_q": float(loss_q.detach())}
+        fit = self.actor.fit_model(batch, c.lr)
+        if fit is not None:
+            info["loss_fit"] = fit
         if self.actor.trains(self.updates):
             info.update(self._update_actor(o, alpha))
         self.updates += 1

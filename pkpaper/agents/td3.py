@@ -85,6 +85,9 @@ class TD3:
         loss_q.backward()
         self.q_optimizer.step()
         info = {"loss_q": float(loss_q.detach())}
+        fit = self.actor.fit_model(batch, c.lr)
+        if fit is not None:
+            info["loss_fit"] = fit
         trains = self.actor.trains(self.updates)
         self.updates += 1
         if self.updates % c.policy_delay == 0:
