@@ -70,8 +70,9 @@ class ActorHooks:
       exploration scale to start from, or ``None`` to keep the algorithm's own;
     * ``trains(updates)`` — whether an off-policy agent's update number `updates` (from 0) steps
       the actor (else only the critics learn);
-    * ``fit_model(batch, lr)`` — a supervised step of the actor's own model on an off-policy batch's
-      transitions (``obs``, ``act``, ``next_obs``) at learning rate `lr`, returning its loss, or ``None``.
+    * ``fit_model(batch)`` — hands the actor the transitions of an update's batch (``obs``, ``act``
+      the action sent to the environment, ``next_obs``) to fit its own model on; returns the fit's
+      loss when it stepped, else ``None``.
     """
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
@@ -86,7 +87,7 @@ class ActorHooks:
     def trains(self, updates: int) -> bool:
         return True
 
-    def fit_model(self, batch: dict[str, torch.Tensor], lr: float) -> float | None:
+    def fit_model(self, batch: dict[str, torch.Tensor]) -> float | None:
         return None
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:

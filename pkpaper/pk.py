@@ -114,23 +114,30 @@ class PKController(nn.Module):
         K, _ = lqr_gain(A, B, self.Q, self.R)
         return K
 
-    def prediction_error(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
-        """The model's one-step prediction error on observed transitions, differentiable in ψ:
-        mean over the batch and the state dimensions of ((Δ̂ − Δ)/spread(Δ))², with Δ = x′ − x the
-        observed change of state, Δ̂ = τ f_app(x, u; ψ) (the Euler step of paper eq. 13) or
-        f_app(x, u; ψ) − x for a discrete model, u = action · action_scale in the model's units, and
-        spread(Δ) each dimension's standard deviation over the batch (dimensions that do not change
-        are left out). Shapes: (B, d), (B, m), (B, d) → a float64 scalar."""
+    def prediction_residuals(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor,
+                             log_psi: torch.Tensor | None = None) -> torch.Tensor:
+        """The model's one-step prediction errors on observed transitions, (Δ̂ − Δ)/spread(Δ), with
+        Δ = x′ − x the observed change of state, Δ̂ = τ f_app(x, u; ψ) (the Euler step of paper
+        eq. 13) or f_app(x, u; ψ) − x for a discrete model, u = action · action_scale in the model's
+        units, and spread(Δ) each dimension's standard deviation over the batch (dimensions that do
+        not change are left out). ψ is the model's own, or exp(`log_psi`) if given (a vector in
+        :attr:`~pkpaper.models.PartialModel.unknown_names` order, e.g. for ``torch.func`` Jacobians).
+        Shapes: (B, d), (B, m), (B, d) → float64 (B, d′), d′ ≤ n."""
         state = self.obs_to_state(obs).to(torch.float64)
         change = self.obs_to_state(next_obs).to(torch.float64) - state
         u = action.to(torch.float64) * self.action_scale
-        predicted = self.model.dynamics(state, u)
+        predicted = (self.model(state, u) if log_psi is None
+                     else torch.func.functional_call(self.model, {"log_psi": log_psi}, (state, u)))
         predicted = predicted - state if self.model.discrete else self.tau * predicted
         spread = change.std(0)
         moving = spread > 0
         if not bool(moving.any()):
-            raise ValueError("prediction_error needs transitions in which the state changes")
-        return ((predicted - change)[:, moving] / spread[moving]).pow(2).mean()
+            raise ValueError("the prediction error needs transitions in which the state changes")
+        return (predicted - change)[:, moving] / spread[moving]
+
+    def prediction_error(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+        """The mean square of :meth:`prediction_residuals`: a float64 scalar, differentiable in ψ."""
+        return self.prediction_residuals(obs, action, next_obs).pow(2).mean()
 
     def __getstate__(self) -> dict:
         # a recorded graph cannot be copied or pickled (deepcopy for target networks, Ray, SB3);

@@ -26,8 +26,9 @@ action units for PG/PPO).
 
 The recipe belongs to the PK actor (:mod:`pkpaper.pk`), not to the algorithm: an actor offers
 ``regularizer(obs, scale, critic)``, ``parameter_groups(lr)``, ``calibrate_exploration(policy, env,
-seed)``, ``trains(updates)`` and ``fit_model(batch, lr)`` (see :mod:`pkpaper.networks`), which a plain MLP actor answers with
-"nothing to add", so the agents in :mod:`pkpaper.agents` train any actor without knowing of the recipe.
+seed)``, ``trains(updates)`` and ``fit_model(batch)`` (see :mod:`pkpaper.networks`), which a plain MLP
+actor answers with "nothing to add", so the agents in :mod:`pkpaper.agents` train any actor without
+knowing of the recipe.
 """
 
 from __future__ import annotations
@@ -92,15 +93,13 @@ class Recipe:
     """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
     ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
     psi_fit: bool = False
-    """Fit ψ to the transitions the agent trains on as well: after each update's critic step, one Adam
-    step (its own optimiser, at ``psi_fit_lr_scale`` times the actor's learning rate) on log ψ of the partial model's one-step
-    prediction error on the batch (:meth:`~pkpaper.pk.PKController.prediction_error`: the Euler step
-    of paper eq. 13, each state dimension in units of its spread). The RL gradient still reaches ψ
-    through the DARE; this pulls ψ toward values that explain the data. SAC and TD3 only: PG and
-    PPO keep no transitions."""
-    psi_fit_lr_scale: float = 10.0
-    """The learning rate of ``psi_fit``'s Adam steps as a multiple of the actor's: a least-squares fit of a
-    few parameters converges at a rate at which the actor's steps would not be stable; > 0."""
+    """Fit ψ to the transitions the agent trains on as well (:meth:`RecipeHooks.fit_model`): every
+    :data:`FIT_TRANSITIONS` transitions of its updates' batches, one damped Gauss–Newton step of
+    log ψ on the partial model's one-step prediction errors
+    (:meth:`~pkpaper.pk.PKController.prediction_residuals`, the Euler step of paper eq. 13), with
+    ψ₀ as a Gaussian prior where the data leave ψ undetermined. The RL gradient still reaches ψ
+    through the DARE; the fit pulls ψ toward values that explain the data. It runs from the first
+    update on, during a critic warm-up too; PG and PPO hand it each epoch's transitions."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -111,7 +110,7 @@ class Recipe:
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
                  exploration_reference=OPEN_UNIT,
-                 critic_warmup=STEPS, psi_lr_scale=POSITIVE, psi_fit_lr_scale=POSITIVE)
+                 critic_warmup=STEPS, psi_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
         if self.region_of not in ("policy", "prior"):
@@ -125,6 +124,17 @@ the paper prints them (with no force and no trust region, the fields that only s
 
 EXPLORATION_GRID = (0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
 """Candidate exploration scales σ, as fractions of the action box's half-width, largest first."""
+
+FIT_TRANSITIONS = 4000
+"""Transitions per step of ``psi_fit``: the batches of 40 off-policy updates of 100, one epoch of
+Spinning Up's on-policy agents."""
+
+FIT_STEP = 0.5
+"""Share of the Gauss–Newton step that ``psi_fit`` takes, so that one batch's noise moves ψ only partly."""
+
+FIT_DAMPING = 0.1
+"""Levenberg–Marquardt damping μ of ``psi_fit`` relative to the mean curvature tr(JᵀJ)/p: directions of
+log ψ in which the data curve the squared error less than μ are held near ψ₀ (the Gaussian prior μ|log ψ − log ψ₀|²)."""
 
 MULTIPLIER_RATE = 0.01
 """Per update, the action trust region's multiplier is multiplied by exp(rate·(D/r² − 1)), D the batch's
@@ -150,7 +160,7 @@ class RecipeHooks:
         self.recipe = recipe if recipe is not None else Recipe()
         self._log_psi0 = self.prior.model.log_psi.detach().clone()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
-        self._fit_optimizer: torch.optim.Optimizer | None = None
+        self._fit_pending: list[dict[str, torch.Tensor]] = []
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
@@ -169,8 +179,8 @@ class RecipeHooks:
         self._seen_residual = (obs, residual, prior) if grad else None
 
     def __getstate__(self) -> dict:
-        # a residual in the graph cannot be copied or pickled; a copy's fit starts its own optimiser
-        return {**super().__getstate__(), "_seen_residual": None, "_fit_optimizer": None}
+        # a residual in the graph cannot be copied or pickled; a copy's fit starts afresh
+        return {**super().__getstate__(), "_seen_residual": None, "_fit_pending": []}
 
     def regularizer(self, obs: torch.Tensor, scale: torch.Tensor, critic=None) -> torch.Tensor | None:
         """s·(t·(β·mean(m·(δu(obs)/f)²) + w·Σ(log ψ − log ψ₀)²) + λ·mean(((μ − μ₀)/f)²)) with s = `scale`
@@ -239,19 +249,40 @@ class RecipeHooks:
         the recipe's critic warm-up."""
         return updates >= self.recipe.critic_warmup
 
-    def fit_model(self, batch: dict[str, torch.Tensor], lr: float) -> float | None:
-        """With ``psi_fit`` (and ψ not frozen), one step of ψ's own Adam optimiser (learning rate
-        ``psi_fit_lr_scale``·`lr`, set at the first call) on the model's one-step prediction error over the transitions
-        ``batch["obs"], batch["act"], batch["next_obs"]``; returns the error before the step, else ``None``."""
+    def fit_model(self, batch: dict[str, torch.Tensor]) -> float | None:
+        """With ``psi_fit`` (and ψ not frozen), keep the transitions ``batch["obs"], batch["act"],
+        batch["next_obs"]``; once :data:`FIT_TRANSITIONS` are kept, step log ψ on all of them
+        (:meth:`_fit_step`) and return the mean squared prediction error before the step; else ``None``."""
         if not self.recipe.psi_fit or self.recipe.freeze_psi:
             return None
-        if self._fit_optimizer is None:
-            self._fit_optimizer = torch.optim.Adam(self.prior.model.parameters(), lr=self.recipe.psi_fit_lr_scale * lr)
-        error = self.prior.prediction_error(batch["obs"], batch["act"], batch["next_obs"])
-        self._fit_optimizer.zero_grad()
-        error.backward()
-        self._fit_optimizer.step()
-        return float(error.detach())
+        self._fit_pending.append({key: batch[key].detach() for key in ("obs", "act", "next_obs")})
+        if sum(len(part["obs"]) for part in self._fit_pending) < FIT_TRANSITIONS:
+            return None
+        data = {key: torch.cat([part[key] for part in self._fit_pending]) for key in ("obs", "act", "next_obs")}
+        self._fit_pending = []
+        return self._fit_step(data["obs"], data["act"], data["next_obs"])
+
+    @torch.no_grad()
+    def _fit_step(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> float:
+        """log ψ ← log ψ + η·δ with δ = −(JᵀJ + μI)⁻¹(Jᵀr + μ(log ψ − log ψ₀)), the damped Gauss–Newton
+        (Levenberg–Marquardt) step of the maximum a posteriori fit: r the prediction residuals, J their
+        Jacobian in log ψ (forward-mode), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`."""
+        log_psi = self.prior.model.log_psi
+
+        def residuals(value: torch.Tensor) -> torch.Tensor:
+            return self.prior.prediction_residuals(obs, act, next_obs, value).reshape(-1)
+        current = log_psi.detach().clone()
+        r = residuals(current)
+        J = torch.func.jacfwd(residuals)(current)
+        curvature = J.mT @ J
+        damping = FIT_DAMPING * torch.trace(curvature) / len(current)
+        step = torch.linalg.solve(curvature + damping * torch.eye(len(current), dtype=curvature.dtype),
+                                  -(J.mT @ r) - damping * (current - self._log_psi0))
+        if not bool(torch.isfinite(step).all()):
+            raise FloatingPointError(f"the fit of ψ to the transitions gave a non-finite step {step.tolist()} "
+                                     f"(ψ = {self.prior.model.psi()})")
+        log_psi.add_(FIT_STEP * step)
+        return float(r.pow(2).mean())
 
     def parameter_groups(self, lr: float) -> list[dict]:
         """Adam's parameter groups: the parameters in their usual order minus those the recipe

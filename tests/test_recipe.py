@@ -15,7 +15,8 @@ from pkpaper.experiments import pk_ablation
 from pkpaper.lqr import LQRPolicy
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
-from pkpaper.recipe import EXPLORATION_GRID, PAPER_AS_PRINTED, Recipe, calibrate_exploration
+from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
+from pkpaper.recipe import EXPLORATION_GRID, FIT_DAMPING, FIT_TRANSITIONS, PAPER_AS_PRINTED, Recipe, calibrate_exploration
 from pkpaper.tasks import TASKS
 
 OBS = torch.as_tensor(np.random.default_rng(0).normal(0, 0.1, (32, 4)), dtype=torch.float32)
@@ -345,3 +346,104 @@ def test_the_trust_region_of_the_prior_ignores_the_residual():
     assert float(agent.actor.regularizer(OBS, torch.tensor(2.0)).detach()) > 0
     with pytest.raises(ValueError, match="region_of"):
         Recipe(region_of="residual")
+
+
+def gymnasium_cartpole_transitions(n: int = 200, seed: int = 0) -> dict[str, torch.Tensor]:
+    """Transitions of gymnasium's own CartPole-v1 (±10 N, i.e. actions ±1 in the task's units) under
+    random pushes, restarted at each termination."""
+    env = gym.make("CartPole-v1").unwrapped
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    rows = []
+    while len(rows) < n:
+        action = int(rng.integers(2))
+        next_obs, _, terminated, _, _ = env.step(action)
+        rows.append((obs, [2.0 * action - 1], next_obs))
+        obs = env.reset()[0] if terminated else next_obs
+    return {key: torch.as_tensor(np.array(column), dtype=torch.float32)
+            for key, column in zip(("obs", "act", "next_obs"), zip(*rows))}
+
+
+def test_the_prediction_error_vanishes_at_the_true_psi_of_gymnasiums_cartpole():
+    batch = gymnasium_cartpole_transitions()
+    exact = TASKS[CARTPOLE].controller(TASKS[CARTPOLE].true_psi)
+    wrong = TASKS[CARTPOLE].controller()
+    assert float(exact.prediction_error(batch["obs"], batch["act"], batch["next_obs"]).detach()) < 1e-8  # float32 rounding
+    assert float(wrong.prediction_error(batch["obs"], batch["act"], batch["next_obs"]).detach()) > 1.0
+
+
+def test_the_prediction_error_of_a_discrete_model_against_its_update_by_hand():
+    from pkpaper.models import UnicycleModel
+    from pkpaper.pk import PKController
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 0.5, (50, 5))
+    u = rng.uniform(-1, 1, (50, 2))
+    v, w = x[:, 3] + 0.05 * u[:, 0], x[:, 4] + 0.25 * u[:, 1]  # a_v = 1.2, a_ω = 0.7, T = 0.1
+    x_next = np.stack([x[:, 0] + 0.1 * 1.2 * v * np.cos(x[:, 2]), x[:, 1] + 0.1 * 1.2 * v * np.sin(x[:, 2]),
+                       x[:, 2] + 0.1 * 0.7 * w, v, w], axis=1)
+
+    def error(speed_gain, turn_gain):
+        controller = PKController(UnicycleModel(speed_gain, turn_gain), np.eye(5), np.eye(2), np.zeros(5), np.zeros(2),
+                                  tau=None)
+        return float(controller.prediction_error(*(torch.as_tensor(a) for a in (x, u, x_next))).detach())
+    assert error(1.2, 0.7) < 1e-20
+    assert error(1.0, 0.7) > 1e-3 and error(1.2, 1.0) > 1e-3
+
+
+def test_the_prediction_error_needs_a_changing_state():
+    obs = torch.zeros(4, 4)
+    with pytest.raises(ValueError, match="needs transitions in which the state changes"):
+        TASKS[CARTPOLE].controller().prediction_error(obs, torch.zeros(4, 1), obs)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_the_psi_fit_steps_every_fit_transitions_and_moves_psi_toward_gymnasiums_cartpole(algo):
+    torch.manual_seed(0)
+    recipe = Recipe(psi_fit=True, critic_warmup=10_000)  # only the fit moves ψ
+    controller = TASKS[CARTPOLE].controller()
+    if algo == "sac":
+        agent = SAC(4, 1, 1.0, SACConfig(), actor=PKSquashedGaussianActor(controller, 4, 1, 1.0, recipe))
+    else:
+        agent = TD3(4, 1, 1.0, TD3Config(), actor=PKDeterministicActor(controller, 4, 1, 1.0, recipe))
+    batch = gymnasium_cartpole_transitions(400)
+    batch.update(rew=torch.ones(400), done=torch.zeros(400))
+
+    def error():
+        return float(controller.prediction_error(batch["obs"], batch["act"], batch["next_obs"]).detach())
+    before = error()
+    fits = [agent.update(batch).get("loss_fit") for _ in range(10 * FIT_TRANSITIONS // 400)]
+    stepped = [i + 1 for i, fit in enumerate(fits) if fit is not None]
+    assert stepped == list(range(FIT_TRANSITIONS // 400, len(fits) + 1, FIT_TRANSITIONS // 400))
+    assert fits[stepped[0] - 1] == pytest.approx(before, rel=0.01)  # spread over 10 copies of the batch
+    assert error() < before / 100
+    assert abs(controller.model.psi()["length"] - CARTPOLE_TRUE["length"]) < 0.1  # from 0.2 m
+
+
+def test_the_psi_fit_converges_to_scipys_maximum_a_posteriori_least_squares():
+    from scipy.optimize import least_squares
+    batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
+    actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(psi_fit=True))
+    controller, log_psi0 = actor.prior, actor.prior.model.log_psi.detach().clone()
+    for _ in range(60):
+        actor.fit_model(batch)
+    fitted = controller.model.log_psi.detach().clone()
+
+    def residuals(log_psi):
+        return controller.prediction_residuals(batch["obs"], batch["act"], batch["next_obs"], log_psi).reshape(-1)
+    J = torch.func.jacfwd(residuals)(fitted)
+    damping = float(FIT_DAMPING * torch.trace(J.mT @ J) / len(fitted))  # μ at the fixed point
+
+    def augmented(log_psi):
+        log_psi = torch.as_tensor(log_psi)
+        return torch.cat([residuals(log_psi), damping**0.5 * (log_psi - log_psi0)]).numpy()
+    reference = least_squares(augmented, log_psi0.numpy(), xtol=1e-12, ftol=1e-12).x
+    np.testing.assert_allclose(fitted.numpy(), reference, atol=1e-4)
+
+
+def test_without_psi_fit_or_with_psi_frozen_nothing_is_fitted():
+    batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
+    for recipe in (Recipe(), Recipe(psi_fit=True, freeze_psi=True)):
+        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, recipe)
+        assert actor.fit_model(batch) is None
+        assert actor.prior.model.psi() == pytest.approx(TASKS[CARTPOLE].initial_psi)
+    assert DeterministicActor(4, 1, 1.0).fit_model(batch) is None

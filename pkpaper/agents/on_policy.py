@@ -67,6 +67,8 @@ class RolloutBuffer:
     def __init__(self, obs_dim: int, act_dim: int, size: int, gamma: float, lam: float):
         self.obs = np.zeros((size, obs_dim), dtype=np.float32)
         self.act = np.zeros((size, act_dim), dtype=np.float32)
+        self.applied = np.zeros((size, act_dim), dtype=np.float32)
+        self.next_obs = np.zeros((size, obs_dim), dtype=np.float32)
         self.rew = np.zeros(size, dtype=np.float32)
         self.val = np.zeros(size, dtype=np.float32)
         self.logp = np.zeros(size, dtype=np.float32)
@@ -75,9 +77,11 @@ class RolloutBuffer:
         self.gamma, self.lam = gamma, lam
         self.pointer, self.path_start, self.capacity = 0, 0, size
 
-    def store(self, obs, act, rew: float, val: float, logp: float) -> None:
+    def store(self, obs, act, rew: float, val: float, logp: float, applied, next_obs) -> None:
+        """One step: `act` the policy's sample, `applied` the action the environment received (clipped)."""
         i = self.pointer
         self.obs[i], self.act[i], self.rew[i], self.val[i], self.logp[i] = obs, act, rew, val, logp
+        self.applied[i], self.next_obs[i] = applied, next_obs
         self.pointer += 1
 
     def finish_path(self, last_val: float) -> None:
@@ -90,12 +94,14 @@ class RolloutBuffer:
         self.path_start = self.pointer
 
     def get(self) -> dict[str, torch.Tensor]:
-        """The epoch's data with advantages normalised to zero mean and unit std; empties the buffer."""
+        """The epoch's data with advantages normalised to zero mean and unit std, and its transitions
+        (``applied`` the actions the environment received, ``next_obs``); empties the buffer."""
         if self.pointer != self.capacity:
             raise RuntimeError(f"the epoch buffer holds {self.pointer} of {self.capacity} steps")
         self.pointer, self.path_start = 0, 0
         adv = (self.adv - self.adv.mean()) / (self.adv.std() + 1e-8)
-        data = {"obs": self.obs, "act": self.act, "ret": self.ret, "adv": adv, "logp": self.logp}
+        data = {"obs": self.obs, "act": self.act, "ret": self.ret, "adv": adv, "logp": self.logp,
+                "applied": self.applied, "next_obs": self.next_obs}
         return {k: torch.as_tensor(v.copy()) for k, v in data.items()}
 
 
@@ -168,6 +174,9 @@ class OnPolicyAgent:
     def update(self, data: dict[str, torch.Tensor]) -> dict[str, float]:
         info = self.update_policy(data)
         info["loss_v"] = self.update_value(data)
+        fit = self.actor.fit_model({"obs": data["obs"], "act": data["applied"], "next_obs": data["next_obs"]})
+        if fit is not None:
+            info["loss_fit"] = fit
         return info
 
 
@@ -194,8 +203,9 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
     epochs = -(-total_steps // epoch_steps)
     for step in tqdm(range(1, epochs * epoch_steps + 1), disable=not progress, desc=type(agent).__name__, mininterval=1.0):
         sample, value, logp = agent.step(obs)
-        next_obs, reward, terminated, truncated, _ = env.step(np.clip(sample, agent.act_low, agent.act_high))
-        buffer.store(obs, sample, reward, value, logp)
+        applied = np.clip(sample, agent.act_low, agent.act_high)
+        next_obs, reward, terminated, truncated, _ = env.step(applied)
+        buffer.store(obs, sample, reward, value, logp, applied, next_obs)
         episode_return += float(reward)
         episode_length += 1
         obs = next_obs

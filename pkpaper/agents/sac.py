@@ -86,7 +86,7 @@ class SAC:
         loss_q.backward()
         self.q_optimizer.step()
         info = {"loss_q": float(loss_q.detach())}
-        fit = self.actor.fit_model(batch, c.lr)
+        fit = self.actor.fit_model(batch)
         if fit is not None:
             info["loss_fit"] = fit
         if self.actor.trains(self.updates):

@@ -85,7 +85,7 @@ class TD3:
         loss_q.backward()
         self.q_optimizer.step()
         info = {"loss_q": float(loss_q.detach())}
-        fit = self.actor.fit_model(batch, c.lr)
+        fit = self.actor.fit_model(batch)
         if fit is not None:
             info["loss_fit"] = fit
         trains = self.actor.trains(self.updates)

@@ -30,11 +30,13 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
   the candidates in σ units failed CartPole's condition where ``stored`` met it;
 * ``psiregion-fastpsi``: as ``trust-psiregion`` with ψ at the actor's learning rate. Added when
   CartPole's logs showed its solutions carried by ψ's move, which the slow rate held back;
-* ``fit``: the shared parts and ψ fitted to the observed transitions as well (``psi_fit``: the partial
-  model's one-step prediction error, at ten times the actor's learning rate, beside the RL gradient).
-  Added when every candidate above had either held ψ so that CartPole's prior could not move, or let
-  it drift until the double pendulum's fell; before its runs it was tried on seed 100 alone (PK-SAC,
-  both tasks), as was ``fit-stored``, the stored recipe with the fit, which fell on the double pendulum;
+* ``fit``: the shared parts and ψ fitted to the observed transitions as well (``psi_fit``: damped
+  Gauss–Newton steps on the partial model's one-step prediction errors, ψ₀ the prior where the data
+  leave ψ undetermined), beside the RL gradient; ``fit-fastpsi``: the same with the RL gradient at
+  the actor's learning rate. Added when every candidate above had either held ψ where CartPole's
+  prior could not move, or let it drift until the double pendulum's fell. Before their runs, PK-SAC
+  was tried with an Adam-stepped fit, which let ψ wander along the directions the data do not
+  determine (``docs/recipe.md``), and this fit on seeds 100 (CartPole, PK-TD3) and 102 (double pendulum);
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -85,7 +87,7 @@ CANDIDATES = {
     "psiregion-fastpsi": {"residual_in_exploration_units": True, "trust_scaled": True, "action_radius": 1.0,
                           "region_of": "prior"},
     "fit": {**SHARED, "psi_fit": True},
-    "fit-stored": {"psi_fit": True},
+    "fit-fastpsi": {"residual_in_exploration_units": True, "psi_fit": True},
     "stored": {},
 }
 """Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the

@@ -81,6 +81,10 @@ class PartialModel(nn.Module):
         """ẋ = f_app(x, u; ψ) (continuous) or x⁺ (discrete), batched over leading dimensions."""
         raise NotImplementedError
 
+    def forward(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """:meth:`dynamics`, so that ``torch.func.functional_call`` can evaluate the model at another ψ."""
+        return self.dynamics(x, u)
+
     def linearize(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A = ∂f/∂x at (x_d, u_d) and B = ∂f/∂u (paper eq. 12), differentiable functions of ψ.
 
