@@ -69,10 +69,17 @@ from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
 from pkpaper.stats import iqm
 
+STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration": True, "exploration_keep": 0.5,
+          "residual_in_exploration_units": False, "exploration_reference": 1.0, "trust_scaled": False,
+          "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
+          "psi_lr_scale": 1.0}
+"""The recipe the stored runs were trained with before this study, every field a candidate changes
+spelt out, so that the candidates do not depend on the defaults of :class:`~pkpaper.recipe.Recipe`."""
+
 SHARED = {"residual_in_exploration_units": True, "psi_lr_scale": 0.1}
 """The parts every candidate but ``stored`` has."""
 
-CANDIDATES = {
+_CHANGES = {
     "trust": {**SHARED, "trust_scaled": True},
     "trust-warmup": {**SHARED, "trust_scaled": True, "critic_warmup": 1000},
     "qfilter": {**SHARED, "q_filter": True},
@@ -90,8 +97,9 @@ CANDIDATES = {
     "fit-fastpsi": {"residual_in_exploration_units": True, "psi_fit": True},
     "stored": {},
 }
-"""Candidate name → recipe overrides; ``stored`` is the recipe the stored runs were trained with (the
-defaults of :class:`~pkpaper.recipe.Recipe`)."""
+
+CANDIDATES = {name: {**STORED, **change} for name, change in _CHANGES.items()}
+"""Candidate name → its whole recipe (:data:`STORED` with the candidate's changes)."""
 
 PRUNED = ("qfilter", "qfilter-warmup", "region")
 """Candidates run on the double pendulum with PK-SAC only, whose runs there had failed condition 1
