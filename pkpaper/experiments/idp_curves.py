@@ -1,6 +1,6 @@
 """Fig. 3 (right) of the paper: training curves on the double pendulum with widened initial states.
 
-PK-SAC and PK-TD3 for 5 000 steps (the paper shows their first 1 000), SAC and TD3 for 80 000
+PK-SAC and PK-TD3 for 20 000 steps (the paper shows their first 1 000), SAC and TD3 for 80 000
 (the paper: "training extended beyond 80,000 steps, yet these algorithms consistently failed"),
 5 seeds, on ``pkpaper/InvertedDoublePendulumQuadratic-v0`` with the task's widened initial states
 (positions U(±0.1), velocities N(0, 0.3²)) for training and evaluation alike, on the environment's
@@ -27,7 +27,7 @@ from pkpaper.tasks import TASKS
 
 ALGORITHMS = ("sac", "td3", "pk-sac", "pk-td3")
 SEEDS = (0, 1, 2, 3, 4)
-STEPS = {"sac": 80_000, "td3": 80_000, "pk-sac": 5_000, "pk-td3": 5_000}
+STEPS = {"sac": 80_000, "td3": 80_000, "pk-sac": 20_000, "pk-td3": 20_000}
 EVAL_EVERY = {"sac": 2000, "td3": 2000, "pk-sac": 250, "pk-td3": 250}
 QUICK_ALGORITHMS, QUICK_STEPS = ("pk-td3",), 1000
 LQR_EPISODES = 20
