@@ -380,15 +380,23 @@ def lqr_baselines_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
-    """Our SAC and TD3 on Pendulum-v1 (IQM [95 %] over seeds at each reported step) beside the
-    peer's return."""
+    """Every agent on Pendulum-v1 (IQM [95 %] over seeds of the evaluation return at each reported
+    step) beside the peer's return, and whether a PK agent ends level with its base algorithm (its
+    final IQM at or above the lower end of the base's interval)."""
     steps = [c for c in table.columns if c.startswith("eval_")]
+    final = steps[-1]
     rows = {}
-    for algo, runs in table.groupby("algo"):
-        rows[algo.upper()] = {**{f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " "):
-                                 interval(*iqm_interval(runs[c])) for c in steps},
-                              "SB3 (rl-baselines3-zoo)": f"{pendulum_validation.PEER[algo]:.0f}"}
-    return pd.DataFrame(rows).T
+    for name, runs in table.groupby("algo", sort=False):
+        job = Job(pendulum_validation.ENV, name.removesuffix("-" + PAPER_VARIANT), 0, 1,
+                  variant=PAPER_VARIANT if name.endswith("-" + PAPER_VARIANT) else "")
+        row = {(f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " ")):
+               interval(*iqm_interval(runs[c])) for c in steps}
+        row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
+        if job.is_pk:
+            base = table.loc[table["algo"] == job.base_algo, final]
+            row["level with its base?"] = "yes" if iqm(runs[final]) >= iqm_interval(base)[1] else "no"
+        rows[job.label] = row
+    return pd.DataFrame(rows).T.fillna("")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -586,8 +594,9 @@ def render_results(data: Path = DATA) -> str:
         "## Validations",
         "The classical LQR baselines and the double pendulum's fall protocols (`pkpaper/experiments/lqr_baselines.py`):",
         markdown(t["lqr_baselines"], index=False),
-        "Our SAC and TD3 against Stable-Baselines3's on `Pendulum-v1` (`pkpaper/experiments/pendulum_validation.py`; "
-        "deterministic evaluation return, higher is better):",
+        "`Pendulum-v1`, a task no setting was chosen on (`pkpaper/experiments/pendulum_validation.py`; deterministic "
+        "evaluation return, higher is better): our SAC and TD3 against Stable-Baselines3's, and the PK agents on a weak "
+        "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm:",
         markdown(t["pendulum"]),
     ]
     return "\n\n".join(sections) + "\n"

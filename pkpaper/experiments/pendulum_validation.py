@@ -1,12 +1,16 @@
-"""Validation of the baseline agents against a peer: our SAC and TD3 (Spinning Up's defaults) on
-gymnasium's ``Pendulum-v1``, beside the returns rl-baselines3-zoo reports for Stable-Baselines3's.
+"""Validation on gymnasium's ``Pendulum-v1``, a task none of the package's settings were chosen on:
+our SAC and TD3 (Spinning Up's defaults) beside the returns rl-baselines3-zoo reports for
+Stable-Baselines3's, and PK-SAC and PK-TD3 (with the recipe and as printed) on a *weak* prior. The
+task is a swing-up from uniformly random angles; the PK module's LQR, designed at the upright from
+the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), balances near the top and
+cannot swing up, so the residual must learn what the prior cannot do: the recipe's restoring forces
+should not stop it, and the PK agents should end level with SAC and TD3.
 
-Trains SAC and TD3 for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
-episodes. No PK agent runs here: Pendulum-v1 has no partial model in this package (the README's
-quick start writes one).
+Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
+episodes.
 
-Summary: ``pendulum_validation.csv``, one row per run: algorithm, seed, the evaluation return at
-each of :data:`REPORTED_STEPS`, and the run's wall time.
+Summary: ``pendulum_validation.csv``, one row per run: the run's name (``pk-sac-paper`` as printed),
+seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ from pathlib import Path
 
 import pandas as pd
 
+from pkpaper.experiments.common import with_paper_variants
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
 
 ENV = "Pendulum-v1"
-ALGORITHMS = ("sac", "td3")
+ALGORITHMS = ("sac", "td3", "pk-sac", "pk-td3")
 SEEDS = (0, 1, 2)
 STEPS, EVAL_EVERY, EVAL_EPISODES = 20_000, 1000, 10
 REPORTED_STEPS = (10_000, 15_000, 20_000)
@@ -33,8 +38,8 @@ PEER = {"sac": -157.0, "td3": -152.0}
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(ENV, "td3", 0, QUICK_STEPS, eval_every=QUICK_STEPS, eval_episodes=1)]
-    return [Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
-            for algo in ALGORITHMS for seed in SEEDS]
+    return with_paper_variants([Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
+                                for algo in ALGORITHMS for seed in SEEDS])
 
 
 def summarise(out: Path, quick: bool) -> None:
@@ -42,7 +47,7 @@ def summarise(out: Path, quick: bool) -> None:
     for job in jobs(quick):
         log = load_log(job, runs_folder(out))
         evals = log[log["kind"] == "eval"].set_index("step")["return"]
-        reported = [step for step in REPORTED_STEPS if step in evals.index] or [int(evals.index.max())]
-        rows.append({"algo": job.algo, "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
+        reported = [0] + ([step for step in REPORTED_STEPS if step in evals.index] or [int(evals.index.max())])
+        rows.append({"algo": job.name, "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
                      "wall_time_s": log["wall_time"].iloc[-1]})
     pd.DataFrame(rows).to_csv(Path(out) / "pendulum_validation.csv", index=False, float_format="%.6g")
