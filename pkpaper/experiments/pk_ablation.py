@@ -36,6 +36,7 @@ PARTS = {
     "psi-penalty": ("ψ penalty", {"psi_penalty": 0.0}),
     "psi-region": ("trust region", {"action_radius": None}),
     "slow-psi": ("ψ's slow learning rate", {"psi_lr_scale": 1.0}),
+    "psi-fit": ("ψ fit", {"psi_fit": False}),
     "trust": ("trust scaling", {"trust_scaled": False}),
     "warmup": ("critic warm-up", {"critic_warmup": 0}),
     "calibration": ("calibration", {"calibrate_exploration": False}),
