@@ -59,7 +59,7 @@ class Recipe:
     exploration_keep: float = 0.5
     """Share of the prior's return (above the uniform-random policy's) that the noisy prior must
     keep; in (0, 1]."""
-    residual_in_exploration_units: bool = False
+    residual_in_exploration_units: bool = True
     """Measure δu in the penalty in units of the calibrated exploration scale (the fraction f = σ/a_max
     for SAC and TD3, σ itself for PG and PPO): β·s·mean((δu/f)²). The replay data spans about ±σ around
     the prior, so σ is the scale on which the critic has seen actions. Without a calibration the unit is 1."""
@@ -92,7 +92,7 @@ class Recipe:
     region_of: str = "policy"
     """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
     ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
-    psi_fit: bool = False
+    psi_fit: bool = True
     """Fit ψ to the transitions the agent trains on as well (:meth:`RecipeHooks.fit_model`): every
     :data:`FIT_TRANSITIONS` transitions of its updates' batches, one damped Gauss–Newton step of
     log ψ on the partial model's one-step prediction errors
@@ -118,7 +118,7 @@ class Recipe:
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": None, "calibrate_exploration": False,
-                    "critic_warmup": 0, "psi_lr_scale": 1.0}
+                    "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit": False}
 """Recipe overrides that switch it off: the PK agents with their algorithms' stock settings, as
 the paper prints them (with no force and no trust region, the fields that only shape them do nothing)."""
 
