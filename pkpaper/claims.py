@@ -266,27 +266,33 @@ def selection_verdict(table: pd.DataFrame) -> str:
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
     """:func:`pkpaper.experiments.pk_ablation.aggregate` plus the lowest point of each IQM curve
-    after step 0 over its value at step 0."""
+    (of the return) after step 0 over its value at step 0."""
     table = pk_ablation.aggregate(per_run)
-    curves = iqm_curves(logs)
     floor = {}
-    for name, curve in curves.groupby("algo"):
-        algo, variant = next((a, v) for a in pk_ablation.ALGORITHMS for v in pk_ablation.VARIANTS
+    for (env, name), run_logs in logs.groupby(["env", "algo"]):
+        curve = iqm_curves(run_logs)
+        algo, variant = next((a, v) for a in pk_ablation.ALGORITHMS[env] for v in pk_ablation.VARIANTS
                              if name == f"{a}-{pk_ablation.PREFIX}{v}")
-        floor[(algo.upper(), pk_ablation.LABELS[variant])] = (curve.loc[curve["step"] > 0, "iqm"].min()
-                                                              / curve.loc[curve["step"] == 0, "iqm"].iloc[0])
+        floor[(env, algo.upper(), pk_ablation.LABELS[variant])] = (curve.loc[curve["step"] > 0, "iqm"].min()
+                                                                   / curve.loc[curve["step"] == 0, "iqm"].iloc[0])
     table["IQM curve min / prior"] = pd.Series(floor)
     return table
 
 
 def ablation_summary(table: pd.DataFrame) -> pd.DataFrame:
-    """Per variant, for each agent: seeds reaching 475 (median steps) and the worst evaluation
-    after step 0 over the prior's (IQM over seeds)."""
+    """Per variant, for each agent on each task: on CartPole the seeds reaching 475 (median steps) and
+    the worst evaluation after step 0 over the prior's; on the double pendulum the prior's → the final
+    balance rate, and the worst evaluation over the prior's (IQMs over seeds)."""
     def cell(row):
-        median = f" (median {row['median steps to 475']:.0f})" if row["reached 475"][0] != "0" else ""
-        return f"{row['reached 475']}{median}; {row['min / prior']:.2f}"
-    cells = table.apply(cell, axis=1).unstack("algo")
-    return cells.loc[[pk_ablation.LABELS[v] for v in pk_ablation.VARIANTS], ["PK-SAC", "PK-TD3", "PK-PG"]]
+        if row.name[0] == CARTPOLE:
+            median = f" (median {row['median steps to 475']:.0f})" if row["reached 475"][0] != "0" else ""
+            return f"{row['reached 475']}{median}; {row['min / prior']:.2f}"
+        return f"{row['prior balance']:.0%} → {row['final balance']:.0%}; {row['min / prior']:.2f}"
+    cells = table.apply(cell, axis=1)
+    columns = [(env, algo.upper()) for env, algorithms in pk_ablation.ALGORITHMS.items() for algo in algorithms]
+    wide = cells.unstack(["env", "algo"])[columns]
+    wide.columns = [f"{TASK_NAMES[env]} {algo}" for env, algo in columns]
+    return wide.loc[[pk_ablation.LABELS[v] for v in pk_ablation.VARIANTS]]
 
 
 TASK_NAMES = {CARTPOLE: "CartPole", DOUBLE_PENDULUM: "double pendulum"}
@@ -579,9 +585,11 @@ def render_results(data: Path = DATA) -> str:
         "pendulum's mean IQM balance rate from step 5 000 on minus the prior's.",
         markdown(t["selection"]),
         selection_verdict(t["selection"]),
-        "## Ablation of the recipe (CartPole)",
-        "`notebooks/05_pk_ablation.ipynb`; settings in `pkpaper/experiments/pk_ablation.py`. Per variant: seeds "
-        "reaching 475 (median step), and the worst evaluation after step 0 over the prior's (IQM over seeds).",
+        "## Ablation of the recipe",
+        "`notebooks/05_pk_ablation.ipynb`; settings in `pkpaper/experiments/pk_ablation.py`. Per variant, IQMs over "
+        "seeds: on CartPole the seeds reaching 475 (median step); on the double pendulum the prior's balance rate → "
+        "the final one; on both the worst evaluation return after step 0 over the prior's (for the double pendulum's "
+        "negative returns, above 1 is worse).",
         markdown(ablation_summary(t["ablation"])),
         "## How much model knowledge is enough",
         "`notebooks/06_model_knowledge.ipynb`; the conditions in [model_knowledge.md](model_knowledge.md). Area: the "
