@@ -23,6 +23,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
+from pkpaper.runner import Job
 from pkpaper.stats import improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold, total_variation
 
 # ---------------------------------------------------------------------------------------------
