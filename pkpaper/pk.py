@@ -122,6 +122,9 @@ class PKController(nn.Module):
         units, and spread(Δ) each dimension's standard deviation over the batch (dimensions that do
         not change are left out). ψ is the model's own, or exp(`log_psi`) if given (a vector in
         :attr:`~pkpaper.models.PartialModel.unknown_names` order, e.g. for ``torch.func`` Jacobians).
+        Δ is a plain difference: a state coordinate that wraps (an angle mapped to (−π, π]) gives a
+        2π error at the wrap, harmless only where that coordinate's prediction does not depend on ψ
+        (as for Pendulum-v1's θ, whose change is τθ̇).
         Shapes: (B, d), (B, m), (B, d) → float64 (B, d′), d′ ≤ n."""
         state = self.obs_to_state(obs).to(torch.float64)
         change = self.obs_to_state(next_obs).to(torch.float64) - state
