@@ -124,7 +124,7 @@ class PKController(nn.Module):
         :attr:`~pkpaper.models.PartialModel.unknown_names` order, e.g. for ``torch.func`` Jacobians).
         Δ is a plain difference: a state coordinate that wraps (an angle mapped to (−π, π]) gives a
         2π error at the wrap, harmless only where that coordinate's prediction does not depend on ψ
-        (as for Pendulum-v1's θ, whose change is τθ̇).
+        (as for Pendulum-v1's θ, whose predicted change is τθ̇).
         Shapes: (B, d), (B, m), (B, d) → float64 (B, d′), d′ ≤ n."""
         state = self.obs_to_state(obs).to(torch.float64)
         change = self.obs_to_state(next_obs).to(torch.float64) - state
