@@ -266,7 +266,8 @@ class RecipeHooks:
     def _fit_step(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> float:
         """log ψ ← log ψ + η·δ with δ = −(JᵀJ + μI)⁻¹(Jᵀr + μ(log ψ − log ψ₀)), the damped Gauss–Newton
         (Levenberg–Marquardt) step of the maximum a posteriori fit: r the prediction residuals, J their
-        Jacobian in log ψ (forward-mode), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`."""
+        Jacobian in log ψ (forward-mode), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`; no step
+        where J = 0 (transitions whose prediction does not depend on ψ)."""
         log_psi = self.prior.model.log_psi
 
         def residuals(value: torch.Tensor) -> torch.Tensor:
@@ -275,6 +276,8 @@ class RecipeHooks:
         r = residuals(current)
         J = torch.func.jacfwd(residuals)(current)
         curvature = J.mT @ J
+        if not bool(torch.trace(curvature) > 0):  # these transitions say nothing about ψ
+            return float(r.pow(2).mean())
         damping = FIT_DAMPING * torch.trace(curvature) / len(current)
         step = torch.linalg.solve(curvature + damping * torch.eye(len(current), dtype=curvature.dtype),
                                   -(J.mT @ r) - damping * (current - self._log_psi0))

@@ -447,3 +447,15 @@ def test_without_psi_fit_or_with_psi_frozen_nothing_is_fitted():
         assert actor.fit_model(batch) is None
         assert actor.prior.model.psi() == pytest.approx(TASKS[CARTPOLE].initial_psi)
     assert DeterministicActor(4, 1, 1.0).fit_model(batch) is None
+
+
+def test_transitions_that_say_nothing_about_psi_leave_it_alone():
+    """Pendulum-v1 turning at constant θ̇: only θ changes, and its Euler prediction τθ̇ does not depend on ψ."""
+    from pkpaper.envs import PENDULUM
+    theta = torch.linspace(-1, 1, FIT_TRANSITIONS, dtype=torch.float64)
+    def observe(angle):
+        return torch.stack([angle.cos(), angle.sin(), torch.full_like(angle, 0.5)], 1).float()
+    batch = {"obs": observe(theta), "act": torch.zeros(FIT_TRANSITIONS, 1), "next_obs": observe(theta + 0.05 * 0.5)}
+    actor = PKDeterministicActor(TASKS[PENDULUM].controller(), 3, 1, 2.0, Recipe(psi_fit=True))
+    assert actor.fit_model(batch) is not None
+    assert actor.prior.model.psi() == pytest.approx(TASKS[PENDULUM].initial_psi)
