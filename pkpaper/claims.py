@@ -393,14 +393,14 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
     steps = [c for c in table.columns if c.startswith("eval_")]
     final = steps[-1]
     rows = {}
-    for name, runs in table.groupby("algo", sort=False):
-        job = Job(pendulum_validation.ENV, name.removesuffix("-" + PAPER_VARIANT), 0, 1,
-                  variant=PAPER_VARIANT if name.endswith("-" + PAPER_VARIANT) else "")
+    table = table.assign(variant=table["variant"].fillna(""))
+    for (algo, variant), runs in table.groupby(["algo", "variant"], sort=False):
+        job = Job(pendulum_validation.ENV, algo, 0, 1, variant=variant)
         row = {(f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " ")):
                interval(*iqm_interval(runs[c])) for c in steps}
         row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
         if job.is_pk:
-            base = table.loc[table["algo"] == job.base_algo, final]
+            base = table.loc[(table["algo"] == job.base_algo) & (table["variant"] == ""), final]
             row["level with its base?"] = "yes" if iqm(runs[final]) >= iqm_interval(base)[1] else "no"
         rows[job.label] = row
     return pd.DataFrame(rows).T.fillna("")

@@ -53,7 +53,7 @@ ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo")
 _BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig)}
 _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 
-VARIANT_LABELS = {"paper": "as printed"}
+VARIANT_LABELS = {"paper": "as printed", "no-residual-penalty": "recipe − δu penalty"}
 """Display names of job variants; other variants are shown by their name."""
 _VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba")
 

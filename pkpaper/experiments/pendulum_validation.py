@@ -4,17 +4,20 @@ Stable-Baselines3's, and PK-SAC and PK-TD3 (with the recipe and as printed) on a
 task is a swing-up from uniformly random angles; the PK module's LQR, designed at the upright from
 the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), balances near the top and
 cannot swing up, so the residual must learn what the prior cannot do: the recipe's restoring forces
-should not stop it, and the PK agents should end level with SAC and TD3.
+should not stop it, and the PK agents should end level with SAC and TD3. The PK agents also run
+with the recipe less its δu penalty (variant :data:`NO_RESIDUAL_PENALTY`), which measures how much of
+a gap to SAC and TD3 that penalty makes.
 
 Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
 episodes.
 
-Summary: ``pendulum_validation.csv``, one row per run: the run's name (``pk-sac-paper`` as printed),
-seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
+Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
+recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -29,6 +32,8 @@ SEEDS = (0, 1, 2)
 STEPS, EVAL_EVERY, EVAL_EPISODES = 20_000, 1000, 10
 REPORTED_STEPS = (10_000, 15_000, 20_000)
 QUICK_STEPS = 1000
+NO_RESIDUAL_PENALTY = "no-residual-penalty"
+"""The variant of the PK jobs with the recipe less its δu penalty."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
 """Stable-Baselines3's mean return on Pendulum-v1 as rl-baselines3-zoo's benchmark table reports it
@@ -38,8 +43,10 @@ PEER = {"sac": -157.0, "td3": -152.0}
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return [Job(ENV, "td3", 0, QUICK_STEPS, eval_every=QUICK_STEPS, eval_episodes=1)]
-    return with_paper_variants([Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
-                                for algo in ALGORITHMS for seed in SEEDS])
+    recipe = [Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
+              for algo in ALGORITHMS for seed in SEEDS]
+    return with_paper_variants(recipe) + [replace(job, config={"residual_penalty": 0.0}, variant=NO_RESIDUAL_PENALTY)
+                                          for job in recipe if job.is_pk]
 
 
 def summarise(out: Path, quick: bool) -> None:
@@ -48,6 +55,6 @@ def summarise(out: Path, quick: bool) -> None:
         log = load_log(job, runs_folder(out))
         evals = log[log["kind"] == "eval"].set_index("step")["return"]
         reported = [0] + ([step for step in REPORTED_STEPS if step in evals.index] or [int(evals.index.max())])
-        rows.append({"algo": job.name, "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
+        rows.append({"algo": job.algo, "variant": job.variant, "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
                      "wall_time_s": log["wall_time"].iloc[-1]})
     pd.DataFrame(rows).to_csv(Path(out) / "pendulum_validation.csv", index=False, float_format="%.6g")
