@@ -151,14 +151,13 @@ class RecipeHooks:
     """The recipe's side of the actor contract, mixed into the PK actors of :mod:`pkpaper.pk`
     before their network base class. The actor provides ``prior`` (a
     :class:`~pkpaper.pk.PKController`), ``residual(obs)`` and ``residual_parameters()``; call
-    :meth:`_init_recipe` at the end of ``__init__``, which takes ψ₀ as ψ is then."""
+    :meth:`_init_recipe` at the end of ``__init__``, which takes ψ₀ as ψ is then (buffer ``recipe_log_psi0``)."""
 
     _MEAN_IN_ACTION_UNITS = False
     """Whether the actor forms its mean in action units (PG/PPO) rather than pre-tanh multiples of a_max."""
 
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
-        self._log_psi0 = self.prior.model.log_psi.detach().clone()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         self._fit_pending: list[dict[str, torch.Tensor]] = []
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
@@ -166,10 +165,12 @@ class RecipeHooks:
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_multiplier", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_gain0", self.prior.gain().detach().clone())
+        # the anchor of the ψ penalty and of the fit's prior, kept with the actor's state
+        self.register_buffer("recipe_log_psi0", self.prior.model.log_psi.detach().clone())
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-        # actors saved before the calibration's measurements were kept have neither: the defaults
-        for name in ("recipe_unit", "recipe_trust", "recipe_multiplier", "recipe_gain0"):
+        # actors saved before the calibration's measurements and the anchor were kept: the defaults
+        for name in ("recipe_unit", "recipe_trust", "recipe_multiplier", "recipe_gain0", "recipe_log_psi0"):
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
@@ -206,7 +207,7 @@ class RecipeHooks:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
             forces = forces + beta * squares.mean()
         if weight:
-            forces = forces + weight * (self.prior.model.log_psi - self._log_psi0).pow(2).sum()
+            forces = forces + weight * (self.prior.model.log_psi - self.recipe_log_psi0).pow(2).sum()
         penalty = (self.recipe_trust if self.recipe.trust_scaled else 1.0) * forces
         if radius:
             penalty = penalty + self._trust_region(obs, residual, prior)
@@ -280,7 +281,7 @@ class RecipeHooks:
             return float(r.pow(2).mean())
         damping = FIT_DAMPING * torch.trace(curvature) / len(current)
         step = torch.linalg.solve(curvature + damping * torch.eye(len(current), dtype=curvature.dtype),
-                                  -(J.mT @ r) - damping * (current - self._log_psi0))
+                                  -(J.mT @ r) - damping * (current - self.recipe_log_psi0))
         if not bool(torch.isfinite(step).all()):
             raise FloatingPointError(f"the fit of ψ to the transitions gave a non-finite step {step.tolist()} "
                                      f"(ψ = {self.prior.model.psi()})")

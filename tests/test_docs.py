@@ -35,10 +35,11 @@ def test_quick_start_trains_pk_sac_on_pendulum(readme):
     assert evals["psi_mass"].iloc[-1] != 0.5 and evals["psi_length"].iloc[-1] != 0.6
 
 
-def test_stable_baselines3_block_trains_its_own_copy_of_the_controller(readme):
+def test_stable_baselines3_block_trains_pk_sac_with_the_recipe(readme):
     model = readme["model"]
     assert model.num_timesteps == 2000
-    psi = model.policy.actor.controller.model.psi()
+    assert model.exploration_calibration["fraction"] > 0      # calibrated before training
+    psi = model.actor.controller.model.psi()
     assert psi["mass"] != 0.5 and psi["length"] != 0.6
     # the user's controller is a template: the policy trains its own copy (the quick start's SAC trained it too)
     assert readme["controller"].model.psi() != psi

@@ -442,7 +442,7 @@ def test_the_psi_fit_converges_to_scipys_maximum_a_posteriori_least_squares():
 
 def test_without_psi_fit_or_with_psi_frozen_nothing_is_fitted():
     batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
-    for recipe in (Recipe(), Recipe(psi_fit=True, freeze_psi=True)):
+    for recipe in (Recipe(psi_fit=False), Recipe(psi_fit=True, freeze_psi=True)):
         actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, recipe)
         assert actor.fit_model(batch) is None
         assert actor.prior.model.psi() == pytest.approx(TASKS[CARTPOLE].initial_psi)

@@ -4,10 +4,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from stable_baselines3 import PPO, SAC, TD3
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.sb3 import PKActorCriticPolicy, PKSACPolicy, PKTD3Policy
+from pkpaper.recipe import Recipe
+from pkpaper.sb3 import PKPPO, PKSAC, PKTD3, PKActorCriticPolicy, PKSACPolicy, PKTD3Policy
 from pkpaper.tasks import TASKS
 
 ALGORITHMS = {
@@ -75,3 +77,115 @@ def test_bad_controller_is_rejected():
     mecanum_controller = TASKS["pkpaper/MecanumTrack-v0"].controller()
     with pytest.raises(ValueError, match="2 action"):
         PPO(PKActorCriticPolicy, env, policy_kwargs={"controller": mecanum_controller})
+
+
+# ---------------------------------------------------------------------------------------------
+# SB3's algorithms with the recipe (PKSAC, PKTD3, PKPPO)
+
+RECIPE_ALGORITHMS = {"sac": (PKSAC, SAC, PKSACPolicy), "td3": (PKTD3, TD3, PKTD3Policy),
+                     "ppo": (PKPPO, PPO, PKActorCriticPolicy)}
+
+
+def make_recipe(name: str, env_id: str = CARTPOLE, **kwargs):
+    task = TASKS[env_id]
+    algorithm = RECIPE_ALGORITHMS[name][0]
+    return algorithm(gym.make(env_id, **task.env_kwargs), controller=task.controller(), seed=0,
+                     **{**ALGORITHMS[name][2], **kwargs}), task
+
+
+@pytest.mark.parametrize("name", RECIPE_ALGORITHMS)
+def test_recipe_algorithm_builds_its_pk_policy_and_acts_as_the_prior(name):
+    model, task = make_recipe(name)
+    algorithm, stock, policy = RECIPE_ALGORITHMS[name]
+    assert isinstance(model, stock) and type(model.policy) is policy
+    obs = observations(CARTPOLE)
+    with torch.no_grad():
+        prior = task.controller()(torch.as_tensor(obs)).numpy()
+    expected = np.clip(prior, -1, 1) if name == "ppo" else np.tanh(prior)
+    np.testing.assert_allclose(model.predict(obs, deterministic=True)[0], expected, rtol=1e-5, atol=1e-6)
+    # SB3's own spelling builds the same model
+    explicit = algorithm(policy, gym.make(CARTPOLE), policy_kwargs={"controller": task.controller()}, seed=0,
+                         **ALGORITHMS[name][2])
+    np.testing.assert_array_equal(explicit.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("name", RECIPE_ALGORITHMS)
+def test_learn_calibrates_exploration_then_moves_psi(name):
+    model, task = make_recipe(name)
+    model.learn(300)
+    calibration = model.exploration_calibration
+    assert calibration is not None and calibration["fraction"] in (0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
+    if name == "sac":
+        assert float(model.actor.log_std_bound) == pytest.approx(np.log(calibration["fraction"]))
+    elif name == "td3":
+        np.testing.assert_allclose(model.action_noise._sigma, calibration["fraction"])
+    else:
+        # PPO's σ starts at the calibrated one and is learned from there
+        np.testing.assert_allclose(model.policy.log_std.detach().exp().numpy(), calibration["sigma"], rtol=0.02)
+    assert pk_controller(model).model.psi() != task.initial_psi
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_the_recipes_penalty_enters_the_actor_step(name):
+    """With a critic that is constant in the action (and SAC's entropy bonus off), SB3's actor loss
+    has no gradient: the stock algorithm leaves δu where it is, the recipe's algorithm pulls it toward zero."""
+    recipe_algorithm, stock_algorithm, policy = RECIPE_ALGORITHMS[name]
+    residuals = {}
+    for algorithm in (recipe_algorithm, stock_algorithm):
+        task = TASKS[CARTPOLE]
+        model = algorithm(policy, gym.make(CARTPOLE), policy_kwargs={"controller": task.controller()}, seed=0,
+                          learning_starts=10_000, batch_size=32, **({"ent_coef": 0.0} if name == "sac" else {}))
+        model.learn(200)                                      # fills the replay buffer, trains nothing
+        for q_net in model.critic.q_networks:
+            torch.nn.init.zeros_(q_net[-1].weight)
+            torch.nn.init.constant_(q_net[-1].bias, 5.0)       # Q ≡ 5: s = 5, ∂Q/∂a = 0
+        model.critic.optimizer.step = lambda *args, **kwargs: None
+        actor = model.actor
+        last = actor.mu if name == "sac" else actor.mu[-2]
+        torch.nn.init.constant_(last.bias, 0.3)                # δu = 0.3 everywhere
+        obs = torch.as_tensor(observations(CARTPOLE), dtype=torch.float32)
+        model.train(gradient_steps=2, batch_size=32)
+        with torch.no_grad():
+            residuals[algorithm] = actor.residual(obs).abs().mean().item()
+    assert residuals[stock_algorithm] == pytest.approx(0.3)
+    assert residuals[recipe_algorithm] < 0.3 - 1e-4
+
+
+def test_save_and_load_keep_the_recipes_state(tmp_path):
+    model, _ = make_recipe("sac")
+    model.learn(300)
+    model.save(tmp_path / "model")
+    loaded = PKSAC.load(tmp_path / "model", env=gym.make(CARTPOLE))
+    assert loaded.exploration_calibration == model.exploration_calibration
+    state, again = model.policy.state_dict(), loaded.policy.state_dict()
+    assert {"actor.log_std_bound", "actor.recipe_unit", "actor.recipe_log_psi0"} <= set(again)
+    for key, value in state.items():
+        assert torch.equal(value, again[key]), key
+    # the anchor ψ₀ is the initial ψ, not the trained one
+    assert torch.equal(again["actor.recipe_log_psi0"], TASKS[CARTPOLE].controller().model.log_psi.detach())
+    loaded._calibrate_exploration = lambda: pytest.fail("a loaded model calibrated again")
+    loaded.learn(50)
+
+
+def test_ppo_hands_each_rollouts_transitions_to_the_fit(monkeypatch):
+    model, _ = make_recipe("ppo")
+    batches = []
+    monkeypatch.setattr(model.policy, "fit_model", lambda batch: batches.append(batch))
+    model.learn(128)
+    batch = {key: torch.cat([b[key] for b in batches]) for key in ("obs", "act", "next_obs")}
+    assert len(batch["obs"]) == 128
+    low, high = (torch.as_tensor(b) for b in (model.action_space.low, model.action_space.high))
+    assert bool(((batch["act"] >= low) & (batch["act"] <= high)).all())    # the actions sent, clipped
+    # within an episode, a step's next observation is the next step's observation
+    continues = (batch["next_obs"][:-1] == batch["obs"][1:]).all(-1)
+    assert continues.float().mean() > 0.8
+    ended = ~continues
+    cartpole = CartPoleEnv()                                        # gymnasium's own termination limits
+    limits = torch.tensor([cartpole.x_threshold, np.inf, cartpole.theta_threshold_radians, np.inf])
+    assert bool((batch["next_obs"][:-1][ended].abs() > limits).any(-1).all())   # an episode ended by failing
+
+
+def test_recipe_algorithm_refuses_a_learning_rate_sb3_would_overwrite():
+    task = TASKS[CARTPOLE]
+    with pytest.raises(ValueError, match="psi_lr_scale"):
+        PKSAC(gym.make(CARTPOLE), controller=task.controller(), recipe=Recipe(psi_lr_scale=0.1))
