@@ -45,17 +45,21 @@ from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.agents.on_policy import train_on_policy
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
 from pkpaper.recipe import Recipe
+from pkpaper.sb3 import SB3Agent, SB3SACConfig, train_sb3
 from pkpaper.tasks import TASKS
 
-ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo")
-"""Algorithm names accepted by :class:`Job`, the CLI and the experiments."""
+ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo", "sb3-sac", "pk-sb3-sac")
+"""Algorithm names accepted by :class:`Job`, the CLI and the experiments: ``sb3-sac`` is
+Stable-Baselines3's SAC with its defaults, ``pk-sb3-sac`` :class:`pkpaper.sb3.PKSAC` (with the
+recipe; as printed, SB3's SAC with :class:`~pkpaper.sb3.PKSACPolicy`)."""
 
-_BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig)}
+_BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig),
+         "sb3-sac": (SB3Agent.sac, SB3SACConfig)}
 _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 
 VARIANT_LABELS = {"paper": "as printed"}
 """Display names of job variants; other variants are shown by their name."""
-_VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba")
+_VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba", "stable-baselines3")
 
 
 @dataclass(frozen=True)
@@ -161,7 +165,8 @@ class Job:
         """The algorithm's config dataclass with this job's overrides applied."""
         _, config_class = _BASE[self.base_algo]
         names = {f.name for f in dataclasses.fields(config_class)}
-        defaults = {"start_steps": 0} if self.is_pk and "start_steps" in names else {}
+        # uniform random warm-up would discard the prior (our agents' start_steps, SB3's learning_starts)
+        defaults = {name: 0 for name in ("start_steps", "learning_starts") if self.is_pk and name in names}
         return config_class(**{**defaults, **{k: v for k, v in self.config.items() if k in names}})
 
     def recipe(self) -> Recipe | None:
@@ -185,6 +190,10 @@ def build_agent(job: Job, env: gym.Env):
     agent_class, _ = _BASE[job.base_algo]
     config = job.hyperparameters()
     controller, recipe = (job.task.controller(), job.recipe()) if job.is_pk else (None, None)
+    if job.base_algo == "sb3-sac":
+        agent = SB3Agent.sac(env, config, job.seed, controller, recipe)
+        # the PK actor trains its own copy of the controller
+        return agent, controller and agent.model.actor.controller.model.psi
     if job.base_algo in ("pg", "ppo"):
         actor = PKGaussianActor(controller, obs_dim, act_dim, recipe, hidden=config.hidden) if controller else None
         return agent_class(obs_dim, act_dim, low, high, config, actor=actor), controller and controller.model.psi
@@ -245,7 +254,7 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     seed_everything(job.seed)
     env, eval_env = job.make_env(), job.make_env()
     agent, psi = build_agent(job, env)
-    train = train_on_policy if job.base_algo in ("pg", "ppo") else train_off_policy
+    train = {"pg": train_on_policy, "ppo": train_on_policy, "sb3-sac": train_sb3}.get(job.base_algo, train_off_policy)
     origin = provenance()  # the code as it was when the run started
     start = time.perf_counter()
     log = train(agent, env, eval_env, job.steps, seed=job.seed, eval_every=job.eval_every,

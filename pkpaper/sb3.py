@@ -513,3 +513,89 @@ class PKPPO(_PKAlgorithm, PPO):
 
         with _replaced(self.rollout_buffer, "get", get_and_keep), _replaced(policy.optimizer, "step", step_with_recipe):
             super().train()
+
+
+# ---------------------------------------------------------------------------------------------
+# SB3's SAC in this package's runs (pkpaper.runner: algorithms ``sb3-sac`` and ``pk-sb3-sac``)
+
+
+@dataclasses.dataclass
+class SB3SACConfig:
+    """The SB3 SAC arguments a :class:`~pkpaper.runner.Job` may set; every other one keeps SB3's default."""
+
+    learning_starts: int = 100
+    """Steps of uniform random actions before the first update (SB3's default; PK jobs default to 0,
+    as our agents' ``start_steps``)."""
+
+    def __post_init__(self):
+        if self.learning_starts < 0:
+            raise ValueError(f"SB3SACConfig.learning_starts must be ≥ 0, got {self.learning_starts}")
+
+
+class SB3Agent:
+    """An SB3 model behind the interface :mod:`pkpaper.runner` and :class:`~pkpaper.agents.common.RunLog`
+    ask of an agent: ``act``, ``config``, ``actor`` (the module whose state is saved) and
+    ``exploration_calibration``."""
+
+    def __init__(self, model, config: SB3SACConfig):
+        self.model, self.config = model, config
+
+    @classmethod
+    def sac(cls, env: gym.Env, config: SB3SACConfig, seed: int, controller: PKController | None = None,
+            recipe: Recipe | None = None) -> SB3Agent:
+        """SB3's SAC with its MLP policy, or with the PK actor of `controller`: :class:`PKSAC` with
+        `recipe` (:data:`~pkpaper.recipe.PAPER_AS_PRINTED`: SB3's SAC with :class:`PKSACPolicy` as printed)."""
+        if controller is None:
+            return cls(SAC("MlpPolicy", env, learning_starts=config.learning_starts, seed=seed), config)
+        return cls(PKSAC(env, controller=controller, recipe=recipe, learning_starts=config.learning_starts, seed=seed),
+                   config)
+
+    @property
+    def actor(self) -> nn.Module:
+        return self.model.policy
+
+    @property
+    def exploration_calibration(self) -> dict | None:
+        return getattr(self.model, "exploration_calibration", None)
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        return self.model.predict(obs, deterministic=deterministic)[0]
+
+
+class _RunLogging(BaseCallback):
+    """Feeds SB3's training into a :class:`~pkpaper.agents.common.RunLog`: each finished episode
+    (from SB3's ``Monitor``) and an evaluation every `eval_every` steps."""
+
+    def __init__(self, log, eval_every: int, progress):
+        super().__init__()
+        self.log, self.eval_every, self.progress = log, eval_every, progress
+
+    def _on_step(self) -> bool:
+        step = self.num_timesteps
+        for info in self.locals["infos"]:
+            if "episode" in info:
+                self.log.episode(step, float(info["episode"]["r"]), int(info["episode"]["l"]))
+        if step % self.eval_every == 0:
+            self.log.evaluate(step)
+        self.progress.update(1)
+        return True
+
+
+def train_sb3(agent: SB3Agent, env: gym.Env, eval_env: gym.Env, total_steps: int, seed: int, eval_every: int = 1000,
+              eval_episodes: int = 5, psi=None, progress: bool = True):
+    """Run `agent`'s SB3 model for `total_steps` environment steps on the environment it was built on
+    (`env`; SB3 wraps its own copy) and return the tidy log of :class:`~pkpaper.agents.common.RunLog`,
+    with the evaluations of :func:`~pkpaper.agents.off_policy.train_off_policy`: at step 0 (after a
+    :class:`PKSAC`'s calibration) and every `eval_every` steps on `eval_env`."""
+    from tqdm.auto import tqdm
+
+    from pkpaper.agents.common import RunLog
+
+    model = agent.model
+    if isinstance(model, _PKAlgorithm) and model.exploration_calibration is None:
+        model._calibrate_exploration()  # before the evaluation at step 0, as our agents calibrate
+    log = RunLog(agent, eval_env, eval_episodes, seed, psi)
+    log.evaluate(0)
+    with tqdm(total=total_steps, disable=not progress, desc=type(model).__name__, mininterval=1.0) as bar:
+        model.learn(total_steps, callback=_RunLogging(log, eval_every, bar))
+    return log.frame()

@@ -2,13 +2,16 @@
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from stable_baselines3 import PPO, SAC, TD3
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.recipe import Recipe
+from pkpaper.experiments import reproduce
+from pkpaper.recipe import PAPER_AS_PRINTED, Recipe
+from pkpaper.runner import Job, run
 from pkpaper.sb3 import PKPPO, PKSAC, PKTD3, PKActorCriticPolicy, PKSACPolicy, PKTD3Policy
 from pkpaper.tasks import TASKS
 
@@ -189,3 +192,34 @@ def test_recipe_algorithm_refuses_a_learning_rate_sb3_would_overwrite():
     task = TASKS[CARTPOLE]
     with pytest.raises(ValueError, match="psi_lr_scale"):
         PKSAC(gym.make(CARTPOLE), controller=task.controller(), recipe=Recipe(psi_lr_scale=0.1))
+
+
+def test_pk_sac_as_printed_is_sb3s_own_sac_with_the_pk_policy():
+    task = TASKS[CARTPOLE]
+    builds = [lambda: PKSAC(gym.make(CARTPOLE), controller=task.controller(), recipe=Recipe(**PAPER_AS_PRINTED),
+                            seed=0, learning_starts=0, batch_size=32),
+              lambda: SAC(PKSACPolicy, gym.make(CARTPOLE), policy_kwargs={"controller": task.controller()}, seed=0,
+                          learning_starts=0, batch_size=32)]
+    models = []
+    for build in builds:  # one after the other: SB3 seeds the global generators when it builds a model
+        models.append(build())
+        models[-1].learn(200)
+    assert models[0].exploration_calibration is None
+    for (key, value), (other, again) in zip(*(m.policy.state_dict().items() for m in models)):
+        assert key == other and torch.equal(value, again), key
+
+
+def test_sb3_comparison_trains_and_summarises_in_quick_mode(tmp_path):
+    reproduce(["sb3_comparison"], quick=True, out=tmp_path, workers=1, progress=False)
+    table = pd.read_csv(tmp_path / "sb3_comparison.csv")
+    assert list(table["agent"]) == ["sb3-sac", "pk-sb3-sac"] and (table["step"] == 600).all()
+    log = pd.read_csv(tmp_path / "runs" / "pkpaper__CartPoleContinuous-v0" / "pk-sb3-sac" / "seed0.csv")
+    evals = log[log["kind"] == "eval"]
+    assert list(evals["step"]) == [0, 300, 600] and (log["kind"] == "train").any()
+    assert evals["psi_length"].iloc[-1] != TASKS[CARTPOLE].initial_psi["length"]   # the actor's own ψ is logged
+
+
+def test_an_sb3_run_with_the_same_seed_gives_the_same_log(tmp_path):
+    job = Job(CARTPOLE, "pk-sb3-sac", 0, 200, eval_every=100, eval_episodes=1)
+    logs = [pd.read_csv(run(job, tmp_path / name, progress=False)).drop(columns="wall_time") for name in ("a", "b")]
+    pd.testing.assert_frame_equal(*logs)
