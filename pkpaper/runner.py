@@ -191,7 +191,7 @@ def build_agent(job: Job, env: gym.Env):
     config = job.hyperparameters()
     controller, recipe = (job.task.controller(), job.recipe()) if job.is_pk else (None, None)
     if job.base_algo == "sb3-sac":
-        agent = SB3Agent.sac(env, config, job.seed, controller, recipe)
+        agent = agent_class(env, config, job.seed, controller, recipe)
         # the PK actor trains its own copy of the controller
         return agent, controller and agent.model.actor.controller.model.psi
     if job.base_algo in ("pg", "ppo"):
