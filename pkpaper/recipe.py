@@ -10,8 +10,9 @@ a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.m
   log ψ around its initial value; ``psi_lr_scale`` slows ψ's learning rate;
 * ``action_radius`` — a trust region on the policy's mean (or the prior's part of it) around the
   initial prior's, held by a Lagrange multiplier;
-* ``trust_scaled``, ``q_filter`` — how the forces let go where the prior is weak: scaled by the
-  calibration's trust in the prior, or only where the critic prefers the prior's action;
+* ``trust_scaled``, ``q_filter``, ``linear_region`` — how the forces let go where the prior is weak:
+  scaled by the calibration's trust in the prior, only where the critic prefers the prior's action,
+  or only where the prior acts inside its linear range;
 * ``psi_fit`` — ψ also fitted to the observed transitions (the partial model's one-step error);
 * ``critic_warmup`` — critic-only updates before the actor's first step;
 * ``calibrate_exploration`` — before training, the largest exploration scale σ of
@@ -82,6 +83,12 @@ class Recipe:
     actor's (the Q-filter of Nair et al. 2018, "Overcoming exploration in RL with demonstrations"): the
     restoring force lets go wherever the critic has learnt that the residual does better, so that a
     weak prior does not cage the agent. SAC and TD3 only: PG and PPO have no critic of actions."""
+    linear_region: bool = False
+    """Weight each state's δu penalty by 1 − tanh²(p), p the prior's pre-tanh mean û/a_max (detached): the
+    slope of the squashed prior's action. Where the LQR acts inside its linear range (|p| small) the force
+    is whole; where it saturates the bound it vanishes, because there the controller is outside the regime
+    its linearisation designed it for (a swing-up far from the upright), and δu must be free to learn what
+    the prior cannot do. SAC and TD3 only: PG's and PPO's actions are not squashed."""
     action_radius: float | None = None
     """If set, a trust region on the whole policy instead of separate forces: the actor's mean (prior
     and residual together) is held to rms((μ(s) − μ₀(s))/f) ≤ action_radius over each batch, μ₀ the
@@ -158,6 +165,9 @@ class RecipeHooks:
 
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
+        if self.recipe.linear_region and self._MEAN_IN_ACTION_UNITS:
+            raise ValueError(f"Recipe.linear_region weights δu by the slope of a squashed prior; {type(self).__name__}'s "
+                             "actions are not squashed (use it with SAC or TD3)")
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         self._fit_pending: list[dict[str, torch.Tensor]] = []
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
@@ -188,7 +198,8 @@ class RecipeHooks:
         detached, as float32, or ``None`` when the recipe adds nothing (so the loss is left untouched:
         the paper's algorithm). f is δu's unit and t the trust (both 1 unless the recipe asks for them
         and a calibration measured them); m is 1, or with ``q_filter`` and a `critic` the indicator
-        Q(s, a_prior) > Q(s, a); the last term is the trust region of ``action_radius``.
+        Q(s, a_prior) > Q(s, a), times, with ``linear_region``, the prior's slope 1 − tanh²(û/a_max); the last
+        term is the trust region of ``action_radius``.
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
         was on this very batch (the actor loss's own), so the residual network runs once per update."""
@@ -198,6 +209,9 @@ class RecipeHooks:
             return None
         if beta or radius:
             residual, prior = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
+        if self.recipe.linear_region and prior is None:
+            with torch.no_grad():
+                prior = self._prior_mean(obs)
         forces = torch.zeros((), dtype=torch.float64)
         if beta:
             unit = (self.recipe_unit / self.recipe.exploration_reference if self.recipe.residual_in_exploration_units
@@ -205,6 +219,8 @@ class RecipeHooks:
             squares = (residual / unit).pow(2)
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
+            if self.recipe.linear_region:
+                squares = squares * (1 - torch.tanh(prior.detach()).pow(2))
             forces = forces + beta * squares.mean()
         if weight:
             forces = forces + weight * (self.prior.model.log_psi - self.recipe_log_psi0).pow(2).sum()

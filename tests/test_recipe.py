@@ -459,3 +459,22 @@ def test_transitions_that_say_nothing_about_psi_leave_it_alone():
     actor = PKDeterministicActor(TASKS[PENDULUM].controller(), 3, 1, 2.0, Recipe(psi_fit=True))
     assert actor.fit_model(batch) is not None
     assert actor.prior.model.psi() == pytest.approx(TASKS[PENDULUM].initial_psi)
+
+
+def test_the_linear_region_weight_is_the_squashed_priors_slope_per_state():
+    """With ``linear_region`` each state's δu² counts times d tanh(p)/dp at the prior's pre-tanh mean p (autograd's
+    derivative here); a prior driven deep into saturation leaves δu free, and PG's unsquashed actor refuses it."""
+    agent = pk_sac(psi_penalty=0.0, linear_region=True)
+    actor = agent.actor
+    obs = OBS * torch.linspace(0.1, 30.0, len(OBS))[:, None]  # from the linear range into saturation
+    with torch.no_grad():
+        residual = actor.residual(obs)
+    prior = (actor.prior(obs) / actor.act_limit).detach().requires_grad_()
+    slope, = torch.autograd.grad(torch.tanh(prior).sum(), prior)
+    assert float(slope.min()) < 1e-3 < 0.9 < float(slope.max())
+    by_hand = float(2.0 * (slope * residual.pow(2)).mean())
+    assert float(actor.regularizer(obs, torch.tensor(2.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
+    actor(obs, deterministic=True)  # the actor loss's own pass hands over its prior: the same value
+    assert float(actor.regularizer(obs, torch.tensor(2.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
+    with pytest.raises(ValueError, match="linear_region"):
+        PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(linear_region=True))

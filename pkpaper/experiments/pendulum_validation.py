@@ -6,13 +6,16 @@ the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), balances
 cannot swing up, so the residual must learn what the prior cannot do: the recipe's restoring forces
 should not stop it, and the PK agents should end level with SAC and TD3. The PK agents also run
 with the recipe less its δu penalty (variant :data:`NO_RESIDUAL_PENALTY`), which measures how much of
-a gap to SAC and TD3 that penalty makes.
+a gap to SAC and TD3 that penalty makes, and with the recipe whose δu penalty is weighted by the prior's
+slope (variant :data:`LINEAR_REGION`, ``Recipe.linear_region``), a candidate rule for letting that
+force go where the prior saturates. That candidate was designed after this task had shown the recipe's
+gap, so this task does not test it as a held-out one.
 
 Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
 episodes.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
-recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
+recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`LINEAR_REGION`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ REPORTED_STEPS = (10_000, 15_000, 20_000)
 QUICK_STEPS = 1000
 NO_RESIDUAL_PENALTY = "no-residual-penalty"
 """The variant of the PK jobs with the recipe less its δu penalty."""
+LINEAR_REGION = "linear-region"
+"""The variant of the PK jobs with the recipe and ``linear_region``."""
+VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, LINEAR_REGION: {"linear_region": True}}
+"""The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
 """Stable-Baselines3's mean return on Pendulum-v1 as rl-baselines3-zoo's benchmark table reports it
@@ -45,8 +52,8 @@ def jobs(quick: bool) -> list[Job]:
         return [Job(ENV, "td3", 0, QUICK_STEPS, eval_every=QUICK_STEPS, eval_episodes=1)]
     recipe = [Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
               for algo in ALGORITHMS for seed in SEEDS]
-    return with_paper_variants(recipe) + [replace(job, config={"residual_penalty": 0.0}, variant=NO_RESIDUAL_PENALTY)
-                                          for job in recipe if job.is_pk]
+    return with_paper_variants(recipe) + [replace(job, config=config, variant=variant)
+                                          for variant, config in VARIANTS.items() for job in recipe if job.is_pk]
 
 
 def summarise(out: Path, quick: bool) -> None:
