@@ -406,6 +406,43 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).T.fillna("")
 
 
+SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
+              "pk-sb3-sac": "PKSAC (SB3 with the recipe)", "sac": "our SAC", "pk-sac": "our PK-SAC (recipe)"}
+"""Display names of ``sb3_comparison.csv``'s agents, in the table's order."""
+
+
+def sb3_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per agent (rows of ``sb3_comparison.csv``) and task, the IQM [95 % stratified bootstrap] over seeds of
+    the last evaluation's return and balance rate within the comparison's budget."""
+    rows = {}
+    for agent, label in SB3_AGENTS.items():
+        row = {}
+        for env, name in TASK_NAMES.items():
+            runs = table[(table["agent"] == agent) & (table["env"] == env)]
+            if runs.empty:
+                continue
+            row[f"{name}: return"] = interval(*iqm_interval(runs["return"]))
+            row[f"{name}: balance"] = interval(*(100 * np.asarray(iqm_interval(runs["balance"]))))
+        rows[label] = row
+    return pd.DataFrame(rows).T.fillna("")
+
+
+def sb3_agreement(table: pd.DataFrame, ours: str = "pk-sac", theirs: str = "pk-sb3-sac") -> pd.DataFrame:
+    """Whether the SB3 path with the recipe (`theirs`) matches our agent with the recipe (`ours`): per task and
+    measure (final return, balance rate in %), the two IQM intervals of :func:`sb3_table` and whether they overlap."""
+    rows = []
+    for env, name in TASK_NAMES.items():
+        for measure in ("return", "balance"):
+            unit = 100 if measure == "balance" else 1  # balance rates in %, as in sb3_table
+            ranges = {agent: unit * np.asarray(iqm_interval(table.loc[(table["agent"] == agent) & (table["env"] == env), measure]))
+                      for agent in (ours, theirs)}
+            (_, low_a, high_a), (_, low_b, high_b) = ranges[ours], ranges[theirs]
+            rows.append({"task": name, "measure": measure, SB3_AGENTS[ours]: interval(*ranges[ours]),
+                         SB3_AGENTS[theirs]: interval(*ranges[theirs]),
+                         "intervals overlap": bool(low_a <= high_b and low_b <= high_a)})
+    return pd.DataFrame(rows)
+
+
 # ---------------------------------------------------------------------------------------------
 # the paper's claims, checked
 
@@ -535,6 +572,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
     tables["pendulum"] = pendulum_table(load_table("pendulum_validation.csv", data))
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data))
+    sb3 = load_table("sb3_comparison.csv", data)
+    tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     return tables
 
 
@@ -608,6 +647,13 @@ def render_results(data: Path = DATA) -> str:
         "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm; "
         "\"recipe − δu penalty\" is the recipe without its restoring force on δu, which measures that force's share of a gap:",
         markdown(t["pendulum"]),
+        "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
+        "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
+        "read to the same budget). CartPole from the wrong ψ, 10 000 steps; the double pendulum, 5 000 steps; the last "
+        "evaluation's return and balance rate (%), IQM [95 %] over 5 seeds:",
+        markdown(t["sb3"]),
+        "Does `PKSAC` match our PK-SAC with the recipe?",
+        markdown(t["sb3_agreement"], index=False),
     ]
     return "\n\n".join(sections) + "\n"
 

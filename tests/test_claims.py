@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pkpaper import claims, performance
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.paths import DOCS
 
 
@@ -56,3 +57,36 @@ def test_mecanum_improvement_and_variation_by_hand():
 def test_markdown_tables_escape_and_format():
     text = claims.markdown(pd.DataFrame({"a": [1.23456, np.nan], "b": ["x|y", True]}), index=False)
     assert text.splitlines() == ["| a | b |", "|---|---|", "| 1.235 | x\\|y |", "|  | yes |"]
+
+
+def test_sb3_table_gives_each_agents_iqm_per_task():
+    from scipy import stats
+
+    from pkpaper.claims import SB3_AGENTS, sb3_table
+    rng = np.random.default_rng(0)
+    table = pd.DataFrame([{"env": env, "agent": agent, "seed": seed, "return": float(rng.normal(100, 20)),
+                           "balance": float(rng.uniform())}
+                          for env in (CARTPOLE, DOUBLE_PENDULUM) for agent in SB3_AGENTS for seed in range(8)])
+    shown = sb3_table(table)
+    assert list(shown.index) == list(SB3_AGENTS.values())
+    runs = table[(table["agent"] == "pk-sb3-sac") & (table["env"] == CARTPOLE)]
+    point = shown.loc[SB3_AGENTS["pk-sb3-sac"], "CartPole: return"].split(" ")[0]
+    assert float(point) == round(stats.trim_mean(runs["return"], 0.25))
+
+
+def test_sb3_agreement_overlaps_exactly_when_the_intervals_do():
+    from pkpaper.claims import sb3_agreement
+    from pkpaper.stats import iqm_interval
+    rng = np.random.default_rng(1)
+    rows = []
+    for env in (CARTPOLE, DOUBLE_PENDULUM):
+        for agent, centre in (("pk-sac", 100.0), ("pk-sb3-sac", 100.0 if env == CARTPOLE else 500.0)):
+            rows += [{"env": env, "agent": agent, "seed": seed, "return": centre + rng.normal(0, 5),
+                      "balance": 0.5} for seed in range(6)]
+    table = pd.DataFrame(rows)
+    agreement = sb3_agreement(table).set_index(["task", "measure"])["intervals overlap"]
+    assert agreement[("CartPole", "return")] and not agreement[("double pendulum", "return")]
+    assert agreement[("double pendulum", "balance")]  # equal constants: the intervals coincide
+    ours = iqm_interval(table.query("agent == 'pk-sac' and env == @DOUBLE_PENDULUM")["return"])
+    theirs = iqm_interval(table.query("agent == 'pk-sb3-sac' and env == @DOUBLE_PENDULUM")["return"])
+    assert ours[2] < theirs[1]  # the intervals, computed apart, do not overlap either

@@ -37,6 +37,9 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
   prior could not move, or let it drift until the double pendulum's fell. Before their runs, PK-SAC
   was tried with an Adam-stepped fit, which let ψ wander along the directions the data do not
   determine (``docs/recipe.md``), and this fit on seeds 100 (CartPole, PK-TD3) and 102 (double pendulum);
+* ``fit-fastpsi-linear``: ``fit-fastpsi`` with each state's δu penalty weighted by the squashed prior's
+  slope (``linear_region``). Added after the choice, when the held-out ``Pendulum-v1`` had shown the
+  chosen recipe caging its agents where the prior saturates; run to see whether it keeps rule 1 here;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -72,7 +75,7 @@ from pkpaper.stats import iqm
 STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration": True, "exploration_keep": 0.5,
           "residual_in_exploration_units": False, "exploration_reference": 1.0, "trust_scaled": False,
           "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
-          "psi_lr_scale": 1.0}
+          "psi_lr_scale": 1.0, "linear_region": False}
 """The recipe the stored runs were trained with before this study, every field a candidate changes
 spelt out, so that the candidates do not depend on the defaults of :class:`~pkpaper.recipe.Recipe`."""
 
@@ -95,6 +98,7 @@ _CHANGES = {
                           "region_of": "prior"},
     "fit": {**SHARED, "psi_fit": True},
     "fit-fastpsi": {"residual_in_exploration_units": True, "psi_fit": True},
+    "fit-fastpsi-linear": {"residual_in_exploration_units": True, "psi_fit": True, "linear_region": True},
     "stored": {},
 }
 
