@@ -90,10 +90,14 @@ class ActorHooks:
     def fit_model(self, batch: dict[str, torch.Tensor]) -> float | None:
         return None
 
+    def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
+        """The prior's contribution to a squashed actor's pre-tanh mean, from û/a_max; a plain actor keeps it."""
+        return prior
+
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
         """Told by the forward pass which residual and prior (both in the units the mean is formed
-        in) it computed on `obs`, so that a regulariser on the same batch can reuse them instead of
-        a second pass; a plain actor ignores it."""
+        in; the prior before :meth:`_bound_prior`) it computed on `obs`, so that a regulariser on the
+        same batch can reuse them instead of a second pass; a plain actor ignores it."""
 
 
 def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
@@ -124,7 +128,7 @@ class DeterministicActor(ActorHooks, nn.Module):
         if self.prior is not None:
             prior = self.prior(obs) / self.act_limit
             self._saw_residual(obs, z, prior)
-            z = z + prior
+            z = z + self._bound_prior(prior)
         return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
 
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
@@ -137,7 +141,7 @@ class DeterministicActor(ActorHooks, nn.Module):
     @torch.no_grad()
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in pre-tanh units (multiples of a_max)."""
-        prior = self.prior(obs) / self.act_limit if self.prior is not None else None
+        prior = self._bound_prior(self.prior(obs) / self.act_limit) if self.prior is not None else None
         return _diagnostics(self.residual(obs), prior, None)
 
 
@@ -162,7 +166,7 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
         if self.prior is not None:
             prior = self.prior(obs) / self.act_limit
             self._saw_residual(obs, mu, prior)
-            mu = mu + prior
+            mu = mu + self._bound_prior(prior)
         log_std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max)
         std = log_std.exp()
         u = mu if deterministic else mu + std * torch.randn_like(mu)
@@ -197,7 +201,7 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in pre-tanh units (multiples of a_max); σ of the pre-tanh Gaussian."""
         features = self.trunk(obs)
-        prior = self.prior(obs) / self.act_limit if self.prior is not None else None
+        prior = self._bound_prior(self.prior(obs) / self.act_limit) if self.prior is not None else None
         std = self.log_std_layer(features).clamp(LOG_STD_MIN, self.log_std_max).exp()
         return _diagnostics(self.mu_layer(features), prior, std)
 

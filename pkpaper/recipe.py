@@ -89,6 +89,13 @@ class Recipe:
     is whole; where it saturates the bound it vanishes, because there the controller is outside the regime
     its linearisation designed it for (a swing-up far from the upright), and δu must be free to learn what
     the prior cannot do. SAC and TD3 only: PG's and PPO's actions are not squashed."""
+    prior_within_exploration: bool = False
+    """Bound the prior's pre-tanh mean to ±atanh(1 − f), f the calibrated exploration fraction σ/a_max, so that
+    the squashed prior's action stays σ inside the box. A prior that asks for many times the available
+    action (an LQR far from its set point) otherwise sits deep in tanh's saturation, where the gradient of
+    Q reaches δu through a slope near zero, and TD3's deterministic actor, which has no entropy term to pull
+    it out, cannot learn to override it. Until a calibration has measured f, the prior is not bounded.
+    SAC and TD3 only; ``pkpaper.sb3`` does not offer it."""
     action_radius: float | None = None
     """If set, a trust region on the whole policy instead of separate forces: the actor's mean (prior
     and residual together) is held to rms((μ(s) − μ₀(s))/f) ≤ action_radius over each batch, μ₀ the
@@ -165,6 +172,9 @@ class RecipeHooks:
 
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
+        if self.recipe.prior_within_exploration and self._MEAN_IN_ACTION_UNITS:
+            raise ValueError(f"Recipe.prior_within_exploration bounds a squashed prior; {type(self).__name__}'s "
+                             "actions are not squashed (use it with SAC or TD3)")
         if self.recipe.linear_region and self._MEAN_IN_ACTION_UNITS:
             raise ValueError(f"Recipe.linear_region weights δu by the slope of a squashed prior; {type(self).__name__}'s "
                              "actions are not squashed (use it with SAC or TD3)")
@@ -184,8 +194,18 @@ class RecipeHooks:
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
+    def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
+        """With ``prior_within_exploration`` and a calibrated fraction f < 1, the prior's pre-tanh mean
+        clamped to ±atanh(1 − f); else unchanged."""
+        fraction = float(self.recipe_unit)
+        if not self.recipe.prior_within_exploration or fraction >= 1:
+            return prior
+        bound = math.atanh(1 - fraction)
+        return prior.clamp(-bound, bound)
+
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
-        # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty
+        # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty (`prior`: û/a_max
+        # before _bound_prior)
         grad = torch.is_grad_enabled() and residual.requires_grad
         self._seen_residual = (obs, residual, prior) if grad else None
 
@@ -198,8 +218,8 @@ class RecipeHooks:
         detached, as float32, or ``None`` when the recipe adds nothing (so the loss is left untouched:
         the paper's algorithm). f is δu's unit and t the trust (both 1 unless the recipe asks for them
         and a calibration measured them); m is 1, or with ``q_filter`` and a `critic` the indicator
-        Q(s, a_prior) > Q(s, a), times, with ``linear_region``, the prior's slope 1 − tanh²(û/a_max); the last
-        term is the trust region of ``action_radius``.
+        Q(s, a_prior) > Q(s, a), times, with ``linear_region``, the prior's slope 1 − tanh²(û/a_max) (of the
+        prior before ``prior_within_exploration`` bounds it); the last term is the trust region of ``action_radius``.
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
         was on this very batch (the actor loss's own), so the residual network runs once per update."""
@@ -207,11 +227,10 @@ class RecipeHooks:
         seen, self._seen_residual = self._seen_residual, None
         if not (beta or weight or radius):
             return None
+        residual = raw = None
         if beta or radius:
-            residual, prior = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
-        if self.recipe.linear_region and prior is None:
-            with torch.no_grad():
-                prior = self._prior_mean(obs)
+            residual, raw = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
+        prior = None if raw is None else self._bound_prior(raw)  # the prior's part of the mean, as applied
         forces = torch.zeros((), dtype=torch.float64)
         if beta:
             unit = (self.recipe_unit / self.recipe.exploration_reference if self.recipe.residual_in_exploration_units
@@ -220,7 +239,10 @@ class RecipeHooks:
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
             if self.recipe.linear_region:
-                squares = squares * (1 - torch.tanh(prior.detach()).pow(2))
+                if raw is None:
+                    with torch.no_grad():
+                        raw = self.prior(obs) / self.act_limit
+                squares = squares * (1 - torch.tanh(raw.detach()).pow(2))
             forces = forces + beta * squares.mean()
         if weight:
             forces = forces + weight * (self.prior.model.log_psi - self.recipe_log_psi0).pow(2).sum()
@@ -233,7 +255,7 @@ class RecipeHooks:
         """The prior's contribution to the mean, in the units the actor forms it in, with gain `K`
         (default K(ψ))."""
         action = self.prior(obs) if K is None else self.prior.apply(obs, K)
-        return action if self._MEAN_IN_ACTION_UNITS else action / self.act_limit
+        return action if self._MEAN_IN_ACTION_UNITS else self._bound_prior(action / self.act_limit)
 
     def _trust_region(self, obs, residual, prior) -> torch.Tensor:
         """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``); μ the

@@ -103,6 +103,12 @@ class _SB3RecipeHooks(RecipeHooks):
     def prior(self) -> PKController:
         return self.controller_prior.controller
 
+    def _init_recipe(self, recipe: Recipe | None) -> None:
+        super()._init_recipe(recipe)
+        if self.recipe.prior_within_exploration:
+            raise ValueError("Recipe.prior_within_exploration is not offered by pkpaper.sb3: SB3's actors form their "
+                             "mean themselves; use it with pkpaper.agents' SAC or TD3")
+
     def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         prior = self.controller_prior
         if K is None:

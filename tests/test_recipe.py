@@ -478,3 +478,25 @@ def test_the_linear_region_weight_is_the_squashed_priors_slope_per_state():
     assert float(actor.regularizer(obs, torch.tensor(2.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
     with pytest.raises(ValueError, match="linear_region"):
         PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(linear_region=True))
+
+
+def test_prior_within_exploration_keeps_the_squashed_prior_sigma_inside_the_box_once_calibrated():
+    """The bound ±atanh(1 − f) puts a saturating prior's action at (1 − f)·a_max (numpy's tanh of the bound),
+    leaves an unsaturated one alone, and waits for a calibration; PG's unsquashed actor and SB3 refuse it."""
+    torch.manual_seed(0)
+    actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(prior_within_exploration=True))
+    obs = OBS * torch.linspace(0.01, 30.0, len(OBS))[:, None]  # from the linear range into saturation
+    with torch.no_grad():
+        raw = actor.prior(obs).double() / actor.act_limit
+        assert torch.allclose(actor(obs).double(), torch.tanh(raw).to(torch.float32).double(), atol=1e-6)  # uncalibrated
+        actor.recipe_unit.fill_(0.1)
+        bounded = actor(obs).double()
+    limit = np.tanh(np.arctanh(0.9))
+    assert float(raw.abs().max()) > 3 and float(raw.abs().min()) < 0.5
+    expected = np.where(np.abs(raw.numpy()) > np.arctanh(0.9), np.sign(raw.numpy()) * limit, np.tanh(raw.numpy()))
+    np.testing.assert_allclose(bounded.numpy(), expected, atol=1e-6)
+    with pytest.raises(ValueError, match="prior_within_exploration"):
+        PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(prior_within_exploration=True))
+    from pkpaper.sb3 import PKTD3
+    with pytest.raises(ValueError, match="prior_within_exploration"):
+        PKTD3(gym.make(CARTPOLE), controller=TASKS[CARTPOLE].controller(), recipe=Recipe(prior_within_exploration=True))

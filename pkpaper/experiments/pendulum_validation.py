@@ -8,14 +8,16 @@ should not stop it, and the PK agents should end level with SAC and TD3. The PK 
 with the recipe less its δu penalty (variant :data:`NO_RESIDUAL_PENALTY`), which measures how much of
 a gap to SAC and TD3 that penalty makes, and with the recipe whose δu penalty is weighted by the prior's
 slope (variant :data:`LINEAR_REGION`, ``Recipe.linear_region``), a candidate rule for letting that
-force go where the prior saturates. That candidate was designed after this task had shown the recipe's
-gap, so this task does not test it as a held-out one.
+force go where the prior saturates, also with the prior's action bounded σ inside the box (variant
+:data:`BOUNDED_PRIOR`, ``Recipe.prior_within_exploration``), so that TD3's gradient reaches δu where the
+prior saturates. Both were designed after this task had shown the recipe's gap, so this task does not
+test them as a held-out one.
 
 Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
 episodes.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
-recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`LINEAR_REGION`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
+recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`LINEAR_REGION`, :data:`BOUNDED_PRIOR`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
 
 from __future__ import annotations
@@ -39,7 +41,10 @@ NO_RESIDUAL_PENALTY = "no-residual-penalty"
 """The variant of the PK jobs with the recipe less its δu penalty."""
 LINEAR_REGION = "linear-region"
 """The variant of the PK jobs with the recipe and ``linear_region``."""
-VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, LINEAR_REGION: {"linear_region": True}}
+BOUNDED_PRIOR = "linear-region-bounded"
+"""The variant of the PK jobs with the recipe, ``linear_region`` and ``prior_within_exploration``."""
+VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, LINEAR_REGION: {"linear_region": True},
+            BOUNDED_PRIOR: {"linear_region": True, "prior_within_exploration": True}}
 """The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
