@@ -40,6 +40,9 @@ force lets go where the prior is weak, and in whether the critic learns alone fi
 * ``fit-fastpsi-linear``: ``fit-fastpsi`` with each state's δu penalty weighted by the squashed prior's
   slope (``linear_region``). Added after the choice, when the held-out ``Pendulum-v1`` had shown the
   chosen recipe caging its agents where the prior saturates; run to see whether it keeps rule 1 here;
+  ``fit-fastpsi-linear-bounded``: the same with the squashed prior's action kept σ inside the box
+  (``prior_within_exploration``). Added when Pendulum-v1 had shown PK-TD3 still caged under
+  ``linear_region``, by the vanishing slope of a saturated prior;
 * ``-warmup``: 1 000 critic-only updates before the actor's first step (``critic_warmup``);
 * ``stored``: the recipe the stored runs were trained with, for reference.
 
@@ -75,7 +78,8 @@ from pkpaper.stats import iqm
 STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration": True, "exploration_keep": 0.5,
           "residual_in_exploration_units": False, "exploration_reference": 1.0, "trust_scaled": False,
           "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
-          "psi_lr_scale": 1.0, "linear_region": False}
+          "psi_lr_scale": 1.0, "linear_region": False,
+          "prior_within_exploration": False}
 """The recipe the stored runs were trained with before this study, every field a candidate changes
 spelt out, so that the candidates do not depend on the defaults of :class:`~pkpaper.recipe.Recipe`."""
 
@@ -99,6 +103,8 @@ _CHANGES = {
     "fit": {**SHARED, "psi_fit": True},
     "fit-fastpsi": {"residual_in_exploration_units": True, "psi_fit": True},
     "fit-fastpsi-linear": {"residual_in_exploration_units": True, "psi_fit": True, "linear_region": True},
+    "fit-fastpsi-linear-bounded": {"residual_in_exploration_units": True, "psi_fit": True, "linear_region": True,
+                                   "prior_within_exploration": True},
     "stored": {},
 }
 
