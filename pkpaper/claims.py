@@ -647,7 +647,8 @@ def render_results(data: Path = DATA) -> str:
         "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm; "
         "\"recipe − δu penalty\" is the recipe without its restoring force on δu, which measures that force's share of a gap; "
         "\"δu penalty × prior's slope\" is the recipe with `linear_region`, a candidate rule that lets the force go where "
-        "the prior saturates (not the default; designed after this task had shown the gap, so not held out here):",
+        "the prior saturates, and \"prior σ inside the box\" adds `prior_within_exploration` (neither is a default; both "
+        "were designed after this task had shown the gap, so it does not hold them out; [recipe.md](recipe.md)):",
         markdown(t["pendulum"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "

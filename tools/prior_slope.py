@@ -32,8 +32,9 @@ RESULTS = Path(__file__).parent / "results" / "prior_slope.csv"
 
 
 def visited(actor, env, noise: float, seed: int) -> tuple[np.ndarray | None, np.ndarray]:
-    """On each state the actor visits (pre-tanh noise of std `noise`): the prior's pre-tanh mean û/a_max
-    (``None`` for an actor without a prior) and the whole pre-tanh mean, each (states, action dimensions)."""
+    """On each state the actor visits (pre-tanh noise of std `noise`): the prior's pre-tanh mean û/a_max before
+    any bound (``None`` for an actor without a prior) and the whole pre-tanh mean as the actor forms it, each
+    (states, action dimensions)."""
     rng = np.random.default_rng(seed)
     priors, means = [], []
     for episode in range(EPISODES):
@@ -45,7 +46,7 @@ def visited(actor, env, noise: float, seed: int) -> tuple[np.ndarray | None, np.
                 if actor.prior is not None:
                     prior = actor.prior(o).double() / actor.act_limit
                     priors.append(prior.numpy()[0])
-                    mean = mean + prior
+                    mean = mean + actor._bound_prior(prior)  # as the actor applies it
             means.append(mean.numpy()[0])
             action = actor.act_limit * np.tanh(means[-1] + noise * rng.standard_normal(mean.shape[1]))
             obs, _, terminated, truncated, _ = env.step(action.astype(env.action_space.dtype))
