@@ -642,7 +642,7 @@ def render_results(data: Path = DATA) -> str:
         "## Validations",
         "The classical LQR baselines and the double pendulum's fall protocols (`pkpaper/experiments/lqr_baselines.py`):",
         markdown(t["lqr_baselines"], index=False),
-        "`Pendulum-v1`, a task no setting was chosen on (`pkpaper/experiments/pendulum_validation.py`; deterministic "
+        "`Pendulum-v1`, a task the recipe's defaults were not chosen on (`pkpaper/experiments/pendulum_validation.py`; deterministic "
         "evaluation return, higher is better): our SAC and TD3 against Stable-Baselines3's, and the PK agents on a weak "
         "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm; "
         "\"recipe − δu penalty\" is the recipe without its restoring force on δu, which measures that force's share of a gap; "
