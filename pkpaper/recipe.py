@@ -197,8 +197,10 @@ class RecipeHooks:
     def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
         """With ``prior_within_exploration`` and a calibrated fraction f < 1, the prior's pre-tanh mean
         clamped to ±atanh(1 − f); else unchanged."""
+        if not self.recipe.prior_within_exploration:
+            return prior
         fraction = float(self.recipe_unit)
-        if not self.recipe.prior_within_exploration or fraction >= 1:
+        if fraction >= 1:
             return prior
         bound = math.atanh(1 - fraction)
         return prior.clamp(-bound, bound)
@@ -241,7 +243,7 @@ class RecipeHooks:
             if self.recipe.linear_region:
                 if raw is None:
                     with torch.no_grad():
-                        raw = self.prior(obs) / self.act_limit
+                        raw = self._unbounded_prior_mean(obs)
                 squares = squares * (1 - torch.tanh(raw.detach()).pow(2))
             forces = forces + beta * squares.mean()
         if weight:
@@ -251,11 +253,15 @@ class RecipeHooks:
             penalty = penalty + self._trust_region(obs, residual, prior)
         return (scale.detach() * penalty).to(torch.float32)
 
-    def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
-        """The prior's contribution to the mean, in the units the actor forms it in, with gain `K`
-        (default K(ψ))."""
+    def _unbounded_prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
+        """The prior's contribution to the mean before :meth:`_bound_prior`, in the units the actor forms
+        it in, with gain `K` (default K(ψ))."""
         action = self.prior(obs) if K is None else self.prior.apply(obs, K)
-        return action if self._MEAN_IN_ACTION_UNITS else self._bound_prior(action / self.act_limit)
+        return action if self._MEAN_IN_ACTION_UNITS else action / self.act_limit
+
+    def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
+        """The prior's contribution to the mean as the actor applies it (:meth:`_unbounded_prior_mean`, bounded)."""
+        return self._bound_prior(self._unbounded_prior_mean(obs, K))
 
     def _trust_region(self, obs, residual, prior) -> torch.Tensor:
         """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``); μ the

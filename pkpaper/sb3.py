@@ -109,7 +109,7 @@ class _SB3RecipeHooks(RecipeHooks):
             raise ValueError("Recipe.prior_within_exploration is not offered by pkpaper.sb3: SB3's actors form their "
                              "mean themselves; use it with pkpaper.agents' SAC or TD3")
 
-    def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
+    def _unbounded_prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         prior = self.controller_prior
         if K is None:
             return prior(obs)

@@ -223,3 +223,22 @@ def test_an_sb3_run_with_the_same_seed_gives_the_same_log(tmp_path):
     job = Job(CARTPOLE, "pk-sb3-sac", 0, 200, eval_every=100, eval_episodes=1)
     logs = [pd.read_csv(run(job, tmp_path / name, progress=False)).drop(columns="wall_time") for name in ("a", "b")]
     pd.testing.assert_frame_equal(*logs)
+
+
+def test_pksacs_linear_region_weight_uses_the_prior_in_sb3s_rescaled_units():
+    """On Pendulum-v1 (box ±2) the weight is the slope of tanh at û/2, the pre-tanh mean SB3's actor forms, not at û."""
+    from pkpaper.envs import PENDULUM
+    model = PKSAC(gym.make("Pendulum-v1"), controller=TASKS[PENDULUM].controller(), recipe=Recipe(psi_penalty=0.0,
+                  linear_region=True), learning_starts=0, seed=0)
+    actor = model.actor
+    with torch.no_grad():
+        actor.mu.weight.normal_(0, 0.1)  # a residual that is not zero, as after some updates
+    angle = torch.linspace(-0.6, 0.6, 16)
+    obs = torch.stack([angle.cos(), angle.sin(), torch.zeros(16)], 1)
+    with torch.no_grad():
+        prior_action = torch.as_tensor(TASKS[PENDULUM].controller()(obs)).double()  # an independent copy, env units
+        residual = actor.residual(obs).double()
+    slope = 1 - np.tanh(prior_action.numpy() / 2.0) ** 2
+    assert slope.min() < 0.5 < slope.max()
+    by_hand = float(3.0 * np.mean(slope * residual.numpy() ** 2))
+    assert float(actor.regularizer(obs, torch.tensor(3.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
