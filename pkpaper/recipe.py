@@ -93,8 +93,8 @@ class Recipe:
     """Bound the prior's pre-tanh mean to ±atanh(1 − f), f the calibrated exploration fraction σ/a_max, so that
     the squashed prior's action stays σ inside the box. A prior that asks for many times the available
     action (an LQR far from its set point) otherwise sits deep in tanh's saturation, where the gradient of
-    Q reaches δu through a slope near zero, and TD3's deterministic actor, which has no entropy term to pull
-    it out, cannot learn to override it. Until a calibration has measured f, the prior is not bounded.
+    Q reaches δu through a slope near zero, so that a deterministic actor (TD3) gets almost no gradient to
+    override it. Until a calibration has measured f, the prior is not bounded.
     SAC and TD3 only; ``pkpaper.sb3`` does not offer it."""
     action_radius: float | None = None
     """If set, a trust region on the whole policy instead of separate forces: the actor's mean (prior

@@ -10,7 +10,7 @@ through which every gradient of Q reaches a deterministic actor's output) and, f
 slope 1 − tanh²(û/a_max) of the squashed prior (``Recipe.linear_region``'s weight), the share of states
 where that is below ½ (|û| > 0.88 a_max), and the median |û|/a_max.
 
-Usage: ``python tools/prior_slope.py`` (about a minute); writes ``tools/results/prior_slope.csv``.
+Usage: ``python tools/prior_slope.py``; writes ``tools/results/prior_slope.csv``.
 """
 
 from __future__ import annotations
