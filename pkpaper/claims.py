@@ -235,12 +235,14 @@ def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 # the studies beyond the paper
 
-def selection_table(table: pd.DataFrame) -> pd.DataFrame:
+def selection_table(table: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame:
     """The recipe selection's rule per candidate (``recipe_selection.csv``): CartPole's seeds reaching
     475, the double pendulum's prior, lowest and scored IQM balance rates, failed conditions, score,
-    and which candidate the rule chose."""
+    rule 5's weak-prior gap on Pendulum-v1 (``pendulum_validation.csv``; empty where not run), and which
+    candidate the rule chose."""
     assessed = recipe_selection.assess(table)
-    chosen = recipe_selection.choose(table)
+    chosen = recipe_selection.choose(table, pendulum)
+    gaps = recipe_selection.weak_prior_gaps(pendulum)
     rows = {}
     for name, row in assessed.iterrows():
         cells = {}
@@ -252,6 +254,7 @@ def selection_table(table: pd.DataFrame) -> pd.DataFrame:
                 f"({row[f'{algo} gain']:+.2f})" if pd.notna(row[f"{algo} prior balance"]) else "not run")
         cells["failed conditions"] = int(row["failed"])
         cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
+        cells["Pendulum-v1: PK − base (rule 5)"] = f"{gaps[name]:+.0f}" if name in gaps.index else ""
         cells["chosen"] = "**yes**" if name == chosen else ""
         rows[name] = cells
     return pd.DataFrame(rows).T
@@ -571,7 +574,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["policy_gradient"] = policy_gradient_table(load_runs(model_knowledge.ppo_jobs(quick=False) + pg_jobs, data))
     tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
     tables["pendulum"] = pendulum_table(load_table("pendulum_validation.csv", data))
-    tables["selection"] = selection_table(load_table("recipe_selection.csv", data))
+    tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     return tables
@@ -620,9 +623,12 @@ def render_results(data: Path = DATA) -> str:
         markdown(t["variation"].map(lambda x: f"{x:.2f}")),
         "## Selection of the recipe's setting",
         "`pkpaper/experiments/recipe_selection.py` states the candidates (with why each later one was added) and "
-        "the rule (conditions 1–3 fixed before the runs, the pruning of rule 4 added during them); development tasks "
-        "CartPole and the double pendulum, seeds 100–104. Balance rates are IQMs over seeds; the gain is the double "
-        "pendulum's mean IQM balance rate from step 5 000 on minus the prior's.",
+        "the rule (conditions 1–3 fixed before the runs, the pruning of rule 4 added during them, the tie-break of rule 5 "
+        "added after Pendulum-v1 had shown the choice of rules 1–3 caging its agents); development tasks CartPole and the "
+        "double pendulum, seeds 100–104, and for rule 5 Pendulum-v1. Balance rates are IQMs over seeds; the gain is the "
+        "double pendulum's mean IQM balance rate from step 5 000 on minus the prior's; rule 5's gap is the mean over "
+        "PK-SAC and PK-TD3 of the IQM final return on Pendulum-v1 minus their base algorithm's. The chosen candidate is "
+        "the recipe's defaults.",
         markdown(t["selection"]),
         selection_verdict(t["selection"]),
         "## Ablation of the recipe",
@@ -642,13 +648,13 @@ def render_results(data: Path = DATA) -> str:
         "## Validations",
         "The classical LQR baselines and the double pendulum's fall protocols (`pkpaper/experiments/lqr_baselines.py`):",
         markdown(t["lqr_baselines"], index=False),
-        "`Pendulum-v1`, a task the recipe's defaults were not chosen on (`pkpaper/experiments/pendulum_validation.py`; deterministic "
-        "evaluation return, higher is better): our SAC and TD3 against Stable-Baselines3's, and the PK agents on a weak "
-        "prior (an LQR at the upright cannot swing the pendulum up), which should end level with their base algorithm; "
-        "\"recipe − δu penalty\" is the recipe without its restoring force on δu, which measures that force's share of a gap; "
-        "\"δu penalty × prior's slope\" is the recipe with `linear_region`, a candidate rule that lets the force go where "
-        "the prior saturates, and \"prior σ inside the box\" adds `prior_within_exploration` (neither is a default; both "
-        "were designed after this task had shown the gap, so it does not hold them out; [recipe.md](recipe.md)):",
+        "`Pendulum-v1` (`pkpaper/experiments/pendulum_validation.py`; deterministic evaluation return, higher is better): "
+        "our SAC and TD3 against Stable-Baselines3's, and the PK agents on a weak prior (an LQR at the upright cannot "
+        "swing the pendulum up), which should end level with their base algorithm. \"recipe − δu penalty\" is the recipe "
+        "without its restoring force on δu, which measures that force's share of a gap; \"− prior σ inside the box\" "
+        "drops `prior_within_exploration`, and \"− δu penalty × prior's slope\" `linear_region` as well (the recipe as "
+        "rules 1–3 of the selection chose it). Both parts were designed after this task had shown that recipe's gap, and "
+        "rule 5 of the selection reads these runs, so this task is no longer held out ([recipe.md](recipe.md)):",
         markdown(t["pendulum"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "

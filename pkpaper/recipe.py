@@ -83,19 +83,19 @@ class Recipe:
     actor's (the Q-filter of Nair et al. 2018, "Overcoming exploration in RL with demonstrations"): the
     restoring force lets go wherever the critic has learnt that the residual does better, so that a
     weak prior does not cage the agent. SAC and TD3 only: PG and PPO have no critic of actions."""
-    linear_region: bool = False
+    linear_region: bool = True
     """Weight each state's δu penalty by 1 − tanh²(p), p the prior's pre-tanh mean û/a_max (detached): the
     slope of the squashed prior's action. Where the LQR acts inside its linear range (|p| small) the force
     is whole; where it saturates the bound it vanishes, because there the controller is outside the regime
     its linearisation designed it for (a swing-up far from the upright), and δu must be free to learn what
-    the prior cannot do. SAC and TD3 only: PG's and PPO's actions are not squashed."""
-    prior_within_exploration: bool = False
+    the prior cannot do. No effect on PG's and PPO's actors, whose actions are not squashed."""
+    prior_within_exploration: bool = True
     """Bound the prior's pre-tanh mean to ±atanh(1 − f), f the calibrated exploration fraction σ/a_max, so that
     the squashed prior's action stays σ inside the box. A prior that asks for many times the available
     action (an LQR far from its set point) otherwise sits deep in tanh's saturation, where the gradient of
     Q reaches δu through a slope near zero, so that a deterministic actor (TD3) gets almost no gradient to
-    override it. Until a calibration has measured f, the prior is not bounded.
-    SAC and TD3 only; ``pkpaper.sb3`` does not offer it."""
+    override it. Until a calibration has measured f, the prior is not bounded. No effect on PG's and PPO's
+    actors, whose actions are not squashed."""
     action_radius: float | None = None
     """If set, a trust region on the whole policy instead of separate forces: the actor's mean (prior
     and residual together) is held to rms((μ(s) − μ₀(s))/f) ≤ action_radius over each batch, μ₀ the
@@ -132,7 +132,7 @@ class Recipe:
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": None, "calibrate_exploration": False,
-                    "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit": False}
+                    "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit": False, "prior_within_exploration": False}
 """Recipe overrides that switch it off: the PK agents with their algorithms' stock settings, as
 the paper prints them (with no force and no trust region, the fields that only shape them do nothing)."""
 
@@ -172,12 +172,6 @@ class RecipeHooks:
 
     def _init_recipe(self, recipe: Recipe | None) -> None:
         self.recipe = recipe if recipe is not None else Recipe()
-        if self.recipe.prior_within_exploration and self._MEAN_IN_ACTION_UNITS:
-            raise ValueError(f"Recipe.prior_within_exploration bounds a squashed prior; {type(self).__name__}'s "
-                             "actions are not squashed (use it with SAC or TD3)")
-        if self.recipe.linear_region and self._MEAN_IN_ACTION_UNITS:
-            raise ValueError(f"Recipe.linear_region weights δu by the slope of a squashed prior; {type(self).__name__}'s "
-                             "actions are not squashed (use it with SAC or TD3)")
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         self._fit_pending: list[dict[str, torch.Tensor]] = []
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
@@ -195,9 +189,9 @@ class RecipeHooks:
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
-        """With ``prior_within_exploration`` and a calibrated fraction f < 1, the prior's pre-tanh mean
-        clamped to ±atanh(1 − f); else unchanged."""
-        if not self.recipe.prior_within_exploration:
+        """With ``prior_within_exploration``, a squashed actor and a calibrated fraction f < 1, the prior's
+        pre-tanh mean clamped to ±atanh(1 − f); else unchanged."""
+        if not self.recipe.prior_within_exploration or self._MEAN_IN_ACTION_UNITS:
             return prior
         fraction = float(self.recipe_unit)
         if fraction >= 1:
@@ -220,7 +214,7 @@ class RecipeHooks:
         detached, as float32, or ``None`` when the recipe adds nothing (so the loss is left untouched:
         the paper's algorithm). f is δu's unit and t the trust (both 1 unless the recipe asks for them
         and a calibration measured them); m is 1, or with ``q_filter`` and a `critic` the indicator
-        Q(s, a_prior) > Q(s, a), times, with ``linear_region``, the prior's slope 1 − tanh²(û/a_max) (of the
+        Q(s, a_prior) > Q(s, a), times, with ``linear_region`` on a squashed actor, the prior's slope 1 − tanh²(û/a_max) (of the
         prior before ``prior_within_exploration`` bounds it); the last term is the trust region of ``action_radius``.
 
         δu(obs) is the one the actor's last forward pass with autograd computed, when that pass
@@ -240,7 +234,7 @@ class RecipeHooks:
             squares = (residual / unit).pow(2)
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
-            if self.recipe.linear_region:
+            if self.recipe.linear_region and not self._MEAN_IN_ACTION_UNITS:
                 if raw is None:
                     with torch.no_grad():
                         raw = self._unbounded_prior_mean(obs)

@@ -58,8 +58,8 @@ _BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig
 _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 
 VARIANT_LABELS = {"paper": "as printed", "no-residual-penalty": "recipe − δu penalty",
-                  "linear-region": "recipe, δu penalty × prior's slope",
-                  "linear-region-bounded": "recipe, δu penalty × prior's slope, prior σ inside the box"}
+                  "no-prior-bound": "recipe − prior σ inside the box",
+                  "no-linear-region": "recipe − prior σ inside the box − δu penalty × prior's slope"}
 """Display names of job variants; other variants are shown by their name."""
 _VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba", "stable-baselines3")
 

@@ -103,12 +103,6 @@ class _SB3RecipeHooks(RecipeHooks):
     def prior(self) -> PKController:
         return self.controller_prior.controller
 
-    def _init_recipe(self, recipe: Recipe | None) -> None:
-        super()._init_recipe(recipe)
-        if self.recipe.prior_within_exploration:
-            raise ValueError("Recipe.prior_within_exploration is not offered by pkpaper.sb3: SB3's actors form their "
-                             "mean themselves; use it with pkpaper.agents' SAC or TD3")
-
     def _unbounded_prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         prior = self.controller_prior
         if K is None:
@@ -153,7 +147,7 @@ class PKSACActor(_SB3RecipeHooks, SACActor):
 
     def get_action_dist_params(self, obs):
         mean, log_std, kwargs = super().get_action_dist_params(obs)
-        return mean + self.controller_prior(obs), log_std.clamp(max=self.log_std_bound), kwargs
+        return mean + self._bound_prior(self.controller_prior(obs)), log_std.clamp(max=self.log_std_bound), kwargs
 
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
         """δμ, pre-tanh in SB3's rescaled units."""
@@ -199,7 +193,7 @@ class PKTD3Actor(_SB3RecipeHooks, TD3Actor):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         features = self.extract_features(obs, self.features_extractor)
-        return torch.tanh(self.mu[:-1](features) + self.controller_prior(obs))
+        return torch.tanh(self.mu[:-1](features) + self._bound_prior(self.controller_prior(obs)))
 
 
 class _PKOffPolicyMixin:
@@ -474,6 +468,8 @@ class PKTD3(_PKOffPolicyAlgorithm, TD3):
     def _set_exploration(self, result: dict) -> None:
         dim = self.action_space.shape[0]
         self.action_noise = NormalActionNoise(np.zeros(dim), np.full(dim, result["fraction"]))
+        # the calibration's measurements are buffers, which SB3's polyak update does not carry to the target
+        self.actor_target.load_state_dict(self.actor.state_dict())
 
 
 class PKPPO(_PKAlgorithm, PPO):

@@ -242,8 +242,8 @@ def test_the_calibration_sets_the_residual_unit_and_the_trust_in_the_prior():
 
 
 def test_the_penalty_in_exploration_units_and_scaled_by_trust():
-    base = pk_sac(psi_penalty=0.5)
-    scaled = pk_sac(psi_penalty=0.5, residual_in_exploration_units=True, trust_scaled=True)
+    base = pk_sac(psi_penalty=0.5, linear_region=False)
+    scaled = pk_sac(psi_penalty=0.5, residual_in_exploration_units=True, trust_scaled=True, linear_region=False)
     for agent in (base, scaled):
         with torch.no_grad():
             agent.actor.prior.model.log_psi += 0.2
@@ -253,7 +253,7 @@ def test_the_penalty_in_exploration_units_and_scaled_by_trust():
     by_hand = 3.0 * 0.6 * ((residual / 0.05).pow(2).mean() + 0.5 * 3 * 0.2**2)
     assert float(scaled.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(float(by_hand), rel=1e-5)
     scaled.actor.recipe = Recipe(psi_penalty=0.5, residual_in_exploration_units=True, trust_scaled=True,
-                                 exploration_reference=0.25)
+                                 exploration_reference=0.25, linear_region=False)
     by_hand = 3.0 * 0.6 * ((residual / 0.2).pow(2).mean() + 0.5 * 3 * 0.2**2)  # unit 0.05 / 0.25
     assert float(scaled.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(float(by_hand), rel=1e-5)
     assert float(base.actor.regularizer(OBS, torch.tensor(3.0)).detach()) == pytest.approx(
@@ -295,7 +295,7 @@ def test_an_actor_saved_before_the_calibration_was_kept_loads():
 
 def test_the_q_filter_keeps_the_residual_penalty_where_the_critic_prefers_the_prior():
     """Nair et al. (2018)'s Q-filter: the δu penalty counts on a state only if Q(s, a_prior) > Q(s, a)."""
-    agent = pk_sac(psi_penalty=0.0, q_filter=True)
+    agent = pk_sac(psi_penalty=0.0, q_filter=True, linear_region=False)
     actor = agent.actor
     with torch.no_grad():
         prior = actor.prior(OBS) / actor.act_limit
@@ -463,7 +463,7 @@ def test_transitions_that_say_nothing_about_psi_leave_it_alone():
 
 def test_the_linear_region_weight_is_the_squashed_priors_slope_per_state():
     """With ``linear_region`` each state's δu² counts times d tanh(p)/dp at the prior's pre-tanh mean p (autograd's
-    derivative here); a prior driven deep into saturation leaves δu free, and PG's unsquashed actor refuses it."""
+    derivative here); a prior driven deep into saturation leaves δu free; on PG's unsquashed actor it has no effect."""
     agent = pk_sac(psi_penalty=0.0, linear_region=True)
     actor = agent.actor
     obs = OBS * torch.linspace(0.1, 30.0, len(OBS))[:, None]  # from the linear range into saturation
@@ -476,13 +476,20 @@ def test_the_linear_region_weight_is_the_squashed_priors_slope_per_state():
     assert float(actor.regularizer(obs, torch.tensor(2.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
     actor(obs, deterministic=True)  # the actor loss's own pass hands over its prior: the same value
     assert float(actor.regularizer(obs, torch.tensor(2.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
-    with pytest.raises(ValueError, match="linear_region"):
-        PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(linear_region=True))
+    penalties = []
+    for linear_region in (True, False):
+        torch.manual_seed(0)
+        gaussian = PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(psi_penalty=0.0, linear_region=linear_region))
+        with torch.no_grad():
+            gaussian.net[-2].weight.normal_(0, 0.1)
+        penalties.append(float(gaussian.regularizer(obs, torch.tensor(2.0)).detach()))
+    assert penalties[0] == penalties[1] > 0
 
 
 def test_prior_within_exploration_keeps_the_squashed_prior_sigma_inside_the_box_once_calibrated():
     """The bound ±atanh(1 − f) puts a saturating prior's action at (1 − f)·a_max (numpy's tanh of the bound),
-    leaves an unsaturated one alone, and waits for a calibration; PG's unsquashed actor and SB3 refuse it."""
+    leaves an unsaturated one alone, and waits for a calibration, in our TD3 actor and in SB3's (whose box here is
+    ±1 too); on PG's unsquashed actor it has no effect."""
     torch.manual_seed(0)
     actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(prior_within_exploration=True))
     obs = OBS * torch.linspace(0.01, 30.0, len(OBS))[:, None]  # from the linear range into saturation
@@ -495,8 +502,36 @@ def test_prior_within_exploration_keeps_the_squashed_prior_sigma_inside_the_box_
     assert float(raw.abs().max()) > 3 and float(raw.abs().min()) < 0.5
     expected = np.where(np.abs(raw.numpy()) > np.arctanh(0.9), np.sign(raw.numpy()) * limit, np.tanh(raw.numpy()))
     np.testing.assert_allclose(bounded.numpy(), expected, atol=1e-6)
-    with pytest.raises(ValueError, match="prior_within_exploration"):
-        PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(prior_within_exploration=True))
     from pkpaper.sb3 import PKTD3
-    with pytest.raises(ValueError, match="prior_within_exploration"):
-        PKTD3(gym.make(CARTPOLE), controller=TASKS[CARTPOLE].controller(), recipe=Recipe(prior_within_exploration=True))
+    sb3_actor = PKTD3(gym.make(CARTPOLE), controller=TASKS[CARTPOLE].controller(),
+                      recipe=Recipe(prior_within_exploration=True)).actor
+    with torch.no_grad():
+        sb3_actor.recipe_unit.fill_(0.1)
+        np.testing.assert_allclose(sb3_actor(obs).double().numpy(), expected, atol=1e-6)
+    gaussian = PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(prior_within_exploration=True))
+    with torch.no_grad():
+        gaussian.recipe_unit.fill_(0.1)
+        np.testing.assert_allclose(gaussian.mean(obs).double().numpy(), gaussian.prior(obs).double().numpy())
+
+
+def test_td3s_target_actor_takes_the_calibrations_measurements():
+    """The calibration writes its measurements (δu's unit, which bounds the prior) into the actor's buffers,
+    which the polyak average does not carry: before the first update the target actor has them too, in our
+    TD3 and in SB3's."""
+    from pkpaper.agents.common import initial_exploration
+    from pkpaper.sb3 import PKTD3
+
+    def calibrated(actor):
+        def calibrate(policy, env, seed):
+            actor.recipe_unit.fill_(0.1)
+            return {"sigma": 0.1, "fraction": 0.1, "returns": {}}
+        return calibrate
+    actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0)
+    agent = TD3(4, 1, 1.0, TD3Config(), actor=actor)
+    actor.calibrate_exploration = calibrated(actor)
+    initial_exploration(agent, gym.make(CARTPOLE), 0)
+    assert float(agent.actor_targ.recipe_unit) == 0.1
+    model = PKTD3(gym.make(CARTPOLE), controller=TASKS[CARTPOLE].controller())
+    model.actor.calibrate_exploration = calibrated(model.actor)
+    model._calibrate_exploration()
+    assert float(model.actor_target.recipe_unit) == 0.1

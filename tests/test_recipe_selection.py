@@ -1,10 +1,15 @@
 """The recipe selection rule (pkpaper.experiments.recipe_selection) on hand-made evaluation tables."""
 
+import dataclasses
+
 import pandas as pd
 import pytest
+from scipy.stats import trim_mean
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_selection as selection
+from pkpaper.paths import DATA
+from pkpaper.recipe import Recipe
 
 
 def runs(candidate, cartpole_best, pendulum_curve):
@@ -53,3 +58,47 @@ def test_a_pruned_candidate_counts_what_it_did_not_run_as_failed():
     assessed = selection.assess(pd.concat([table, pruned]))
     assert assessed.loc["region", "failed"] == 4 and assessed.loc["region", "pk-td3 CartPole 475"] == "not run"
     assert selection.choose(pd.concat([table, pruned])) == "trust"
+
+
+def pendulum_rows(candidate, pk_returns, base_returns):
+    """Rows of pendulum_validation.csv: the base algorithms' runs and both PK agents' runs with `candidate`'s
+    recipe, the final evaluation returns given per seed."""
+    rows = [{"algo": base, "variant": "", "candidate": "", "seed": seed, "eval_0": -1500.0, "eval_20000": value}
+            for base in ("sac", "td3") for seed, value in enumerate(base_returns)]
+    return rows + [{"algo": algo, "variant": candidate, "candidate": candidate, "seed": seed, "eval_0": -1500.0,
+                    "eval_20000": value} for algo in selection.ALGORITHMS for seed, value in enumerate(pk_returns)]
+
+
+def test_rule_5_breaks_a_tie_by_the_weak_prior_gap_on_pendulum():
+    """Two candidates tied under rules 1–3: the one whose PK agents end nearer their base algorithms on
+    Pendulum-v1 wins (gaps checked against scipy's interquartile mean), whatever the candidates' order."""
+    curve = {0: 0.6, 500: 0.6, 5000: 0.8}
+    table = pd.DataFrame(runs("fit-fastpsi", SOLVED, curve) + runs("fit-fastpsi-linear-bounded", SOLVED, curve))
+    assert selection.choose(table) == "fit-fastpsi"  # rules 1–3 alone: the earlier one
+    base, caged, level = [-120.0, -110.0, -130.0, -125.0], [-900.0, -850.0, -140.0, -880.0], [-130.0] * 4
+    pendulum = pd.DataFrame(pendulum_rows("fit-fastpsi", caged, base)[8:]
+                            + pendulum_rows("fit-fastpsi-linear-bounded", level, base))
+    gaps = selection.weak_prior_gaps(pendulum)
+    assert gaps["fit-fastpsi"] == pytest.approx(trim_mean(caged, 0.25) - trim_mean(base, 0.25))
+    assert gaps["fit-fastpsi-linear-bounded"] == pytest.approx(-130.0 - trim_mean(base, 0.25))
+    assert selection.choose(table, pendulum) == "fit-fastpsi-linear-bounded"
+    untied = pd.DataFrame(runs("fit-fastpsi", SOLVED, {0: 0.6, 500: 0.6, 5000: 0.9})
+                          + runs("fit-fastpsi-linear-bounded", SOLVED, curve))
+    assert selection.choose(untied, pendulum) == "fit-fastpsi"  # rule 5 only breaks ties
+
+
+def test_a_run_is_matched_to_the_candidate_of_its_recorded_recipe():
+    """Fields a record lacks (trained before they existed) count as switched off."""
+    recorded = dataclasses.asdict(Recipe())
+    assert selection.candidate_of(recorded) == "fit-fastpsi-linear-bounded"
+    before = {k: v for k, v in recorded.items() if k not in ("linear_region", "prior_within_exploration")}
+    assert selection.candidate_of(before) == "fit-fastpsi"
+    assert selection.candidate_of({**recorded, "residual_penalty": 0.0}) == ""
+    assert selection.candidate_of(None) == ""
+
+
+def test_the_recipes_defaults_are_the_candidate_the_rule_chooses_on_the_stored_runs():
+    table, pendulum = (pd.read_csv(DATA / name) for name in ("recipe_selection.csv", "pendulum_validation.csv"))
+    chosen = selection.CANDIDATES[selection.choose(table, pendulum)]
+    defaults = dataclasses.asdict(Recipe())
+    assert {field: defaults[field] for field in chosen} == chosen

@@ -96,6 +96,9 @@ def initial_exploration(agent, env: gym.Env, seed: int) -> dict | None:
     if result is not None:
         agent.set_exploration(result["sigma"])
         agent.exploration_calibration = result
+        target = getattr(agent, "actor_targ", None)
+        if target is not None:  # the calibration's measurements are buffers, which the polyak average does not carry
+            target.load_state_dict(agent.actor.state_dict())
     return result
 
 

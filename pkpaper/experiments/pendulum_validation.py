@@ -6,27 +6,32 @@ the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), balances
 cannot swing up, so the residual must learn what the prior cannot do: the recipe's restoring forces
 should not stop it, and the PK agents should end level with SAC and TD3. The PK agents also run
 with the recipe less its δu penalty (variant :data:`NO_RESIDUAL_PENALTY`), which measures how much of
-a gap to SAC and TD3 that penalty makes, and with the recipe whose δu penalty is weighted by the prior's
-slope (variant :data:`LINEAR_REGION`, ``Recipe.linear_region``), a candidate rule for letting that
-force go where the prior saturates, also with the prior's action bounded σ inside the box (variant
-:data:`BOUNDED_PRIOR`, ``Recipe.prior_within_exploration``), so that TD3's gradient reaches δu where the
-prior saturates. Both were designed after this task had shown the recipe's gap, so this task does not
-test them as a held-out one.
+a gap to SAC and TD3 that penalty makes, less the bound that keeps the squashed prior σ inside the box
+(variant :data:`NO_PRIOR_BOUND`, ``Recipe.prior_within_exploration`` off), and less both the bound and
+the δu penalty's weighting by the prior's slope (variant :data:`NO_LINEAR_REGION`, ``Recipe.linear_region``
+off too: the recipe as rules 1–3 of :mod:`~pkpaper.experiments.recipe_selection` chose it). Both parts
+were designed after this task had shown that recipe's gap, and rule 5 of the selection reads these runs,
+so this task is a development task, not a held-out one.
 
 Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
 episodes.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
-recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`LINEAR_REGION`, :data:`BOUNDED_PRIOR`), seed, the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
+recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`NO_PRIOR_BOUND`,
+:data:`NO_LINEAR_REGION`), the selection candidate whose recipe the run was trained with
+(:func:`~pkpaper.experiments.recipe_selection.candidate_of` of the run's recorded recipe; empty for none), seed,
+the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
 
+from pkpaper.experiments import recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
@@ -39,12 +44,12 @@ REPORTED_STEPS = (10_000, 15_000, 20_000)
 QUICK_STEPS = 1000
 NO_RESIDUAL_PENALTY = "no-residual-penalty"
 """The variant of the PK jobs with the recipe less its δu penalty."""
-LINEAR_REGION = "linear-region"
-"""The variant of the PK jobs with the recipe and ``linear_region``."""
-BOUNDED_PRIOR = "linear-region-bounded"
-"""The variant of the PK jobs with the recipe, ``linear_region`` and ``prior_within_exploration``."""
-VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, LINEAR_REGION: {"linear_region": True},
-            BOUNDED_PRIOR: {"linear_region": True, "prior_within_exploration": True}}
+NO_PRIOR_BOUND = "no-prior-bound"
+"""The variant of the PK jobs with the recipe less ``prior_within_exploration``."""
+NO_LINEAR_REGION = "no-linear-region"
+"""The variant of the PK jobs with the recipe less ``linear_region`` and ``prior_within_exploration``."""
+VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
+            NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False}}
 """The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
@@ -67,6 +72,8 @@ def summarise(out: Path, quick: bool) -> None:
         log = load_log(job, runs_folder(out))
         evals = log[log["kind"] == "eval"].set_index("step")["return"]
         reported = [0] + ([step for step in REPORTED_STEPS if step in evals.index] or [int(evals.index.max())])
-        rows.append({"algo": job.algo, "variant": job.variant, "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
+        recipe = json.loads(job.stem(runs_folder(out)).with_suffix(".json").read_text()).get("recipe")
+        rows.append({"algo": job.algo, "variant": job.variant, "candidate": recipe_selection.candidate_of(recipe),
+                     "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
                      "wall_time_s": log["wall_time"].iloc[-1]})
     pd.DataFrame(rows).to_csv(Path(out) / "pendulum_validation.csv", index=False, float_format="%.6g")

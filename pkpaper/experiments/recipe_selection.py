@@ -58,6 +58,14 @@ The rule that picks the setting (:func:`choose`; conditions 1–3 fixed before t
 4. (Added after the first runs, to spend the budget on candidates still in the running.) A candidate
    whose double-pendulum PK-SAC runs already fail condition 1 is not run further (:data:`PRUNED`); the
    conditions it was not run on count as failed.
+5. (Added after rules 1–3 had chosen ``fit-fastpsi`` and ``Pendulum-v1`` had shown it caging both agents
+   where the prior saturates; from then on Pendulum-v1 is a development task, no longer held out.)
+   Candidates tied under rules 1–3 (the same failed conditions and score) are ranked by their weak-prior
+   gap (:func:`weak_prior_gaps`): the mean over PK-SAC and PK-TD3 of their IQM final return on
+   Pendulum-v1 minus their base algorithm's, from the runs of ``pendulum_validation.csv`` trained with the
+   candidate's recipe; the smaller gap (the higher value) first, candidates without such runs last. On the
+   development tasks the prior's slope is about 1 on the states it visits (``tools/prior_slope.py``), so
+   their runs cannot tell these candidates apart.
 
 Summary: ``recipe_selection.csv``, one row per run and evaluation (candidate, env, algo, seed,
 step, return, balance rate ``completed``).
@@ -65,6 +73,7 @@ step, return, balance rate ``completed``).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -183,10 +192,37 @@ def assess(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("candidate")
 
 
-def choose(table: pd.DataFrame) -> str:
-    """The candidate the rule picks (module docstring) from the rows of ``recipe_selection.csv``."""
+def candidate_of(recipe: Mapping | None) -> str:
+    """The candidate whose recipe `recipe` (a run's recorded :class:`~pkpaper.recipe.Recipe` fields) is, on
+    every field a candidate sets; ``""`` for none (or no recipe). A field the record lacks was not yet part
+    of the recipe when the run was trained, so it counts as :data:`STORED`'s value, which switches it off."""
+    if not recipe:
+        return ""
+    recipe = {**STORED, **recipe}
+    return next((name for name, config in CANDIDATES.items()
+                 if all(recipe[field] == value for field, value in config.items())), "")
+
+
+def weak_prior_gaps(pendulum: pd.DataFrame) -> pd.Series:
+    """Rule 5's gap per candidate, from the rows of ``pendulum_validation.csv`` (columns ``algo``, ``variant``,
+    ``candidate`` and ``eval_<step>``): the mean over :data:`ALGORITHMS` of the IQM over seeds of the final
+    evaluation return of the runs with the candidate's recipe, minus the IQM of their base algorithm's runs
+    (variant ``""``). Candidates with runs of only one PK agent are left out."""
+    final = [column for column in pendulum.columns if column.startswith("eval_")][-1]
+    base = pendulum[pendulum["variant"].fillna("") == ""].groupby("algo")[final].apply(iqm)
+    pk = pendulum[pendulum["candidate"].fillna("") != ""]
+    gaps = pk.groupby(["candidate", "algo"])[final].apply(iqm).unstack()
+    gaps = gaps.reindex(columns=list(ALGORITHMS)) - [base[algo.removeprefix("pk-")] for algo in ALGORITHMS]
+    return gaps.dropna().mean(axis=1)
+
+
+def choose(table: pd.DataFrame, pendulum: pd.DataFrame | None = None) -> str:
+    """The candidate the rule picks (module docstring) from the rows of ``recipe_selection.csv`` and, for
+    rule 5, of ``pendulum_validation.csv``."""
     assessed = assess(table)
     order = {name: i for i, name in enumerate(CANDIDATES)}
-    score = assessed["score"].fillna(-np.inf)
-    ranked = sorted(assessed.index, key=lambda name: (assessed.loc[name, "failed"], -score[name], order[name]))
+    score = assessed["score"].fillna(-np.inf).round(9)  # ties up to rounding
+    gaps = weak_prior_gaps(pendulum) if pendulum is not None else pd.Series(dtype=float)
+    ranked = sorted(assessed.index, key=lambda name: (assessed.loc[name, "failed"], -score[name],
+                                                      -gaps.get(name, -np.inf), order[name]))
     return ranked[0]
