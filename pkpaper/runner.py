@@ -45,16 +45,18 @@ from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.agents.on_policy import train_on_policy
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
 from pkpaper.recipe import Recipe
-from pkpaper.sb3 import SB3Agent, SB3SACConfig, train_sb3
+from pkpaper.sb3 import SB3Agent, SB3SACConfig, SB3TD3Config, train_sb3
 from pkpaper.tasks import TASKS
 
-ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo", "sb3-sac", "pk-sb3-sac")
-"""Algorithm names accepted by :class:`Job`, the CLI and the experiments: ``sb3-sac`` is
-Stable-Baselines3's SAC with its defaults, ``pk-sb3-sac`` :class:`pkpaper.sb3.PKSAC` (with the
-recipe; as printed, SB3's SAC with :class:`~pkpaper.sb3.PKSACPolicy`)."""
+ALGORITHMS = ("sac", "td3", "pg", "ppo", "pk-sac", "pk-td3", "pk-pg", "pk-ppo", "sb3-sac", "pk-sb3-sac", "sb3-td3",
+              "pk-sb3-td3")
+"""Algorithm names accepted by :class:`Job`, the CLI and the experiments: ``sb3-sac`` and ``sb3-td3`` are
+Stable-Baselines3's SAC and TD3 with their defaults, ``pk-sb3-sac`` and ``pk-sb3-td3``
+:class:`pkpaper.sb3.PKSAC` and :class:`~pkpaper.sb3.PKTD3` (with the recipe; as printed, SB3's algorithm
+with :class:`~pkpaper.sb3.PKSACPolicy` or :class:`~pkpaper.sb3.PKTD3Policy`)."""
 
 _BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig),
-         "sb3-sac": (SB3Agent.sac, SB3SACConfig)}
+         "sb3-sac": (SB3Agent.sac, SB3SACConfig), "sb3-td3": (SB3Agent.td3, SB3TD3Config)}
 _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 
 VARIANT_LABELS = {"paper": "as printed", "no-residual-penalty": "recipe − δu penalty",
@@ -192,7 +194,7 @@ def build_agent(job: Job, env: gym.Env):
     agent_class, _ = _BASE[job.base_algo]
     config = job.hyperparameters()
     controller, recipe = (job.task.controller(), job.recipe()) if job.is_pk else (None, None)
-    if job.base_algo == "sb3-sac":
+    if job.base_algo in ("sb3-sac", "sb3-td3"):
         agent = agent_class(env, config, job.seed, controller, recipe)
         # the PK actor trains its own copy of the controller
         return agent, controller and agent.model.actor.controller.model.psi
@@ -256,7 +258,8 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     seed_everything(job.seed)
     env, eval_env = job.make_env(), job.make_env()
     agent, psi = build_agent(job, env)
-    train = {"pg": train_on_policy, "ppo": train_on_policy, "sb3-sac": train_sb3}.get(job.base_algo, train_off_policy)
+    train = {"pg": train_on_policy, "ppo": train_on_policy, "sb3-sac": train_sb3, "sb3-td3": train_sb3}.get(
+        job.base_algo, train_off_policy)
     origin = provenance()  # the code as it was when the run started
     start = time.perf_counter()
     log = train(agent, env, eval_env, job.steps, seed=job.seed, eval_every=job.eval_every,

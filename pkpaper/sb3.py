@@ -518,20 +518,51 @@ class PKPPO(_PKAlgorithm, PPO):
 
 
 # ---------------------------------------------------------------------------------------------
-# SB3's SAC in this package's runs (pkpaper.runner: algorithms ``sb3-sac`` and ``pk-sb3-sac``)
+# SB3's SAC and TD3 in this package's runs (pkpaper.runner: algorithms ``sb3-sac``, ``sb3-td3`` and their ``pk-`` forms)
 
 
 @dataclasses.dataclass
-class SB3SACConfig:
-    """The SB3 SAC arguments a :class:`~pkpaper.runner.Job` may set; every other one keeps SB3's default."""
+class SB3TD3Config:
+    """The arguments of SB3's TD3 that a :class:`~pkpaper.runner.Job` may set, at SB3's defaults; every
+    other one keeps SB3's default too (no action noise, for one)."""
 
     learning_starts: int = 100
     """Steps of uniform random actions before the first update (SB3's default; PK jobs default to 0,
     as our agents' ``start_steps``)."""
+    learning_rate: float = 1e-3
+    """Adam's learning rate of the actor and the critics."""
+    batch_size: int = 256
+    """Transitions per gradient update."""
+    train_freq: int = 1
+    """Environment steps between update phases."""
+    gradient_steps: int = 1
+    """Gradient updates per update phase (Spinning Up's schedule: 50 and 50)."""
 
     def __post_init__(self):
+        name = type(self).__name__
         if self.learning_starts < 0:
-            raise ValueError(f"SB3SACConfig.learning_starts must be ≥ 0, got {self.learning_starts}")
+            raise ValueError(f"{name}.learning_starts must be ≥ 0, got {self.learning_starts}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"{name}.learning_rate must be > 0, got {self.learning_rate}")
+        for field in ("batch_size", "train_freq", "gradient_steps"):
+            if getattr(self, field) < 1:
+                raise ValueError(f"{name}.{field} must be ≥ 1, got {getattr(self, field)}")
+
+
+@dataclasses.dataclass
+class SB3SACConfig(SB3TD3Config):
+    """The arguments of SB3's SAC that a :class:`~pkpaper.runner.Job` may set, at SB3's defaults."""
+
+    learning_rate: float = 3e-4
+    """Adam's learning rate of the actor, the critics and the entropy coefficient."""
+    ent_coef: str | float = "auto"
+    """The entropy coefficient α: ``"auto"`` (SB3's default: tuned towards the target entropy −dim A) or
+    a fixed value (Spinning Up's: 0.2)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not (self.ent_coef == "auto" or (isinstance(self.ent_coef, (int, float)) and self.ent_coef > 0)):
+            raise ValueError(f"SB3SACConfig.ent_coef must be 'auto' or a positive number, got {self.ent_coef!r}")
 
 
 class SB3Agent:
@@ -539,7 +570,7 @@ class SB3Agent:
     ask of an agent: ``act``, ``config``, ``actor`` (the module whose state is saved) and
     ``exploration_calibration``."""
 
-    def __init__(self, model, config: SB3SACConfig):
+    def __init__(self, model, config: SB3TD3Config):
         self.model, self.config = model, config
 
     @classmethod
@@ -548,9 +579,16 @@ class SB3Agent:
         """SB3's SAC with its MLP policy, or with the PK actor of `controller`: :class:`PKSAC` with
         `recipe` (:data:`~pkpaper.recipe.PAPER_AS_PRINTED`: SB3's SAC with :class:`PKSACPolicy` as printed)."""
         if controller is None:
-            return cls(SAC("MlpPolicy", env, learning_starts=config.learning_starts, seed=seed), config)
-        return cls(PKSAC(env, controller=controller, recipe=recipe, learning_starts=config.learning_starts, seed=seed),
-                   config)
+            return cls(SAC("MlpPolicy", env, seed=seed, **dataclasses.asdict(config)), config)
+        return cls(PKSAC(env, controller=controller, recipe=recipe, seed=seed, **dataclasses.asdict(config)), config)
+
+    @classmethod
+    def td3(cls, env: gym.Env, config: SB3TD3Config, seed: int, controller: PKController | None = None,
+            recipe: Recipe | None = None) -> SB3Agent:
+        """SB3's TD3 with its MLP policy, or :class:`PKTD3` with the PK actor of `controller` and `recipe`."""
+        if controller is None:
+            return cls(TD3("MlpPolicy", env, seed=seed, **dataclasses.asdict(config)), config)
+        return cls(PKTD3(env, controller=controller, recipe=recipe, seed=seed, **dataclasses.asdict(config)), config)
 
     @property
     def actor(self) -> nn.Module:

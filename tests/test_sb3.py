@@ -11,8 +11,8 @@ from stable_baselines3 import PPO, SAC, TD3
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import reproduce
 from pkpaper.recipe import PAPER_AS_PRINTED, Recipe
-from pkpaper.runner import Job, run
-from pkpaper.sb3 import PKPPO, PKSAC, PKTD3, PKActorCriticPolicy, PKSACPolicy, PKTD3Policy
+from pkpaper.runner import Job, build_agent, run
+from pkpaper.sb3 import PKPPO, PKSAC, PKTD3, PKActorCriticPolicy, PKSACPolicy, PKTD3Policy, SB3SACConfig, SB3TD3Config
 from pkpaper.tasks import TASKS
 
 ALGORITHMS = {
@@ -242,3 +242,31 @@ def test_pksacs_linear_region_weight_uses_the_prior_in_sb3s_rescaled_units():
     assert slope.min() < 0.5 < slope.max()
     by_hand = float(3.0 * np.mean(slope * residual.numpy() ** 2))
     assert float(actor.regularizer(obs, torch.tensor(3.0)).detach()) == pytest.approx(by_hand, rel=1e-5)
+
+
+def test_sb3_baselines_train_with_the_jobs_settings_and_summarise_in_quick_mode(tmp_path):
+    """SB3's TD3 at its defaults and SB3's SAC with Spinning Up's update schedule: the settings reach SB3's models
+    (read back from them), and the summary has each run's evaluations."""
+    from pkpaper.experiments import sb3_baselines
+    td3, sac = sb3_baselines.jobs(quick=True)
+    env = gym.make(td3.env_id)
+    for job, expected in ((td3, {"learning_rate": 1e-3, "batch_size": 256, "gradient_steps": 1}),
+                          (sac, {"learning_rate": 3e-4, "batch_size": 256, "gradient_steps": 50})):
+        model = build_agent(job, env)[0].model
+        assert {key: getattr(model, key) for key in expected} == expected
+        assert model.train_freq.frequency == job.config.get("train_freq", 1)
+    assert isinstance(model, SAC) and model.ent_coef == "auto"
+    fixed = build_agent(Job(td3.env_id, "sb3-sac", 0, 10, config=sb3_baselines.SETTINGS["spinup-entropy"]), env)[0].model
+    assert float(fixed.ent_coef_tensor) == pytest.approx(0.2)
+    reproduce(["sb3_baselines"], quick=True, out=tmp_path, workers=1, progress=False)
+    table = pd.read_csv(tmp_path / "sb3_baselines.csv", keep_default_na=False)
+    assert list(table[["agent", "setting"]].drop_duplicates().itertuples(index=False, name=None)) == [
+        ("sb3-td3", ""), ("sb3-sac", "spinup-schedule")]
+    assert list(table.loc[table["agent"] == "sb3-td3", "step"]) == [0, 200, 400]
+
+
+def test_sb3_configs_refuse_settings_sb3_would_reject_later():
+    with pytest.raises(ValueError, match="batch_size"):
+        SB3TD3Config(batch_size=0)
+    with pytest.raises(ValueError, match="ent_coef"):
+        SB3SACConfig(ent_coef=-1.0)

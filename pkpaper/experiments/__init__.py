@@ -33,7 +33,8 @@ from pathlib import Path
 import pandas as pd
 
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
-                                 model_knowledge, pendulum_validation, pk_ablation, recipe_selection, sb3_comparison)
+                                 model_knowledge, pendulum_validation, pk_ablation, recipe_selection, sb3_baselines,
+                                 sb3_comparison)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
 from pkpaper.runner import Job, provenance, sweep
@@ -43,7 +44,7 @@ QUICK_OUT = SCRATCH / "quick"
 
 
 _STEP_COST = {"sac": 1.0, "td3": 0.6, "pg": 0.1, "ppo": 0.2, "pk-sac": 2.3, "pk-td3": 1.4, "pk-pg": 0.2, "pk-ppo": 0.4,
-              "sb3-sac": 1.0, "pk-sb3-sac": 2.0}
+              "sb3-sac": 1.0, "pk-sb3-sac": 2.0, "sb3-td3": 0.6, "pk-sb3-td3": 1.4}
 
 
 def _estimated_cost(job: Job) -> float:
@@ -53,7 +54,7 @@ def _estimated_cost(job: Job) -> float:
 _MODULES = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_cost_table": idp_cost_table,
             "mecanum_tracking": mecanum_tracking, "pk_ablation": pk_ablation, "model_knowledge": model_knowledge,
             "lqr_baselines": lqr_baselines, "pendulum_validation": pendulum_validation,
-            "recipe_selection": recipe_selection, "sb3_comparison": sb3_comparison}
+            "recipe_selection": recipe_selection, "sb3_comparison": sb3_comparison, "sb3_baselines": sb3_baselines}
 
 
 def _experiments() -> dict[str, Experiment]:
@@ -65,10 +66,11 @@ EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_track
 summaries are written."""
 
 STUDIES = ("recipe_selection", "pk_ablation", "model_knowledge", "lqr_baselines", "pendulum_validation",
-           "sb3_comparison")
+           "sb3_comparison", "sb3_baselines")
 """Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`: the
-selection of the recipe's setting, the recipe's ablation, the model-knowledge study, and three validations (the classical LQR baselines with
-the double pendulum's protocols; our SAC and TD3 against a peer; SB3 with the recipe beside our agents)."""
+selection of the recipe's setting, the recipe's ablation, the model-knowledge study, and four validations (the classical LQR baselines with
+the double pendulum's protocols; our SAC and TD3 against a peer on Pendulum-v1; SB3 with the recipe beside our agents; SB3's SAC
+and TD3 beside ours on the double pendulum, with the ablation of the settings that separate them)."""
 
 
 def _unique(jobs) -> list[Job]:

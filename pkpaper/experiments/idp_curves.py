@@ -9,7 +9,8 @@ see :class:`~pkpaper.envs.double_pendulum.InvertedDoublePendulumQuadraticEnv`). 
 evaluation: 3 episodes of up to 1 000 steps every 250 steps (PK) or 2 000 steps (SAC, TD3); the
 logs record each evaluation's mean return, mean length and balance rate (``completed``: the share
 of episodes that balanced the whole horizon). The PK agents run with the recipe (:mod:`pkpaper.recipe`,
-its constants chosen on CartPole and used here unchanged) and as printed (variant ``paper``).
+its setting chosen by :mod:`~pkpaper.experiments.recipe_selection` on seeds these runs do not use) and as
+printed (variant ``paper``).
 
 Summary: ``idp_lqr.csv``, the exact-parameter LQR over 20 evaluation episodes from the same
 distribution (the figure's reference line; with ``fell`` per episode for its balance rate).
