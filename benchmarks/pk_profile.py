@@ -1,12 +1,15 @@
 """Where the PK actor's time goes: one K(ψ) forward and backward split into its parts, per task.
 
-For each task of ``pkpaper.tasks`` (its initial ψ): the linearisation by the model's closed form
-and by autodiff (``torch.func.jacrev``), forward alone and forward + backward to ψ; the DARE forward
+For each task of ``pkpaper.tasks`` (its initial ψ): the controller's gain path
+(:attr:`~pkpaper.pk.PKController.gain_path`); the linearisation by the model's closed form
+and by autodiff (``torch.func.jacrev``), forward alone and forward + backward to ψ, and by the complex
+step in NumPy (value and ψ-derivatives, :meth:`~pkpaper.models.PartialModel.psi_jacobians`); the DARE forward
 with its certification (no graph) at a new ψ; the controller's no-grad K at a new ψ, which records
 K's graph for the actor loss (what SAC's target actions pay, :meth:`~pkpaper.pk.PKController.gain`);
 the whole K(ψ) forward + backward as an actor update pays it: after that no-grad call at the same
 ψ (the graph handed over, SAC's case), at a new ψ (TD3's case), and on the autodiff path at a new
-ψ (the code before closed-form Jacobians); the cached no-grad gain that acting uses; the pair a
+ψ (the code before closed-form Jacobians), and with the closed form in the graph at a new ψ (the
+autograd path); the cached no-grad gain that acting uses; the pair a
 PK-SAC update pays and the pair PK-TD3 pays every second update, alone and between plain SAC
 updates (:func:`in_training_ms`); and, outside
 the PK module, the recipe's restoring penalty forward + backward on a batch of BATCH states (its
@@ -157,11 +160,12 @@ def parts(controller, repeats: int) -> dict[str, float]:
         backward([controller.gain()])
 
     closed = model.closed_form_jacobians(x_d, u_d) is not None
-    row = {"closed_form": closed}
+    row = {"closed_form": closed, "gain_path": controller.gain_path}
     if closed:
         row["linearize_closed_form_forward"] = median_ms(lambda: model.closed_form_jacobians(x_d, u_d), repeats)
         row["linearize_closed_form_forward_backward"] = median_ms(
             lambda: backward(model.closed_form_jacobians(x_d, u_d)), repeats)
+        row["linearize_complex_step"] = median_ms(lambda: model.psi_jacobians(x_d, u_d), repeats)
     row["linearize_autodiff_forward"] = median_ms(lambda: model.autodiff_jacobians(x_d, u_d), repeats)
     row["linearize_autodiff_forward_backward"] = median_ms(lambda: backward(model.autodiff_jacobians(x_d, u_d)), repeats)
     row["gain_no_grad_solve"] = median_ms(solve_no_grad, repeats, new_psi)
@@ -170,6 +174,9 @@ def parts(controller, repeats: int) -> dict[str, float]:
     row["gain_forward_backward_new_psi"] = median_ms(controller_gain_backward, repeats, new_psi)
     row["gain_forward_backward_autodiff_new_psi"] = median_ms(lambda: gain_backward(model.autodiff_jacobians), repeats,
                                                               new_psi)
+    if closed:  # the closed form in the graph, as the autograd path runs it
+        row["gain_forward_backward_closed_form_graph_new_psi"] = median_ms(
+            lambda: gain_backward(model.closed_form_jacobians), repeats, new_psi)
     with torch.no_grad():
         controller.gain()
         row["gain_cached_no_grad"] = median_ms(controller.gain, repeats)

@@ -12,16 +12,16 @@ of neighbours split PK's extra time per step into:
 * ``gain``: ``pk-*-paper`` − ``pk-*-fixed-gain``, K(ψ) itself (linearisation, certified DARE
   solve, K, their backward: ``pk_profile.py`` splits it further);
 * ``psi_penalty``: ``pk-*-no-residual-penalty`` − ``pk-*-paper``, the recipe's penalty on ψ;
-* ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (its
-  second evaluation of the residual network, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
+* ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (on the
+  actor loss's own residual, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 
 Then, for ``pk-*-paper``, INSIDE_PHASES more phases with timers around the certified DARE solve
 (the compiled kernel's ``solve``, or ``pkpaper.dlqr._solve_and_certify``) and its backward: their share of
 ``gain`` in training (``dare_solve``, ``dare_backward``, ms per step).
 
 The recipe's exploration calibration runs before training and is not part of the time per step,
-so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.2 × the
-baseline's) leaves the PK module: 0.2 × the baseline's time per step. One torch thread; the BLAS
+so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.1 × the
+baseline's) leaves the PK module: 0.1 × the baseline's time per step. One torch thread; the BLAS
 kernel and OpenBLAS variables are recorded. Usage::
 
     python benchmarks/step_profile.py [--phases 30]
@@ -122,7 +122,7 @@ def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     base_step = table.loc[table["variant"] == base, "step_ms"].iloc[0]
     table["time_per_step_vs_base"] = table["step_ms"] / base_step
-    table["allowance_ms"] = 0.2 * base_step
+    table["allowance_ms"] = 0.1 * base_step
     return table
 
 

@@ -51,7 +51,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-__all__ = ["DareError", "KERNELS", "dare", "kernel", "lqr_gain", "solve_stein"]
+__all__ = ["DareError", "KERNELS", "dare", "kernel", "lqr_arrays", "lqr_arrays_adjoint", "lqr_gain", "solve_stein"]
 
 KERNELS = ("numba", "numpy")
 """The implementations of :func:`lqr_gain`'s default path (doubling solve, adjoint backward):
@@ -354,40 +354,56 @@ class _DareFunction(torch.autograd.Function):
         return (*(torch.from_numpy(g) for g in grads), None, None, None)
 
 
+def lqr_arrays(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+               batch_shape: tuple = ()) -> tuple[np.ndarray, np.ndarray]:
+    """(P, K) of :func:`lqr_gain` on a flat float64 batch of C-contiguous NumPy arrays (N, ...), by the
+    kernel of :func:`kernel`: the compiled certified solve where numba is installed, with the NumPy core
+    (its SciPy fallback and its :class:`DareError` messages, elements named within `batch_shape`) for a
+    batch it does not certify. For callers that hold their matrices as arrays (:mod:`pkpaper.pk`'s gain)."""
+    ok = np.zeros(len(A), dtype=bool)
+    if _KERNEL == "numba":
+        from pkpaper import _dlqr_numba
+
+        try:
+            P, K, ok = _dlqr_numba.solve(A, B, Q, R)
+        except np.linalg.LinAlgError:  # a singular doubling step: the NumPy core says why
+            pass
+    if not ok.all():
+        P = _solve_and_certify(A, B, Q, R, "doubling", batch_shape)
+        K = _gain(A, B, R, P)
+    return P, K
+
+
+def lqr_arrays_adjoint(A, B, R, P, K, grad_K, grad_P) -> tuple[np.ndarray, ...]:
+    """∂L/∂(A, B, Q, R) from ∂L/∂K and ∂L/∂P for the solution (P, K) of :func:`lqr_arrays` (flat float64
+    batches): the adjoint of the module docstring, by the compiled kernel (``kernel() == "numba"``)."""
+    from pkpaper import _dlqr_numba
+
+    grad_A, grad_B, grad_Q, grad_R = _dlqr_numba.backward(A, B, R, P, K, grad_K, grad_P)
+    return grad_A, grad_B, _symmetric(grad_Q), _symmetric(grad_R)
+
+
 class _LqrFunction(torch.autograd.Function):
-    """(K, P) = lqr_gain(A, B, Q, R) on a flat float64 batch by the compiled kernel: the certified
-    solve, K and, backward, their adjoint in one call each; only the symmetric parts of Q and R
-    enter. A batch with an element the kernel does not certify goes to the NumPy core, whose SciPy
-    fallback and errors then apply."""
+    """(K, P) = lqr_gain(A, B, Q, R) on a flat float64 batch by the compiled kernel (:func:`lqr_arrays`,
+    :func:`lqr_arrays_adjoint`); only the symmetric parts of Q and R enter."""
 
     @staticmethod
     def forward(ctx, A, B, Q, R, batch_shape):
-        from pkpaper import _dlqr_numba
-
         a, b = A.numpy(), B.numpy()
         q, r = np.ascontiguousarray(_symmetric(Q.numpy())), np.ascontiguousarray(_symmetric(R.numpy()))
-        try:
-            P, K, ok = _dlqr_numba.solve(a, b, q, r)
-        except np.linalg.LinAlgError:  # a singular doubling step: the NumPy core says why
-            ok = np.zeros(len(a), dtype=bool)
-        if not ok.all():
-            P = _solve_and_certify(a, b, q, r, "doubling", batch_shape)
-            K = _gain(a, b, r, P)
+        P, K = lqr_arrays(a, b, q, r, batch_shape)
         P, K = torch.from_numpy(P), torch.from_numpy(K)
         ctx.save_for_backward(A, B, R, P, K)
         return K, P
 
     @staticmethod
     def backward(ctx, grad_K, grad_P):
-        from pkpaper import _dlqr_numba
-
         A, B, R, P, K = ctx.saved_tensors
         grad_K = torch.zeros_like(K) if grad_K is None else grad_K
         grad_P = torch.zeros_like(P) if grad_P is None else grad_P
-        grad_A, grad_B, grad_Q, grad_R = _dlqr_numba.backward(
-            A.numpy(), B.numpy(), np.ascontiguousarray(_symmetric(R.numpy())), P.numpy(), K.numpy(),
-            np.ascontiguousarray(grad_K.detach().numpy()), np.ascontiguousarray(grad_P.detach().numpy()))
-        grads = (grad_A, grad_B, _symmetric(grad_Q), _symmetric(grad_R))
+        grads = lqr_arrays_adjoint(A.numpy(), B.numpy(), np.ascontiguousarray(_symmetric(R.numpy())), P.numpy(),
+                                   K.numpy(), np.ascontiguousarray(grad_K.detach().numpy()),
+                                   np.ascontiguousarray(grad_P.detach().numpy()))
         return (*(torch.from_numpy(np.ascontiguousarray(g)) for g in grads), None)
 
 

@@ -90,13 +90,17 @@ def calibration_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
 
 
 def gain_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
-    """K(ψ) outside training per task (``benchmarks/pk_profile.py``, ms per call): the linearisation,
-    the solve without autograd, and forward + backward at a new ψ."""
+    """K(ψ) outside training per task (``benchmarks/pk_profile.py``, ms per call): the gain path, the
+    linearisation in the graph and by the complex step, the solve without autograd, and forward + backward
+    at a new ψ, on the gain path and with the closed form in the graph (the autograd path)."""
     profile = _read(results, "pk_profile.csv").set_index("task")
-    columns = {"linearize_closed_form_forward_backward": "linearisation, forward + backward",
+    columns = {"linearize_closed_form_forward_backward": "linearisation in the graph, forward + backward",
+               "linearize_complex_step": "linearisation and ∂/∂ψ by the complex step",
                "gain_no_grad_solve": "K without autograd", "gain_forward_backward_new_psi": "K forward + backward",
+               "gain_forward_backward_closed_form_graph_new_psi": "K forward + backward, autograd path",
                "gain_per_sac_update_between_sac_updates": "per SAC update, between SAC updates"}
-    table = profile[list(columns)].rename(columns=columns).map(lambda x: f"{float(x):.2f}")
+    table = profile[list(columns)].rename(columns=columns).map(lambda x: "" if pd.isna(x) else f"{float(x):.2f}")
+    table.insert(0, "gain path", profile["gain_path"])
     table.index = table.index.map(TASKS)
     table.index.name = "task"
     return table

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 from torch import nn
 
-from pkpaper.dlqr import lqr_gain
+from pkpaper.dlqr import kernel, lqr_arrays, lqr_arrays_adjoint, lqr_gain
 from pkpaper.models.base import PartialModel
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 from pkpaper.recipe import Recipe, RecipeHooks
@@ -76,6 +77,7 @@ class PKController(nn.Module):
         self.action_scale = float(action_scale)
         self._cache: tuple[tuple, torch.Tensor] | None = None
         self._graph: tuple[tuple, torch.Tensor] | None = None
+        self._gain_path: str | None = None
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14); batched over leading dimensions of x_d."""
@@ -109,7 +111,23 @@ class PKController(nn.Module):
             self._graph = (key, K) if K.requires_grad else None
         return self._cache[1]
 
+    @property
+    def gain_path(self) -> str:
+        """How :meth:`gain` computes K(ψ) and its gradient: ``"complex-step"`` where the model has a closed
+        form at the set point (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), ψ is its only
+        parameter and the compiled DARE kernel is installed: one graph node whose backward is the DARE's
+        adjoint contracted with ∂(A, B)/∂ log ψ; else ``"autograd"``: the linearisation in the graph
+        (:meth:`linear_model`) and :func:`~pkpaper.dlqr.lqr_gain`. Both give K and its gradient to rounding
+        (tested)."""
+        if self._gain_path is None:
+            closed = (kernel() == "numba" and list(self.model.parameters()) == [self.model.log_psi]
+                      and self.model.psi_jacobians(self.x_d, self.u_d) is not None)
+            self._gain_path = "complex-step" if closed else "autograd"
+        return self._gain_path
+
     def _solve(self) -> torch.Tensor:
+        if self.gain_path == "complex-step":
+            return _GainFromPsi.apply(self.model.log_psi, self)
         A, B = self.linear_model()
         K, _ = lqr_gain(A, B, self.Q, self.R)
         return K
@@ -155,6 +173,40 @@ class PKController(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.apply(obs, self.gain())
+
+
+class _GainFromPsi(torch.autograd.Function):
+    """K(log ψ) of a :class:`PKController` as one node of the graph (its ``"complex-step"`` gain path):
+    forward, the model's closed-form (A, B) and their derivatives in log ψ
+    (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), Euler-discretised (paper eq. 13) unless the
+    model is discrete, and the certified DARE solve (:func:`~pkpaper.dlqr.lqr_arrays`, batched over a
+    reference's set points); backward, the DARE's adjoint (:func:`~pkpaper.dlqr.lqr_arrays_adjoint`)
+    contracted with those derivatives. Returns float64 K of shape (..., m, n)."""
+
+    @staticmethod
+    def forward(ctx, log_psi, controller):
+        A, B, dA, dB = controller.model.psi_jacobians(controller.x_d, controller.u_d)
+        if not controller.model.discrete:
+            tau = controller.tau
+            A, B, dA, dB = np.eye(A.shape[-1]) + tau * A, tau * B, tau * dA, tau * dB
+        batch, (n, m) = A.shape[:-2], B.shape[-2:]
+        flat = lambda M, shape: np.ascontiguousarray(np.broadcast_to(M, (*batch, *shape)).reshape(-1, *shape))  # noqa: E731
+        Q = flat(controller.Q.numpy(), (n, n))
+        R = flat(controller.R.numpy(), (m, m))
+        a, b = flat(A, (n, n)), flat(B, (n, m))
+        P, K = lqr_arrays(a, b, 0.5 * (Q + Q.transpose(0, 2, 1)), 0.5 * (R + R.transpose(0, 2, 1)), batch)
+        ctx.arrays = (a, b, np.ascontiguousarray(0.5 * (R + R.transpose(0, 2, 1))), P, K, dA, dB)
+        return torch.from_numpy(K.reshape(*batch, m, n))
+
+    @staticmethod
+    def backward(ctx, grad_K):
+        a, b, r, P, K, dA, dB = ctx.arrays
+        grad_A, grad_B, _, _ = lqr_arrays_adjoint(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy().reshape(K.shape)),
+                                                  np.zeros_like(P))
+        batch = dA.shape[1:-2]
+        grad_A, grad_B = grad_A.reshape(*batch, *grad_A.shape[-2:]), grad_B.reshape(*batch, *grad_B.shape[-2:])
+        grad = np.tensordot(dA, grad_A, axes=grad_A.ndim) + np.tensordot(dB, grad_B, axes=grad_B.ndim)
+        return torch.from_numpy(grad), None
 
 
 class PKTrackingController(PKController):

@@ -272,6 +272,7 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
               "wall_time_s": round(wall, 1), **origin}
     if job.is_pk:
         record["recipe"] = dataclasses.asdict(job.recipe())
+        record["gain_path"] = job.task.controller().gain_path  # how K(ψ) and its gradient were computed
     if getattr(agent, "exploration_calibration", None) is not None:
         record["exploration_calibration"] = agent.exploration_calibration
     stem = job.stem(out)

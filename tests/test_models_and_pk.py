@@ -8,10 +8,13 @@ import pytest
 import torch
 
 from pkpaper.models import CartPoleModel, DoublePendulumModel, PendulumModel, UnicycleModel
+from pkpaper.models.cartpole import ReactionlessCartPoleModel
+from pkpaper.models.double_pendulum import LumpedMassDoublePendulumModel
 from pkpaper.models import pendulum
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
 from pkpaper.models.double_pendulum import GEAR, TRUE_PARAMETERS as IDP_TRUE, observation_to_state
 from pkpaper.pk import PKController, PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
+from pkpaper.tasks import TASKS
 
 F64 = torch.float64
 
@@ -57,6 +60,55 @@ def test_closed_form_jacobians_equal_autodiff_in_value_and_psi_gradient(model, x
         torch.testing.assert_close(ours, oracle, rtol=1e-12, atol=1e-12)
     for ours, oracle in zip(*grads):
         torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("model, x, u", UPRIGHT_CASES + [
+    (ReactionlessCartPoleModel(0.7, 0.8), [0.4, -0.3, 0.0, 0.0], [0.0]),
+    (LumpedMassDoublePendulumModel(1.0, mass_cart=8.0, mass_pole1=3.0), [0.3, 0, 0, 0, 0, 0], [0.0])],
+    ids=["cartpole", "double_pendulum", "unicycle_batch", "reactionless_cartpole", "lumped_double_pendulum"])
+def test_complex_step_psi_jacobians_equal_autograds_jacobian_of_the_closed_form(model, x, u):
+    """(A, B) and ∂(A, B)/∂ log ψ by the complex step in NumPy against torch's autograd Jacobian of the torch
+    closed form (itself tested against autodiff of the dynamics above)."""
+    x, u = torch.tensor(x, dtype=F64), torch.tensor(u, dtype=F64)
+    A, B, dA, dB = model.psi_jacobians(x, u)
+
+    def closed_form(log_psi):
+        with torch.nn.utils.stateless._reparametrize_module(model, {"log_psi": log_psi}):
+            return model.closed_form_jacobians(x, u)
+    oracle = closed_form(model.log_psi.detach())
+    jacobians = torch.autograd.functional.jacobian(closed_form, model.log_psi.detach())
+    for ours, value in zip((A, B), oracle):
+        np.testing.assert_allclose(ours, value.numpy(), rtol=1e-13, atol=1e-13)
+    for ours, jacobian in zip((dA, dB), jacobians):
+        np.testing.assert_allclose(ours, np.moveaxis(jacobian.numpy(), -1, 0), rtol=1e-12, atol=1e-12)
+
+
+def test_models_without_a_closed_form_have_no_complex_step_jacobians():
+    assert PendulumModel().psi_jacobians(torch.zeros(2, dtype=F64), torch.zeros(1, dtype=F64)) is None
+    assert CartPoleModel().psi_jacobians(torch.tensor([0.0, 0.0, 0.1, 0.0], dtype=F64), torch.zeros(1, dtype=F64)) is None
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_the_complex_step_gain_equals_the_autograd_gain_in_value_and_psi_gradient(task):
+    """Each task's controller: K and ∂(w·K)/∂ log ψ on its gain path against the autograd path (linearisation in
+    the graph and lqr_gain); the path is complex-step wherever the model has a closed form at the set point."""
+    controller = TASKS[task].controller()
+    assert controller.gain_path == ("autograd" if task == "Pendulum-v1" else "complex-step")
+    weight = torch.randn(*controller.gain().shape, dtype=F64, generator=torch.Generator().manual_seed(0))
+    results = []
+    for path in (controller.gain_path, "autograd"):
+        controller._gain_path = path
+        K = controller._solve()
+        results.append((K.detach(), *torch.autograd.grad((weight * K).sum(), controller.model.log_psi)))
+    for ours, oracle in zip(*results):
+        torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+
+
+def test_a_model_with_a_parameter_besides_psi_keeps_the_autograd_path():
+    """The complex-step node differentiates log ψ only: a model that trains another parameter needs the graph."""
+    model = CartPoleModel()
+    model.register_parameter("extra", torch.nn.Parameter(torch.zeros((), dtype=F64)))
+    assert cartpole_controller(model).gain_path == "autograd"
 
 
 @pytest.mark.parametrize("model, x, u", [

@@ -13,7 +13,7 @@ from pkpaper.runner import ALGORITHMS, Job, load_agent, load_log, run, sweep
 SHORT = {"sac": dict(start_steps=100, update_after=100, batch_size=32),
          "td3": dict(start_steps=100, update_after=100, batch_size=32),
          "pg": dict(steps_per_epoch=200, train_v_iters=5), "ppo": dict(steps_per_epoch=200, train_v_iters=5, train_pi_iters=5),
-         "sb3-sac": dict(learning_starts=100)}
+         "sb3-sac": dict(learning_starts=100, batch_size=32), "sb3-td3": dict(learning_starts=100, batch_size=32)}
 
 
 def short_job(algo: str, seed: int = 0, steps: int = 400) -> Job:

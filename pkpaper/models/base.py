@@ -12,9 +12,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from types import SimpleNamespace
 
+import numpy as np
 import torch
 from torch import nn
+
+TORCH = SimpleNamespace(stack=torch.stack, concatenate=torch.cat, solve=torch.linalg.solve, cos=torch.cos,
+                        sin=torch.sin, zeros_like=torch.zeros_like, ones_like=torch.ones_like,
+                        eye=lambda n: torch.eye(n, dtype=torch.float64))
+"""The array functions of :meth:`PartialModel.jacobians_at` on torch tensors (positional axis arguments)."""
+
+NUMPY = SimpleNamespace(stack=np.stack, concatenate=np.concatenate, solve=np.linalg.solve, cos=np.cos, sin=np.sin,
+                        zeros_like=np.zeros_like, ones_like=np.ones_like, eye=np.eye)
+"""The same functions on NumPy arrays."""
+
+COMPLEX_STEP = 1e-30
+"""The imaginary step h of :meth:`PartialModel.psi_jacobians`."""
 
 
 class PartialModel(nn.Module):
@@ -97,15 +111,54 @@ class PartialModel(nn.Module):
         closed = self.closed_form_jacobians(x_d, u_d)
         return closed if closed is not None else self.autodiff_jacobians(x_d, u_d)
 
+    def jacobians_at(self, value, x_d, u_d, ops) -> tuple | None:
+        """(A, B) of paper eq. 12 in closed form at (x_d, u_d), or ``None`` where the model has none (the
+        default). Optional, for speed; an override must agree with :meth:`autodiff_jacobians`, the oracle it
+        is tested against, wherever it returns a value.
+
+        It is written once for two array libraries: `value(name)` is a parameter (known or unknown) as an
+        array that broadcasts against the leading dimensions of `x_d` and `u_d`, and `ops` (:data:`TORCH`
+        or :data:`NUMPY`) holds the array functions to use. With torch (:meth:`closed_form_jacobians`)
+        the values are ψ in the graph; with NumPy (:meth:`psi_jacobians`) they are complex, so the
+        override must be complex-analytic in ψ (arithmetic, powers, ``ops`` functions; no ``abs``,
+        comparisons or clamps of values that depend on ψ). Returns arrays of shapes (..., n, n) and
+        (..., n, m), the leading dimensions those of the broadcast values and set points.
+        """
+        return None
+
     def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """(A, B) in closed form, or ``None`` where the model has none (the default).
+        """(A, B) by :meth:`jacobians_at` as torch tensors, differentiable in ψ; ``None`` without a closed form.
 
         Optional, for speed: the autodiff path differentiates twice (∂f/∂x, then ψ's gradient
         through it), which costs milliseconds per actor update, while a closed form is a handful
-        of scalar operations. An override must agree with :meth:`autodiff_jacobians`, the oracle
-        it is tested against, wherever it returns a value.
-        """
-        return None
+        of scalar operations."""
+        return self.jacobians_at(self.parameter, x_d, u_d, TORCH)
+
+    @torch.no_grad()
+    def psi_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[np.ndarray, ...] | None:
+        """(A, B, ∂A/∂log ψ, ∂B/∂log ψ) by :meth:`jacobians_at` in NumPy, or ``None`` without a closed form:
+        A and B of shapes (..., n, n) and (..., n, m), their derivatives with a leading dimension p over
+        the unknown parameters in :attr:`unknown_names` order, all float64.
+
+        The derivatives come by the complex step (Squire & Trapp 1998): f(log ψ + i h e_k) has imaginary
+        part h ∂f/∂log ψ_k + O(h³) and real part f(log ψ) + O(h²), with no difference of nearby values
+        to lose digits, so h = 10⁻³⁰ gives both exact to rounding. One vectorised evaluation with the p
+        directions along a leading dimension gives them all: a few dozen NumPy calls, where the same
+        closed form costs a graph of as many torch operations forward and backward."""
+        x, u = (torch.as_tensor(v, dtype=torch.float64).numpy() for v in (x_d, u_d))
+        p = len(self.unknown_names)
+        steps = self.log_psi.detach().numpy()[None, :] + 1j * COMPLEX_STEP * np.eye(p)
+        directions = steps.reshape(p, p, *([1] * (x.ndim - 1)))
+
+        def value(name: str):
+            if name in self._index:
+                return np.exp(directions[:, self._index[name]])
+            return float(self.parameter(name))
+        closed = self.jacobians_at(value, x, u, NUMPY)
+        if closed is None:
+            return None
+        A, B = (np.broadcast_to(M, (p, *x.shape[:-1], *M.shape[-2:])) for M in closed)
+        return A[0].real.copy(), B[0].real.copy(), A.imag / COMPLEX_STEP, B.imag / COMPLEX_STEP
 
     def autodiff_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(A, B) by reverse-mode autodiff of :meth:`dynamics` (``torch.func.jacrev``, vmapped over

@@ -46,28 +46,27 @@ class CartPoleModel(PartialModel):
         x_acc = temp - m_p * l * theta_acc * cos / total
         return torch.stack([x_dot, x_acc, theta_dot, theta_acc], dim=-1)
 
-    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+    def jacobians_at(self, value, x_d, u_d, ops):
         """At the upright rest (θ = θ̇ = 0, u = 0, any x and ẋ), with M = m_c + m_p and
         D = l (4/3 − m_p/M), the θ̇² term and every derivative of the denominator vanish:
 
             ∂θ̈/∂θ = g/D,  ∂θ̈/∂u = −1/(M D),  ∂ẍ/∂θ = −m_p l g/(M D),  ∂ẍ/∂u = 1/M + m_p l/(M² D).
 
         Elsewhere ``None`` (autodiff)."""
-        if x_d.dim() != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
+        if x_d.ndim != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
             return None
-        g = self.parameter("gravity")
-        m_c, m_p, l = self.parameter("masscart"), self.parameter("masspole"), self.parameter("length")
+        g, m_c, m_p, l = (value(k) for k in ("gravity", "masscart", "masspole", "length"))
         total = m_c + m_p
         denominator = l * (4.0 / 3.0 - m_p / total)
-        zero, one = torch.zeros((), dtype=torch.float64), torch.ones((), dtype=torch.float64)
-        A = torch.stack([
-            torch.stack([zero, one, zero, zero]),
-            torch.stack([zero, zero, -m_p * l * g / (total * denominator), zero]),
-            torch.stack([zero, zero, zero, one]),
-            torch.stack([zero, zero, g / denominator, zero]),
-        ])
-        B = torch.stack([zero, 1 / total + m_p * l / (total**2 * denominator), zero, -1 / (total * denominator)])[:, None]
-        return A, B
+        zero, one = ops.zeros_like(total), ops.ones_like(total)
+        A = ops.stack([
+            ops.stack([zero, one, zero, zero], -1),
+            ops.stack([zero, zero, -m_p * l * g / (total * denominator), zero], -1),
+            ops.stack([zero, zero, zero, one], -1),
+            ops.stack([zero, zero, g / denominator, zero], -1),
+        ], -2)
+        B = ops.stack([zero, 1 / total + m_p * l / (total**2 * denominator), zero, -1 / (total * denominator)], -1)
+        return A, B[..., None]
 
 
 class ReactionlessCartPoleModel(PartialModel):
@@ -94,18 +93,18 @@ class ReactionlessCartPoleModel(PartialModel):
         theta_acc = (g * torch.sin(theta) - x_acc * torch.cos(theta)) / (4.0 / 3.0 * l)
         return torch.stack([x_dot, x_acc, theta_dot, theta_acc], dim=-1)
 
-    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+    def jacobians_at(self, value, x_d, u_d, ops):
         """At the upright rest (θ = θ̇ = 0, u = 0): ∂θ̈/∂θ = 3g/(4l), ∂θ̈/∂u = −3/(4 m_c l),
         ∂ẍ/∂u = 1/m_c, every other entry of the acceleration rows zero. Elsewhere ``None``."""
-        if x_d.dim() != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
+        if x_d.ndim != 1 or bool(x_d[2:].any()) or bool(u_d.any()):
             return None
-        g, m_c, l = self.parameter("gravity"), self.parameter("masscart"), self.parameter("length")
-        zero, one = torch.zeros((), dtype=torch.float64), torch.ones((), dtype=torch.float64)
-        A = torch.stack([
-            torch.stack([zero, one, zero, zero]),
-            torch.stack([zero, zero, zero, zero]),
-            torch.stack([zero, zero, zero, one]),
-            torch.stack([zero, zero, 3 * g / (4 * l), zero]),
-        ])
-        B = torch.stack([zero, 1 / m_c, zero, -3 / (4 * m_c * l)])[:, None]
-        return A, B
+        g, m_c, l = value("gravity"), value("masscart"), value("length")
+        zero, one = ops.zeros_like(m_c * l), ops.ones_like(m_c * l)
+        A = ops.stack([
+            ops.stack([zero, one, zero, zero], -1),
+            ops.stack([zero, zero, zero, zero], -1),
+            ops.stack([zero, zero, zero, one], -1),
+            ops.stack([zero, zero, 3 * g / (4 * l), zero], -1),
+        ], -2)
+        B = ops.stack([zero, 1 / m_c, zero, -3 / (4 * m_c * l)], -1)
+        return A, B[..., None]

@@ -82,34 +82,35 @@ class DoublePendulumModel(PartialModel):
         accelerations = torch.linalg.solve(mass_matrix, forces)
         return torch.cat([torch.stack([x_dot, w1, w2], -1), accelerations], -1)
 
-    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+    def jacobians_at(self, value, x_d, u_d, ops):
         """At the upright rest (x_d = 0 but for the cart position, u = 0) the forces f are zero, so
         derivatives of M(q)⁻¹ drop out and the velocity-squared terms vanish:
 
             ∂q̈/∂q = M(0)⁻¹ diag(0, g a, g b),  ∂q̈/∂q̇ = 0,  ∂q̈/∂u = M(0)⁻¹ e₁.
 
         Elsewhere ``None`` (autodiff)."""
-        if x_d.dim() != 1 or bool(x_d[1:].any()) or bool(u_d.any()):
+        if x_d.ndim != 1 or bool(x_d[1:].any()) or bool(u_d.any()):
             return None
-        g = self.parameter("gravity")
-        m0, m1, m2 = (self.parameter(k) for k in ("mass_cart", "mass_pole1", "mass_pole2"))
-        L1, L2 = self.parameter("length_pole1"), self.parameter("length_pole2")
+        g = value("gravity")
+        m0, m1, m2 = (value(k) for k in ("mass_cart", "mass_pole1", "mass_pole2"))
+        L1, L2 = value("length_pole1"), value("length_pole2")
         a, b, inertia1, inertia2 = self.mass_distribution(m1, m2, L1, L2)
-        zero = torch.zeros((), dtype=torch.float64)
-        mass_matrix = torch.stack([
-            torch.stack([m0 + m1 + m2, a, b]),
-            torch.stack([a, inertia1, b * L1]),
-            torch.stack([b, b * L1, inertia2]),
-        ])
-        stiffness_and_input = torch.stack([
-            torch.stack([zero, zero, zero, torch.ones((), dtype=torch.float64)]),
-            torch.stack([zero, g * a, zero, zero]),
-            torch.stack([zero, zero, g * b, zero]),
-        ])
-        response = torch.linalg.solve(mass_matrix, stiffness_and_input)  # [∂q̈/∂q | ∂q̈/∂u]
-        eye, zeros = torch.eye(3, dtype=torch.float64), torch.zeros(3, 3, dtype=torch.float64)
-        A = torch.cat([torch.cat([zeros, eye], -1), torch.cat([response[:, :3], zeros], -1)], -2)
-        B = torch.cat([torch.zeros(3, 1, dtype=torch.float64), response[:, 3:]], -2)
+        zero, one = ops.zeros_like(a), ops.ones_like(a)
+        mass_matrix = ops.stack([
+            ops.stack([m0 + m1 + m2, a, b], -1),
+            ops.stack([a, inertia1, b * L1], -1),
+            ops.stack([b, b * L1, inertia2], -1),
+        ], -2)
+        stiffness_and_input = ops.stack([
+            ops.stack([zero, zero, zero, one], -1),
+            ops.stack([zero, g * a, zero, zero], -1),
+            ops.stack([zero, zero, g * b, zero], -1),
+        ], -2)
+        response = ops.solve(mass_matrix, stiffness_and_input)  # [∂q̈/∂q | ∂q̈/∂u]
+        zeros = ops.zeros_like(response[..., :3])
+        A = ops.concatenate([ops.concatenate([zeros, zeros + ops.eye(3)], -1),
+                             ops.concatenate([response[..., :3], zeros], -1)], -2)
+        B = ops.concatenate([ops.zeros_like(response[..., 3:]), response[..., 3:]], -2)
         return A, B
 
 

@@ -35,30 +35,31 @@ class UnicycleModel(PartialModel):
         return torch.stack([p_x + T * a_v * v_next * torch.cos(theta), p_y + T * a_v * v_next * torch.sin(theta),
                             theta + T * a_w * w_next, v_next, w_next], dim=-1)
 
-    def closed_form_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor):
+    def jacobians_at(self, value, x_d, u_d, ops):
         """Everywhere, batched: with v⁺ = v + dv_max u₁ and c, s = cos θ, sin θ,
 
             ∂x⁺/∂(θ, v, u₁) = T a_v (−v⁺ s, c, dv_max c),  ∂y⁺/∂(θ, v, u₁) = T a_v (v⁺ c, s, dv_max s),
             ∂θ⁺/∂(θ, ω, u₂) = (1, T a_ω, T a_ω dw_max),  ∂v⁺/∂(v, u₁) = (1, dv_max),  ∂ω⁺/∂(ω, u₂) = (1, dw_max)."""
-        T, dv, dw = (self.parameter(k) for k in ("period", "dv_max", "dw_max"))
-        a_v, a_w = self.parameter("speed_gain"), self.parameter("turn_gain")
+        T, dv, dw = (value(k) for k in ("period", "dv_max", "dw_max"))
+        a_v, a_w = value("speed_gain"), value("turn_gain")
         theta, v = x_d[..., 2], x_d[..., 3]
         v_next = v + dv * u_d[..., 0]
-        cos, sin = torch.cos(theta), torch.sin(theta)
-        zero, one = torch.zeros_like(theta), torch.ones_like(theta)
-        turn = (T * a_w).expand_as(theta)
-        A = torch.stack([
-            torch.stack([one, zero, -T * a_v * v_next * sin, T * a_v * cos, zero], -1),
-            torch.stack([zero, one, T * a_v * v_next * cos, T * a_v * sin, zero], -1),
-            torch.stack([zero, zero, one, zero, turn], -1),
-            torch.stack([zero, zero, zero, one, zero], -1),
-            torch.stack([zero, zero, zero, zero, one], -1),
+        cos, sin = ops.cos(theta), ops.sin(theta)
+        speed = T * a_v * ops.ones_like(theta)  # broadcast against the set points (and ψ's directions)
+        zero, one = ops.zeros_like(speed), ops.ones_like(speed)
+        turn = T * a_w * one
+        A = ops.stack([
+            ops.stack([one, zero, -speed * v_next * sin, speed * cos, zero], -1),
+            ops.stack([zero, one, speed * v_next * cos, speed * sin, zero], -1),
+            ops.stack([zero, zero, one, zero, turn], -1),
+            ops.stack([zero, zero, zero, one, zero], -1),
+            ops.stack([zero, zero, zero, zero, one], -1),
         ], -2)
-        B = torch.stack([
-            torch.stack([T * a_v * dv * cos, zero], -1),
-            torch.stack([T * a_v * dv * sin, zero], -1),
-            torch.stack([zero, turn * dw], -1),
-            torch.stack([dv.expand_as(theta), zero], -1),
-            torch.stack([zero, dw.expand_as(theta)], -1),
+        B = ops.stack([
+            ops.stack([speed * dv * cos, zero], -1),
+            ops.stack([speed * dv * sin, zero], -1),
+            ops.stack([zero, turn * dw], -1),
+            ops.stack([dv * one, zero], -1),
+            ops.stack([zero, dw * one], -1),
         ], -2)
         return A, B
