@@ -11,7 +11,8 @@ of neighbours split PK's extra time per step into:
   û applied to every batch and action, no K(ψ) computed: the floor of any speed-up of K(ψ));
 * ``gain``: ``pk-*-paper`` − ``pk-*-fixed-gain``, K(ψ) itself (linearisation, certified DARE
   solve, K, their backward: ``pk_profile.py`` splits it further);
-* ``psi_penalty``: ``pk-*-no-residual-penalty`` − ``pk-*-paper``, the recipe's penalty on ψ;
+* ``psi_penalty``: ``pk-*-no-residual-penalty`` − ``pk-*-paper``, the recipe's penalty on ψ and its fit of ψ to the
+  transitions (``psi_fit``: a Gauss–Newton step every 40 updates);
 * ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (on the
   actor loss's own residual, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 

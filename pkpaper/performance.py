@@ -28,11 +28,11 @@ TARGETS = {"PK-SAC / SAC per training step": ("≤", 1.1), "PK-TD3 / TD3 per tra
 
 STEP_PARTS = {"base": "baseline step", "prior_apply": "prior û applied (constant K)", "gain": "K(ψ)",
               "dare_solve": "of it: DARE solve", "dare_backward": "of it: DARE backward",
-              "psi_penalty": "ψ penalty", "residual_penalty": "δu penalty"}
+              "psi_penalty": "ψ penalty and ψ fit", "residual_penalty": "δu penalty"}
 """Columns of ``step_parts.csv`` (ms per environment step) and what they measure (``benchmarks/step_profile.py``)."""
 
 TASKS = {"pkpaper/CartPoleContinuous-v0": "CartPole", "pkpaper/InvertedDoublePendulumQuadratic-v0": "double pendulum",
-         "pkpaper/MecanumTrack-v0": "Mecanum"}
+         "pkpaper/MecanumTrack-v0": "Mecanum", "Pendulum-v1": "Pendulum-v1"}
 
 
 def _read(results: Path, name: str) -> pd.DataFrame:
