@@ -190,12 +190,14 @@ class _GainFromPsi(torch.autograd.Function):
             tau = controller.tau
             A, B, dA, dB = np.eye(A.shape[-1]) + tau * A, tau * B, tau * dA, tau * dB
         batch, (n, m) = A.shape[:-2], B.shape[-2:]
-        flat = lambda M, shape: np.ascontiguousarray(np.broadcast_to(M, (*batch, *shape)).reshape(-1, *shape))  # noqa: E731
-        Q = flat(controller.Q.numpy(), (n, n))
-        R = flat(controller.R.numpy(), (m, m))
-        a, b = flat(A, (n, n)), flat(B, (n, m))
-        P, K = lqr_arrays(a, b, 0.5 * (Q + Q.transpose(0, 2, 1)), 0.5 * (R + R.transpose(0, 2, 1)), batch)
-        ctx.arrays = (a, b, np.ascontiguousarray(0.5 * (R + R.transpose(0, 2, 1))), P, K, dA, dB)
+
+        def flat(M: np.ndarray, symmetric: bool = False) -> np.ndarray:
+            M = 0.5 * (M + np.swapaxes(M, -1, -2)) if symmetric else M  # only the costs' symmetric parts enter
+            return np.ascontiguousarray(np.broadcast_to(M, (*batch, *M.shape[-2:])).reshape(-1, *M.shape[-2:]))
+        a, b = flat(A), flat(B)
+        q, r = flat(controller.Q.numpy(), symmetric=True), flat(controller.R.numpy(), symmetric=True)
+        P, K = lqr_arrays(a, b, q, r, batch)
+        ctx.arrays = (a, b, r, P, K, dA, dB)
         return torch.from_numpy(K.reshape(*batch, m, n))
 
     @staticmethod
