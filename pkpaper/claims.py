@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 
@@ -109,6 +110,9 @@ def cartpole_table(outcomes: pd.DataFrame) -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 # double pendulum (paper Fig. 3, right)
 
+EXPERIENCE_STEPS = (1_000, 5_000, 20_000)
+"""The steps by which :func:`training_experience` counts a run's finished training episodes."""
+
 IDP_PAPER = {"pk-sac": "high return from the outset, improves within a few hundred steps",
              "pk-td3": "high return from the outset, improves within a few hundred steps",
              "sac": "fails to learn within 80 000 steps", "td3": "fails to learn within 80 000 steps"}
@@ -132,6 +136,27 @@ def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
     rows.append({"algo": "LQR (exact)", "step": None, "return IQM": point, "95% low": low, "95% high": high,
                  "balance rate": 1 - lqr["fell"].mean(), "mean length": lqr["length"].mean(), "seeds": None})
     return pd.DataFrame(rows).set_index(["algo", "step"])
+
+
+def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
+    """Per run label and step of `steps`: the median over seeds of the training episodes a run had finished by
+    that step and of those among them that fell (ended before `horizon` steps), the data from which an
+    agent can learn to catch a fall; ``"episodes (falls)"`` text, empty where the runs end before the step."""
+    train = logs[logs["kind"] == "train"]
+    rows = {}
+    for label, runs in train.groupby("label", sort=False):
+        cells = {}
+        for step in steps:
+            if logs.loc[logs["label"] == label, "step"].max() < step:
+                cells[f"by {step:,}".replace(",", " ")] = ""
+                continue
+            seen = runs[runs["step"] <= step].groupby("seed")
+            episodes = seen.size().reindex(runs["seed"].unique(), fill_value=0)
+            falls = seen["length"].apply(lambda lengths: int((lengths < horizon).sum())).reindex(episodes.index,
+                                                                                              fill_value=0)
+            cells[f"by {step:,}".replace(",", " ")] = f"{episodes.median():.0f} ({falls.median():.0f})"
+        rows[label] = cells
+    return pd.DataFrame(rows).T
 
 
 def balance_curves(logs: pd.DataFrame) -> pd.DataFrame:
@@ -559,6 +584,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     idp_logs = load_runs(idp_curves.jobs(quick=False), data)
     tables = {"cartpole": cartpole_outcomes(cartpole_logs),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
+              "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
@@ -609,6 +635,10 @@ def render_results(data: Path = DATA) -> str:
         "Evaluation at step 0 (the prior, for PK agents), at 1 000 steps and at the end of each run:",
         markdown(t["idp"].reset_index().assign(step=lambda f: f["step"].map(lambda s: "" if pd.isna(s) else f"{s:.0f}")),
                  index=False),
+        "What each agent had to learn from: training episodes finished by each step, and (in brackets) those that "
+        "fell, medians over seeds. An agent that keeps its prior sees a handful of episodes of 1 000 steps, and few "
+        "falls, within the budgets of the paper's claims:",
+        markdown(t["idp_experience"]),
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "

@@ -90,3 +90,17 @@ def test_sb3_agreement_overlaps_exactly_when_the_intervals_do():
     ours = iqm_interval(table.query("agent == 'pk-sac' and env == @DOUBLE_PENDULUM")["return"])
     theirs = iqm_interval(table.query("agent == 'pk-sb3-sac' and env == @DOUBLE_PENDULUM")["return"])
     assert ours[2] < theirs[1]  # the intervals, computed apart, do not overlap either
+
+
+def test_training_experience_counts_finished_episodes_and_falls_by_hand():
+    """Seed 0 finishes episodes of 1 000, 300 and 1 000 steps at steps 1 000, 1 300 and 2 300; seed 1 of 200,
+    1 000 and 50 at 200, 1 200 and 1 250: by 1 000 each has 1 episode (0 and 1 falls), by 2 000 2 and 3 (1 and 2
+    falls); the runs end at 2 300, so the column for 5 000 is empty."""
+    rows = [(0, 1000, 1000), (0, 1300, 300), (0, 2300, 1000), (1, 200, 200), (1, 1200, 1000), (1, 1250, 50)]
+    frame = pd.DataFrame([{"seed": seed, "step": step, "kind": "train", "length": length, "label": "PK-SAC"}
+                          for seed, step, length in rows]
+                         + [{"seed": seed, "step": 2300, "kind": "eval", "length": 1000, "label": "PK-SAC"}
+                            for seed in (0, 1)])
+    table = claims.training_experience(frame, horizon=1000, steps=(1000, 2000, 5000))
+    assert table.loc["PK-SAC"].tolist() == [f"{np.median([1, 1]):.0f} ({np.median([0, 1]):.0f})",
+                                             f"{np.median([2, 3]):.0f} ({np.median([1, 2]):.0f})", ""]
