@@ -26,6 +26,7 @@ from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import Job
 from pkpaper.stats import improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold, total_variation
+from pkpaper.tasks import TASKS
 
 # ---------------------------------------------------------------------------------------------
 # formatting
@@ -642,7 +643,9 @@ def render_results(data: Path = DATA) -> str:
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "
-        "is better; ours: mean ± std over the seeds' final policies.",
+        "is better; ours: mean ± std over the seeds' final policies. The agents trained from starts with each joint's "
+        f"position drawn from U(±{TASKS[DOUBLE_PENDULUM].env_kwargs['position_noise']}) (`pkpaper/tasks.py`): these "
+        "starts lie outside that range.",
         markdown(cost_table(t["costs"]).T),
         "## Mecanum tracking, sim to \"real\" (Table III, Fig. 6)",
         "`notebooks/04_mecanum_tracking.ipynb`; there is no robot: \"real\" is a harder configuration of our simulator "
