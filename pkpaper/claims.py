@@ -217,6 +217,18 @@ def cost_table(statistics: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def cost_reading(statistics: pd.DataFrame) -> str:
+    """One sentence from :func:`cost_statistics`: over all starts, how many episodes each policy of Table I
+    fell in and how many of those touched the rail (the ±1 m limit no partial model contains)."""
+    totals = statistics.groupby(level="label", sort=False)[["policies", "fell", "rail"]].sum()
+    shown = [label for label in ("PK-SAC", "PK-TD3", "LQR", "LQR (rail-aware)", "PK-SAC (as printed)",
+                                 "PK-TD3 (as printed)") if label in totals.index]
+    parts = [f"{label} fell in {int(totals.loc[label, 'fell'])} of {int(totals.loc[label, 'policies'])} episodes "
+             f"(the cart against the rail in {int(totals.loc[label, 'rail'])})" for label in shown]
+    starts = statistics.index.get_level_values("initial_velocity").nunique()
+    return f"Over the {starts} starts: " + "; ".join(parts) + "."
+
+
 # ---------------------------------------------------------------------------------------------
 # Mecanum (paper §V-B, Table III, Fig. 6)
 
@@ -647,6 +659,7 @@ def render_results(data: Path = DATA) -> str:
         f"position drawn from U(±{TASKS[DOUBLE_PENDULUM].env_kwargs['position_noise']}) (`pkpaper/tasks.py`): these "
         "starts lie outside that range.",
         markdown(cost_table(t["costs"]).T),
+        cost_reading(t["costs"]),
         "## Mecanum tracking, sim to \"real\" (Table III, Fig. 6)",
         "`notebooks/04_mecanum_tracking.ipynb`; there is no robot: \"real\" is a harder configuration of our simulator "
         "that no policy saw in training ([environments.md](environments.md)). Tracking cost, lower is better (mean ± "

@@ -104,3 +104,15 @@ def test_training_experience_counts_finished_episodes_and_falls_by_hand():
     table = claims.training_experience(frame, horizon=1000, steps=(1000, 2000, 5000))
     assert table.loc["PK-SAC"].tolist() == [f"{np.median([1, 1]):.0f} ({np.median([0, 1]):.0f})",
                                              f"{np.median([2, 3]):.0f} ({np.median([1, 2]):.0f})", ""]
+
+
+def test_cost_reading_totals_falls_and_rail_contacts_over_the_starts_by_hand():
+    """Two starts: PK-SAC's two seeds fall from both (one against the rail each time), the LQR from one."""
+    from pkpaper.experiments import idp_cost_table
+    rows = [{"policy": "pk-sac", "seed": seed, "initial_velocity": start, "return": -1.0, "length": 30,
+             "rail_hits": int(seed == 0), "fell": True} for seed in (0, 1) for start in ("a", "b")]
+    rows += [{"policy": idp_cost_table.LQR, "seed": None, "initial_velocity": start, "return": -1.0, "length": 40,
+              "rail_hits": 0, "fell": start == "a"} for start in ("a", "b")]
+    sentence = claims.cost_reading(claims.cost_statistics(pd.DataFrame(rows)))
+    assert sentence == ("Over the 2 starts: PK-SAC fell in 4 of 4 episodes (the cart against the rail in 2); "
+                        "LQR fell in 1 of 2 episodes (the cart against the rail in 0).")
