@@ -649,8 +649,8 @@ def render_results(data: Path = DATA) -> str:
         markdown(t["idp"].reset_index().assign(step=lambda f: f["step"].map(lambda s: "" if pd.isna(s) else f"{s:.0f}")),
                  index=False),
         "What each agent had to learn from: training episodes finished by each step, and (in brackets) those that "
-        "fell, medians over seeds. An agent that keeps its prior sees a handful of episodes of 1 000 steps, and few "
-        "falls, within the budgets of the paper's claims:",
+        "fell, medians over seeds. An episode that does not fall lasts 1 000 steps, so an agent that balances finishes "
+        "few episodes, and sees few falls to learn from, within a budget:",
         markdown(t["idp_experience"]),
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "

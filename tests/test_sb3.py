@@ -270,3 +270,13 @@ def test_sb3_configs_refuse_settings_sb3_would_reject_later():
         SB3TD3Config(batch_size=0)
     with pytest.raises(ValueError, match="ent_coef"):
         SB3SACConfig(ent_coef=-1.0)
+
+
+def test_sb3_configs_default_to_sb3s_own_defaults():
+    """Every field of SB3SACConfig and SB3TD3Config defaults to the value of SB3's own signature."""
+    import dataclasses
+    import inspect
+    for config, algorithm in ((SB3SACConfig, SAC), (SB3TD3Config, TD3)):
+        theirs = inspect.signature(algorithm.__init__).parameters
+        for field in dataclasses.fields(config):
+            assert field.default == theirs[field.name].default, (config.__name__, field.name)

@@ -63,9 +63,9 @@ The rule that picks the setting (:func:`choose`; conditions 1–3 fixed before t
    Candidates tied under rules 1–3 (the same failed conditions and score) are ranked by their weak-prior
    gap (:func:`weak_prior_gaps`): the mean over PK-SAC and PK-TD3 of their IQM final return on
    Pendulum-v1 minus their base algorithm's, from the runs of ``pendulum_validation.csv`` trained with the
-   candidate's recipe; the smaller gap (the higher value) first, candidates without such runs last. On the
-   development tasks the prior's slope is about 1 on the states it visits (``tools/prior_slope.py``), so
-   their runs cannot tell these candidates apart.
+   candidate's recipe; the smaller gap (the higher value) first, candidates without such runs last. The
+   weak-prior parts act where the squashed prior saturates, which ``tools/prior_slope.py`` measures on the
+   states each task's prior visits.
 
 Summary: ``recipe_selection.csv``, one row per run and evaluation (candidate, env, algo, seed,
 step, return, balance rate ``completed``).

@@ -2,7 +2,7 @@
 
 A validation beyond the paper (``make studies``; issue 24, item 5). The paper reports that SAC and TD3
 (Spinning Up's) "consistently failed" on the double pendulum with training extended beyond 80 000
-steps (§V-B, Fig. 3b); ours, with Spinning Up's defaults, learn to balance. This study runs
+steps (§V-B, Fig. 3b); ours run with Spinning Up's defaults. This study runs
 Stable-Baselines3's SAC and TD3 with their own defaults (``sb3-sac``, ``sb3-td3``) on the same
 environment, starts, protocol and evaluation as :mod:`~pkpaper.experiments.idp_curves` (80 000 steps,
 3 deterministic episodes every 2 000 steps), 5 seeds, beside our SAC and TD3 (that experiment's runs,
@@ -31,9 +31,8 @@ ABLATION_SEEDS = (0, 1, 2)
 """Seeds of the setting ablation (three, for its budget)."""
 STEPS = idp_curves.STEPS["sac"]
 ABLATION_STEPS = 40_000
-"""The setting ablation's budget: half of :data:`STEPS`, which is enough to separate our SAC (by the issue's
-measurement, balancing every evaluation episode by 30 000 steps in 4 of 5 seeds) from SB3's (0 % through
-30 000 steps in the seeds measured)."""
+"""The setting ablation's budget: half of :data:`STEPS`, for its cost; the curves of the defaults' runs over
+:data:`STEPS` show whether a separation within it is a separation at all."""
 EVAL_EVERY = idp_curves.EVAL_EVERY["sac"]
 EVAL_EPISODES = 3
 SETTINGS = {
