@@ -43,7 +43,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pkpaper import seeding
 from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, STEPS, evaluate_in_lockstep, validate
+from pkpaper.seeding import episode_seeds
 
 
 @dataclass
@@ -156,9 +158,6 @@ mean squared deviation and r the radius: ×e per 100 updates at D = 2r², ÷e pe
 
 CALIBRATION_EPISODES = 10
 """Episodes per candidate σ (and for the noiseless and uniform-random references)."""
-
-CALIBRATION_SEED_OFFSET = 30_000
-"""Calibration episodes start from seeds ``seed + 30_000`` onwards, apart from evaluation's."""
 
 
 class RecipeHooks:
@@ -343,11 +342,12 @@ class RecipeHooks:
 
     def calibrate_exploration(self, policy: Callable[[np.ndarray], np.ndarray], env: gym.Env, seed: int) -> dict | None:
         """:func:`calibrate_exploration` of the deterministic `policy` on `env` if the recipe asks
-        for it (from seeds ``seed + CALIBRATION_SEED_OFFSET``), else ``None``. Keeps δu's unit (σ in
+        for it (from the run's :data:`~pkpaper.seeding.CALIBRATION` seeds), else ``None``. Keeps δu's unit (σ in
         the units the actor forms its mean in) and the trust in the prior from it."""
         if not self.recipe.calibrate_exploration:
             return None
-        result = calibrate_exploration(policy, env, self.recipe.exploration_keep, seed + CALIBRATION_SEED_OFFSET)
+        first = episode_seeds(seeding.CALIBRATION, seed, CALIBRATION_EPISODES).start
+        result = calibrate_exploration(policy, env, self.recipe.exploration_keep, first)
         self.recipe_unit.fill_(result["sigma"] if self._MEAN_IN_ACTION_UNITS else result["fraction"])
         self.recipe_trust.fill_(max(0.0, 2 * result["prior_wins"] - 1))
         return result

@@ -9,6 +9,7 @@ from pkpaper.__main__ import main
 from pkpaper.agents import evaluate_policy
 from pkpaper.envs import CARTPOLE
 from pkpaper.runner import ALGORITHMS, Job, load_agent, load_log, run, sweep
+from pkpaper.seeding import EVALUATION, episode_seeds
 
 SHORT = {"sac": dict(start_steps=100, update_after=100, batch_size=32),
          "td3": dict(start_steps=100, update_after=100, batch_size=32),
@@ -59,7 +60,8 @@ def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
     # the saved actor reproduces the last evaluation
     agent = load_agent(job, tmp_path)
     env = job.make_env()
-    again = evaluate_policy(lambda o: agent.act(o, deterministic=True), env, 1, job.seed + 10_000)
+    again = evaluate_policy(lambda o: agent.act(o, deterministic=True), env, 1,
+                            episode_seeds(EVALUATION, job.seed, job.eval_episodes).start)
     assert again["return"] == log[log["kind"] == "eval"]["return"].iloc[-1]
 
 

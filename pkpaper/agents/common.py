@@ -11,6 +11,9 @@ import numpy as np
 import pandas as pd
 import torch
 
+from pkpaper import seeding
+from pkpaper.seeding import episode_seeds
+
 
 def seed_everything(seed: int) -> None:
     """Seed torch's and numpy's global generators (the loops seed their own and the envs')."""
@@ -115,18 +118,20 @@ class RunLog:
     terminating, see :func:`evaluate_policy`), ``wall_time`` (seconds since the log was created)
     and, if `psi` is given, the physical values of ψ as ``psi_<name>``. Evaluation rows also carry
     the agent's ``diagnostics`` (where it has that method) on :data:`PROBES` probe states, fixed per run (the evaluation
-    environment's initial states for seeds ``seed + 20_000`` onwards): ``residual_rms``,
+    environment's initial states for the run's :data:`~pkpaper.seeding.PROBES` seeds): ``residual_rms``,
     ``residual_mean``, ``prior_rms`` (PK actors), ``std_mean`` (stochastic actors), ``alpha`` (SAC).
 
-    Evaluations run `agent`'s deterministic policy on `eval_env`, always from the same seeds
-    (``seed + 10_000`` onwards), so the evaluation curves of two algorithms see the same initial states.
+    Evaluations run `agent`'s deterministic policy on `eval_env`, always from the run's
+    :data:`~pkpaper.seeding.EVALUATION` seeds (:func:`~pkpaper.seeding.episode_seeds`): two algorithms with the
+    same seed see the same initial states, two seeds never the same.
     """
 
     def __init__(self, agent, eval_env: gym.Env, eval_episodes: int, seed: int, psi: Callable[[], dict] | None = None):
         self.agent = agent
-        self.eval_env, self.eval_episodes, self.eval_seed = eval_env, eval_episodes, seed + 10_000
+        self.eval_env, self.eval_episodes = eval_env, eval_episodes
+        self.eval_seed = episode_seeds(seeding.EVALUATION, seed, eval_episodes).start
         self.psi = psi
-        probes = [eval_env.reset(seed=seed + 20_000 + i)[0] for i in range(PROBES)]
+        probes = [eval_env.reset(seed=probe)[0] for probe in episode_seeds(seeding.PROBES, seed, PROBES)]
         self.probes = torch.as_tensor(np.stack(probes), dtype=torch.float32)
         self.rows: list[dict] = []
         self.start = time.perf_counter()
