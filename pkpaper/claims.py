@@ -139,6 +139,31 @@ def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index(["algo", "step"])
 
 
+IMPROVEMENT_STEP = 5_000
+"""The step by which issue 24's target asks the double pendulum's PK agents to have improved on their prior."""
+KEEP_MARGIN = 0.1
+"""How far (as a share) the IQM balance rate may fall below the prior's and the prior still count as kept."""
+
+
+def idp_improvement(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """Per PK run name on the double pendulum (with the recipe and as printed), IQMs [95 %] over seeds of the
+    return and of the balance rate (the per-seed share of balanced evaluation episodes, ``completed``): at step 0
+    (the prior), at step `by`, and the lowest IQM balance rate over the evaluations after step 0."""
+    evals = logs[logs["kind"] == "eval"]
+    rows = {}
+    for name in ("pk-sac", "pk-td3", _as_printed("pk-sac"), _as_printed("pk-td3")):
+        run = evals[evals["algo"] == name]
+        row = {"label": run["label"].iloc[0]}
+        for step, prefix in ((0, "prior"), (by, "at")):
+            at = run[run["step"] == step]
+            for measure, column in (("return", "return"), ("balance", "completed")):
+                row |= dict(zip((f"{prefix} {measure}", f"{prefix} {measure} low", f"{prefix} {measure} high"),
+                                iqm_interval(at[column])))
+        row["lowest balance"] = min(iqm_interval(at["completed"])[0] for step, at in run.groupby("step") if step > 0)
+        rows[name] = row
+    return pd.DataFrame(rows).T
+
+
 def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
     """Per run label and step of `steps`: the median over seeds of the training episodes a run had finished by
     that step and of those among them that fell (ended before `horizon` steps), the data from which an
@@ -488,11 +513,11 @@ def sb3_agreement(table: pd.DataFrame, ours: str = "pk-sac", theirs: str = "pk-s
 # the paper's claims, checked
 
 def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame, mecanum: pd.DataFrame,
-                 variation: pd.DataFrame) -> pd.DataFrame:
+                 variation: pd.DataFrame, improvement_by: pd.DataFrame) -> pd.DataFrame:
     """The paper's claims with ours as printed and with the recipe, and whether each holds.
 
     Arguments: :func:`cartpole_outcomes`, :func:`idp_evaluations`, :func:`cost_statistics`,
-    :func:`mecanum_costs`, :func:`action_variation`."""
+    :func:`mecanum_costs`, :func:`action_variation`, :func:`idp_improvement`."""
     rows = []
 
     def add(claim, paper, check: Callable[[str], tuple[bool, str]]):
@@ -542,6 +567,30 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
         return holds, "; ".join(texts)
     add("Double pendulum: PK agents at 1 000 steps beat SAC / TD3 at 80 000, and never balance less often than their prior",
         "high return from the outset; SAC and TD3 fail beyond 80 000 steps (Fig. 3b)", idp_outset)
+
+    def idp_kept(variant):
+        texts, holds = [], True
+        for pk in ("pk-sac", "pk-td3"):
+            row = improvement_by.loc[named(pk, variant)]
+            holds &= bool(row["lowest balance"] >= row["prior balance"] - KEEP_MARGIN)
+            texts.append(f"{pk.upper()} lowest {share(row['lowest balance'])} (prior {share(row['prior balance'])})")
+        return holds, "; ".join(texts)
+    add(f"Double pendulum: PK agents' IQM balance rate never more than {KEEP_MARGIN:.1f} below their prior's",
+        "high return from the outset (Fig. 3b)", idp_kept)
+
+    def idp_improves(variant):
+        texts, holds = [], True
+        for pk in ("pk-sac", "pk-td3"):
+            row = improvement_by.loc[named(pk, variant)]
+            holds &= bool(row["at return"] > row["prior return high"] and row["at balance"] > row["prior balance high"])
+            prior = interval(row["prior return"], row["prior return low"], row["prior return high"])
+            texts.append(f"{pk.upper()} return {row['at return']:.0f} vs prior {prior}, "
+                         f"balance {share(row['at balance'])} vs prior {share(row['prior balance'])} "
+                         f"[{share(row['prior balance low'])}, {share(row['prior balance high'])}]")
+        return holds, "; ".join(texts)
+    add(f"Double pendulum: by {IMPROVEMENT_STEP:,} steps PK agents' IQM return and balance rate lie above the prior's "
+        "95 % interval".replace(",", " "), "continues to enhance performance within a few hundred steps (§V-B)",
+        idp_improves)
 
     def table_one(variant):
         lqr = costs.xs("LQR", level="label")["mean"]
@@ -597,6 +646,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     idp_logs = load_runs(idp_curves.jobs(quick=False), data)
     tables = {"cartpole": cartpole_outcomes(cartpole_logs),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
+              "idp_improvement": idp_improvement(idp_logs),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
@@ -632,7 +682,8 @@ def render_results(data: Path = DATA) -> str:
         "settings, as in the paper) and **with the recipe** ([recipe.md](recipe.md)). The notebooks in `notebooks/` "
         "draw the figures from the same data.",
         "## The paper's claims",
-        markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"]), index=False),
+        markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"]),
+                 index=False),
         "## CartPole from the wrong ψ (Fig. 3a)",
         "`notebooks/01_cartpole_curves.ipynb`, `figures/cartpole_curves.png`; settings in "
         "`pkpaper/experiments/cartpole_curves.py`. Seeds reaching 475, the median step at which they did, the final "

@@ -116,3 +116,20 @@ def test_cost_reading_totals_falls_and_rail_contacts_over_the_starts_by_hand():
     sentence = claims.cost_reading(claims.cost_statistics(pd.DataFrame(rows)))
     assert sentence == ("Over the 2 starts: PK-SAC fell in 4 of 4 episodes (the cart against the rail in 2); "
                         "LQR fell in 1 of 2 episodes (the cart against the rail in 0).")
+
+
+def test_idp_improvement_reads_the_prior_the_target_step_and_the_lowest_evaluation_by_hand():
+    """Four seeds; the prior (step 0) balances ⅔ of the episodes in every seed, so its IQM and interval are ⅔;
+    at 5 000 every seed balances all, at 10 000 the seeds balance 0, ⅓, ⅓ and 1 (IQM ⅓, the lowest)."""
+    from scipy import stats
+    balance = {0: (2 / 3,) * 4, 5_000: (1.0,) * 4, 10_000: (0.0, 1 / 3, 1 / 3, 1.0)}
+    returns = {0: (-5000.0, -5100.0, -4900.0, -5050.0), 5_000: (-20.0,) * 4, 10_000: (-9000.0,) * 4}
+    rows = [{"algo": name, "label": name.upper(), "kind": "eval", "seed": seed, "step": step,
+             "completed": balance[step][seed], "return": returns[step][seed]}
+            for name in ("pk-sac", "pk-td3", "pk-sac-paper", "pk-td3-paper") for step in balance for seed in range(4)]
+    table = claims.idp_improvement(pd.DataFrame(rows), by=5_000)
+    row = table.loc["pk-sac"]
+    assert row["prior balance"] == pytest.approx(2 / 3) and row["prior balance high"] == pytest.approx(2 / 3)
+    assert row["at balance"] == pytest.approx(1.0) and row["at return"] == pytest.approx(-20.0)
+    assert row["prior return"] == pytest.approx(stats.trim_mean(returns[0], 0.25))
+    assert row["lowest balance"] == pytest.approx(stats.trim_mean(balance[10_000], 0.25))
