@@ -164,6 +164,20 @@ def idp_improvement(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFr
     return pd.DataFrame(rows).T
 
 
+def idp_headroom(priors: pd.DataFrame, lqr: pd.DataFrame) -> str:
+    """One sentence: how often the double pendulum's prior (``model_knowledge_priors.csv``, the task's condition,
+    squashed as the PK actors apply it) and the exact-parameter LQR (``idp_lqr.csv``) balance from the same
+    evaluation starts of the training distribution, and how many of the exact LQR's falls hit the rail."""
+    prior = priors[(priors["env"] == DOUBLE_PENDULUM) & (priors["condition"] == "task")].iloc[0]
+    falls = lqr[lqr["fell"].astype(bool)]
+    return (f"From the {len(lqr)} starts of the training distribution on which the classical controllers are "
+            f"evaluated, the prior (the LQR on ψ₀, squashed as the PK actors apply it) balances "
+            f"{share(prior['squashed_balanced'])} and the exact-parameter LQR {share(1 - len(falls) / len(lqr))}; "
+            f"{int((falls['rail_hits'] > 0).sum())} of the exact LQR's {len(falls)} falls hit the rail. So identifying ψ "
+            "exactly would raise the prior's balance rate by that difference only; improving further takes a policy "
+            "other than the exact LQR, learned by δu or by a ψ away from the true one.")
+
+
 def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
     """Per run label and step of `steps`: the median over seeds of the training episodes a run had finished by
     that step and of those among them that fell (ended before `horizon` steps), the data from which an
@@ -647,6 +661,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables = {"cartpole": cartpole_outcomes(cartpole_logs),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
               "idp_improvement": idp_improvement(idp_logs),
+              "idp_headroom": idp_headroom(load_table("model_knowledge_priors.csv", data), load_table("idp_lqr.csv", data)),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
@@ -703,6 +718,7 @@ def render_results(data: Path = DATA) -> str:
         "fell, medians over seeds. An episode that does not fall lasts 1 000 steps, so an agent that balances finishes "
         "few episodes, and sees few falls to learn from, within a budget:",
         markdown(t["idp_experience"]),
+        t["idp_headroom"],
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "

@@ -133,3 +133,14 @@ def test_idp_improvement_reads_the_prior_the_target_step_and_the_lowest_evaluati
     assert row["at balance"] == pytest.approx(1.0) and row["at return"] == pytest.approx(-20.0)
     assert row["prior return"] == pytest.approx(stats.trim_mean(returns[0], 0.25))
     assert row["lowest balance"] == pytest.approx(stats.trim_mean(balance[10_000], 0.25))
+
+
+def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_hand():
+    """Four starts: the prior balances 0.75 of them; the exact LQR falls from one, against the rail."""
+    priors = pd.DataFrame([{"env": DOUBLE_PENDULUM, "condition": "task", "squashed_balanced": 0.75},
+                           {"env": DOUBLE_PENDULUM, "condition": "wrong", "squashed_balanced": 0.0},
+                           {"env": CARTPOLE, "condition": "task", "squashed_balanced": np.nan}])
+    lqr = pd.DataFrame({"fell": [False, True, False, False], "rail_hits": [0, 3, 0, 0]})
+    sentence = claims.idp_headroom(priors, lqr)
+    assert "From the 4 starts" in sentence and "balances 75 % and the exact-parameter LQR 75 %" in sentence
+    assert "1 of the exact LQR's 1 falls hit the rail" in sentence
