@@ -37,6 +37,11 @@ def interval(point: float, low: float, high: float, digits: int = 0) -> str:
     return f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
+def thousands(value: int) -> str:
+    """A count with a space between thousands, as the docs write numbers (``20 000``)."""
+    return f"{int(value):,}".replace(",", " ")
+
+
 def share(value: float) -> str:
     """A share as a whole percentage."""
     return f"{100 * value:.0f} %"
@@ -178,6 +183,30 @@ def idp_headroom(priors: pd.DataFrame, lqr: pd.DataFrame) -> str:
             "other than the exact LQR, learned by δu or by a ψ away from the true one.")
 
 
+def prior_phase(logs: pd.DataFrame, jobs: list[Job]) -> str:
+    """One sentence on the reading of Fig. 3b that the paper leaves open: the off-policy agents make no gradient
+    update before ``update_after`` steps (Spinning Up's 1 000), so a PK curve over the steps before it is the
+    untrained prior's. Checks, in the logs of `jobs`' PK runs, that every evaluation before that step equals the
+    run's step-0 evaluation, and says over which steps."""
+    evals = logs[logs["kind"] == "eval"]
+    starts = {job.hyperparameters().update_after for job in jobs if job.is_pk}
+    if len(starts) != 1:
+        raise ValueError(f"the PK runs start updating at different steps {sorted(starts)}")
+    start = starts.pop()
+    names = sorted({job.name for job in jobs if job.is_pk})
+    runs = evals[evals["algo"].isin(names)]
+    before = runs[runs["step"] < start]
+    first = runs[runs["step"] == 0].set_index(["algo", "seed"])["return"]
+    constant = bool((before.set_index(["algo", "seed"])["return"] == first.reindex(
+        pd.MultiIndex.from_frame(before[["algo", "seed"]]))).all())
+    before_steps = sorted(before["step"].unique())
+    return (f"A reading of Fig. 3b: the paper shows the PK agents over steps 0–1 000 only, and with Spinning Up's "
+            f"`update_after` = {thousands(start)} no gradient update happens before step {thousands(start)}, so those curves "
+            f"may be the untrained prior's. In ours, every evaluation of every PK run at steps "
+            f"{', '.join(thousands(step) for step in before_steps)} "
+            + ("equals its step-0 evaluation, the prior's." if constant else "does not all equal its step-0 evaluation."))
+
+
 def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
     """Per run label and step of `steps`: the median over seeds of the training episodes a run had finished by
     that step and of those among them that fell (ended before `horizon` steps), the data from which an
@@ -188,13 +217,13 @@ def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS
         cells = {}
         for step in steps:
             if logs.loc[logs["label"] == label, "step"].max() < step:
-                cells[f"by {step:,}".replace(",", " ")] = ""
+                cells[f"by {thousands(step)}"] = ""
                 continue
             seen = runs[runs["step"] <= step].groupby("seed")
             episodes = seen.size().reindex(runs["seed"].unique(), fill_value=0)
             falls = seen["length"].apply(lambda lengths: int((lengths < horizon).sum())).reindex(episodes.index,
                                                                                               fill_value=0)
-            cells[f"by {step:,}".replace(",", " ")] = f"{episodes.median():.0f} ({falls.median():.0f})"
+            cells[f"by {thousands(step)}"] = f"{episodes.median():.0f} ({falls.median():.0f})"
         rows[label] = cells
     return pd.DataFrame(rows).T
 
@@ -476,7 +505,7 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
     table = table.assign(variant=table["variant"].fillna(""))
     for (algo, variant), runs in table.groupby(["algo", "variant"], sort=False):
         job = Job(pendulum_validation.ENV, algo, 0, 1, variant=variant)
-        row = {(f"ours at {int(c.removeprefix('eval_')):,} steps".replace(",", " ")):
+        row = {f"ours at {thousands(c.removeprefix('eval_'))} steps":
                interval(*iqm_interval(runs[c])) for c in steps}
         row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
         if job.is_pk:
@@ -602,8 +631,8 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
                          f"balance {share(row['at balance'])} vs prior {share(row['prior balance'])} "
                          f"[{share(row['prior balance low'])}, {share(row['prior balance high'])}]")
         return holds, "; ".join(texts)
-    add(f"Double pendulum: by {IMPROVEMENT_STEP:,} steps PK agents' IQM return and balance rate lie above the prior's "
-        "95 % interval".replace(",", " "), "continues to enhance performance within a few hundred steps (§V-B)",
+    add(f"Double pendulum: by {thousands(IMPROVEMENT_STEP)} steps PK agents' IQM return and balance rate lie above the "
+        "prior's 95 % interval", "continues to enhance performance within a few hundred steps (§V-B)",
         idp_improves)
 
     def table_one(variant):
@@ -661,6 +690,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables = {"cartpole": cartpole_outcomes(cartpole_logs),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
               "idp_improvement": idp_improvement(idp_logs),
+              "idp_prior_phase": prior_phase(idp_logs, idp_curves.jobs(quick=False)),
               "idp_headroom": idp_headroom(load_table("model_knowledge_priors.csv", data), load_table("idp_lqr.csv", data)),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
@@ -711,6 +741,7 @@ def render_results(data: Path = DATA) -> str:
         "Widened initial states, the charged protocol ([environments.md](environments.md)); balance rate: the share "
         "of evaluation episodes that stayed up for all 1 000 steps.",
         markdown(idp_table(t["idp"])),
+        t["idp_prior_phase"],
         "Evaluation at step 0 (the prior, for PK agents), at 1 000 steps and at the end of each run:",
         markdown(t["idp"].reset_index().assign(step=lambda f: f["step"].map(lambda s: "" if pd.isna(s) else f"{s:.0f}")),
                  index=False),

@@ -144,3 +144,19 @@ def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_
     sentence = claims.idp_headroom(priors, lqr)
     assert "From the 4 starts" in sentence and "balances 75 % and the exact-parameter LQR 75 %" in sentence
     assert "1 of the exact LQR's 1 falls hit the rail" in sentence
+
+
+def test_prior_phase_checks_the_evaluations_before_the_first_update_by_hand():
+    from pkpaper.runner import Job
+    jobs = [Job(DOUBLE_PENDULUM, "pk-sac", seed, 2_000, eval_every=500) for seed in (0, 1)] + [
+        Job(DOUBLE_PENDULUM, "sac", 0, 2_000, eval_every=500)]
+    returns = {0: -10.0, 500: -10.0, 1_000: -5.0, 1_500: -4.0}
+    rows = [{"algo": job.name, "seed": job.seed, "kind": "eval", "step": step, "return": value}
+            for job in jobs for step, value in returns.items()]
+    logs = pd.DataFrame(rows)
+    assert claims.prior_phase(logs, jobs).endswith("at steps 0, 500 equals its step-0 evaluation, the prior's.")
+    logs.loc[(logs["algo"] == "pk-sac") & (logs["seed"] == 1) & (logs["step"] == 500), "return"] = -9.0
+    assert claims.prior_phase(logs, jobs).endswith("does not all equal its step-0 evaluation.")
+    logs.loc[(logs["algo"] == "sac") & (logs["step"] == 500), "return"] = -1.0  # a baseline's curve does not count
+    logs.loc[(logs["algo"] == "pk-sac") & (logs["seed"] == 1) & (logs["step"] == 500), "return"] = -10.0
+    assert claims.prior_phase(logs, jobs).endswith("the prior's.")
