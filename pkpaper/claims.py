@@ -164,7 +164,7 @@ def idp_improvement(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFr
             for measure, column in (("return", "return"), ("balance", "completed")):
                 row |= dict(zip((f"{prefix} {measure}", f"{prefix} {measure} low", f"{prefix} {measure} high"),
                                 iqm_interval(at[column])))
-        row["lowest balance"] = min(iqm_interval(at["completed"])[0] for step, at in run.groupby("step") if step > 0)
+        row["lowest balance"] = min(iqm_interval(group["completed"])[0] for step, group in run.groupby("step") if step > 0)
         rows[name] = row
     return pd.DataFrame(rows).T
 

@@ -45,7 +45,6 @@ import torch
 
 from pkpaper import seeding
 from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, STEPS, evaluate_in_lockstep, validate
-from pkpaper.seeding import episode_seeds
 
 
 @dataclass
@@ -346,7 +345,7 @@ class RecipeHooks:
         the units the actor forms its mean in) and the trust in the prior from it."""
         if not self.recipe.calibrate_exploration:
             return None
-        first = episode_seeds(seeding.CALIBRATION, seed, CALIBRATION_EPISODES).start
+        first = seeding.episode_seeds(seeding.CALIBRATION, seed, CALIBRATION_EPISODES).start
         result = calibrate_exploration(policy, env, self.recipe.exploration_keep, first)
         self.recipe_unit.fill_(result["sigma"] if self._MEAN_IN_ACTION_UNITS else result["fraction"])
         self.recipe_trust.fill_(max(0.0, 2 * result["prior_wins"] - 1))

@@ -12,7 +12,6 @@ import pandas as pd
 import torch
 
 from pkpaper import seeding
-from pkpaper.seeding import episode_seeds
 
 
 def seed_everything(seed: int) -> None:
@@ -129,9 +128,9 @@ class RunLog:
     def __init__(self, agent, eval_env: gym.Env, eval_episodes: int, seed: int, psi: Callable[[], dict] | None = None):
         self.agent = agent
         self.eval_env, self.eval_episodes = eval_env, eval_episodes
-        self.eval_seed = episode_seeds(seeding.EVALUATION, seed, eval_episodes).start
+        self.eval_seed = seeding.episode_seeds(seeding.EVALUATION, seed, eval_episodes).start
         self.psi = psi
-        probes = [eval_env.reset(seed=probe)[0] for probe in episode_seeds(seeding.PROBES, seed, PROBES)]
+        probes = [eval_env.reset(seed=probe)[0] for probe in seeding.episode_seeds(seeding.PROBES, seed, PROBES)]
         self.probes = torch.as_tensor(np.stack(probes), dtype=torch.float32)
         self.rows: list[dict] = []
         self.start = time.perf_counter()
