@@ -1,5 +1,5 @@
-# `make figures` redraws every figure and table from data/ and regenerates docs/results.md and
-# docs/performance.md; `make reproduce` reruns the experiments behind the paper's artifacts into data/
+# `make figures` redraws every figure and table from data/ and regenerates docs/results.md,
+# docs/performance.md and data/README.md's table of stored runs; `make reproduce` reruns the experiments behind the paper's artifacts into data/
 # and `make studies` those of the studies beyond the paper (both resumable: finished runs are kept);
 # `make test` runs the test suite and checks the notebooks' stored outputs with nbval; `make benchmarks`
 # remeasures benchmarks/results/. All build .venv from environment.txt first.

@@ -80,16 +80,17 @@ def main(argv: list[str] | None = None) -> int:
     reproduce.add_argument("--out", type=Path, default=None, help="output folder (default data/, or scratch/ if --quick)")
     _add_backend_options(reproduce)
 
-    docs = commands.add_parser("docs", help="regenerate docs/results.md from data/ and docs/performance.md from "
-                                             "benchmarks/results/ (make figures runs it)")
+    docs = commands.add_parser("docs", help="regenerate docs/results.md and data/README.md's table of stored runs from "
+                                             "data/, and docs/performance.md from benchmarks/results/ (make figures runs it)")
     docs.add_argument("--data", type=Path, default=None, help="stored results (default data/)")
 
     args = parser.parse_args(argv)
     if args.command == "docs":
-        from pkpaper.claims import write_results
+        from pkpaper.claims import write_results, write_stored_runs
         from pkpaper.performance import write_performance
         try:
             print(write_results(*([args.data] if args.data else [])))
+            print(write_stored_runs(*([args.data] if args.data else [])))
             print(write_performance())
         except FileNotFoundError as error:
             parser.error(str(error))

@@ -2,13 +2,16 @@
 (regenerated and compared with the committed files), and its tables compute what they say on
 hand-made inputs."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from pkpaper import claims, performance
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.paths import DOCS
+from pkpaper.experiments import cartpole_curves, stored_runs
+from pkpaper.paths import DATA, DOCS, runs_folder
 
 
 def test_results_page_is_what_data_gives():
@@ -160,3 +163,33 @@ def test_prior_phase_checks_the_evaluations_before_the_first_update_by_hand():
     logs.loc[(logs["algo"] == "sac") & (logs["step"] == 500), "return"] = -1.0  # a baseline's curve does not count
     logs.loc[(logs["algo"] == "pk-sac") & (logs["seed"] == 1) & (logs["step"] == 500), "return"] = -10.0
     assert claims.prior_phase(logs, jobs).endswith("the prior's.")
+
+
+def test_data_readme_lists_the_stored_runs():
+    begin, end = claims.STORED_RUNS_SECTION
+    stored = (DATA / "README.md").read_text().split(begin)[1].split(end)[0]
+    assert stored.strip() == claims.stored_runs_markdown().strip(), \
+        "data/README.md's table of stored runs is stale: run `python -m pkpaper docs` (make figures)"
+
+
+def test_stored_runs_reads_the_runs_records(tmp_path):
+    jobs = cartpole_curves.jobs(quick=False)
+    for job, commit, dirty, wall in ((jobs[0], "a" * 40, False, 3600.0), (jobs[1], "b" * 40, True, 1800.0),
+                                     (jobs[2], "a" * 40, False, 360.0)):
+        stem = job.stem(runs_folder(tmp_path))
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        stem.with_suffix(".csv").write_text("step\n")
+        stem.with_suffix(".json").write_text(json.dumps({"commit": commit, "dirty": dirty, "wall_time_s": wall}))
+    table = stored_runs(tmp_path).set_index("experiment")
+    assert table.loc["cartpole_curves"].to_dict() == {
+        "runs": len(jobs), "stored": 3, "commits": "aaaaaaa ×2, bbbbbbb ×1", "dirty": 1, "core_h": 1.6,
+        "longest_min": 60.0}
+    # idp_cost_table reads idp_curves' runs and trains none of its own
+    assert "idp_cost_table" not in table.index and table.loc["idp_curves", "stored"] == 0
+    (tmp_path / "README.md").write_text("no markers here\n")
+    with pytest.raises(ValueError, match="needs the lines"):
+        claims.write_stored_runs(tmp_path)
+    begin, end = claims.STORED_RUNS_SECTION
+    (tmp_path / "README.md").write_text(f"head\n{begin}\nold\n{end}\ntail\n")
+    text = claims.write_stored_runs(tmp_path).read_text()
+    assert text.startswith(f"head\n{begin}\n| experiment") and text.endswith(f"{end}\ntail\n") and "old" not in text
