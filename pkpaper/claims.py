@@ -500,7 +500,6 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
     step) beside the peer's return, and whether a PK agent ends level with its base algorithm (its
     final IQM at or above the lower end of the base's interval)."""
     steps = [c for c in table.columns if c.startswith("eval_")]
-    final = steps[-1]
     rows = {}
     table = table.assign(variant=table["variant"].fillna(""))
     for (algo, variant), runs in table.groupby(["algo", "variant"], sort=False):
@@ -509,10 +508,24 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
                interval(*iqm_interval(runs[c])) for c in steps}
         row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
         if job.is_pk:
-            base = table.loc[(table["algo"] == job.base_algo) & (table["variant"] == ""), final]
-            row["level with its base?"] = "yes" if iqm(runs[final]) >= iqm_interval(base)[1] else "no"
+            row["level with its base?"] = "yes" if level_with_base(table, algo, variant)["level"] else "no"
         rows[job.label] = row
     return pd.DataFrame(rows).T.fillna("")
+
+
+def level_with_base(table: pd.DataFrame, algo: str, variant: str = "") -> dict:
+    """Whether the PK runs (`algo`, `variant`) of ``pendulum_validation.csv`` end level with their base
+    algorithm's runs: their IQM final return at or above the lower end of the base's 95 % interval.
+    Returns ``{"level", "pk": IQM, "base": IQM, "base low": the interval's lower end}``."""
+    final = [c for c in table.columns if c.startswith("eval_")][-1]
+    variants = table["variant"].fillna("")
+    base_algo = Job(pendulum_validation.ENV, algo, 0, 1).base_algo
+    runs = table.loc[(table["algo"] == algo) & (variants == variant), final]
+    base = table.loc[(table["algo"] == base_algo) & (variants == ""), final]
+    if runs.empty or base.empty:
+        raise ValueError(f"pendulum_validation.csv has no runs of {algo!r} variant {variant!r} or of {base_algo!r}")
+    base_iqm, base_low, _ = iqm_interval(base)
+    return {"level": bool(iqm(runs) >= base_low), "pk": iqm(runs), "base": base_iqm, "base low": base_low}
 
 
 SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
@@ -556,11 +569,12 @@ def sb3_agreement(table: pd.DataFrame, ours: str = "pk-sac", theirs: str = "pk-s
 # the paper's claims, checked
 
 def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame, mecanum: pd.DataFrame,
-                 variation: pd.DataFrame, improvement_by: pd.DataFrame) -> pd.DataFrame:
+                 variation: pd.DataFrame, improvement_by: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame:
     """The paper's claims with ours as printed and with the recipe, and whether each holds.
 
     Arguments: :func:`cartpole_outcomes`, :func:`idp_evaluations`, :func:`cost_statistics`,
-    :func:`mecanum_costs`, :func:`action_variation`, :func:`idp_improvement`."""
+    :func:`mecanum_costs`, :func:`action_variation`, :func:`idp_improvement`, and
+    ``pendulum_validation.csv``."""
     rows = []
 
     def add(claim, paper, check: Callable[[str], tuple[bool, str]]):
@@ -677,6 +691,18 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
                        f"δω {ours['δω TV mean']:.2f} vs {sac['δω TV mean']:.2f}")
     add("Mecanum: PK-SAC's actions vary less than SAC's (total variation from the lower start)",
         "less fluctuation than SAC (Fig. 6)", smooth)
+
+    def weak_prior(variant):
+        texts, holds = [], True
+        for pk in ("pk-sac", "pk-td3"):
+            level = level_with_base(pendulum, pk, variant)
+            holds &= level["level"]
+            texts.append(f"{pk.upper()} {level['pk']:.0f} vs {pk.removeprefix('pk-').upper()} {level['base']:.0f} "
+                         f"(its interval from {level['base low']:.0f})")
+        return holds, "; ".join(texts)
+    add("Pendulum-v1, a weak prior (an LQR at the upright cannot swing up): PK-SAC and PK-TD3 end level with SAC / "
+        "TD3 (final IQM return at or above the lower end of the base's 95 % interval)",
+        "(our check; not in the paper)", weak_prior)
     return pd.DataFrame(rows)
 
 
@@ -707,7 +733,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     pg_jobs = [job for job in cartpole_curves.jobs(quick=False) if job.algo in ("pg", "pk-pg") and not job.variant]
     tables["policy_gradient"] = policy_gradient_table(load_runs(model_knowledge.ppo_jobs(quick=False) + pg_jobs, data))
     tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
-    tables["pendulum"] = pendulum_table(load_table("pendulum_validation.csv", data))
+    tables["pendulum_runs"] = load_table("pendulum_validation.csv", data)
+    tables["pendulum"] = pendulum_table(tables["pendulum_runs"])
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
@@ -727,7 +754,8 @@ def render_results(data: Path = DATA) -> str:
         "settings, as in the paper) and **with the recipe** ([recipe.md](recipe.md)). The notebooks in `notebooks/` "
         "draw the figures from the same data.",
         "## The paper's claims",
-        markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"]),
+        markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"],
+                              t["pendulum_runs"]),
                  index=False),
         "## CartPole from the wrong ψ (Fig. 3a)",
         "`notebooks/01_cartpole_curves.ipynb`, `figures/cartpole_curves.png`; settings in "

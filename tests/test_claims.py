@@ -193,3 +193,18 @@ def test_stored_runs_reads_the_runs_records(tmp_path):
     (tmp_path / "README.md").write_text(f"head\n{begin}\nold\n{end}\ntail\n")
     text = claims.write_stored_runs(tmp_path).read_text()
     assert text.startswith(f"head\n{begin}\n| experiment") and text.endswith(f"{end}\ntail\n") and "old" not in text
+
+
+def test_level_with_base_by_hand():
+    finals = {("sac", ""): [-100, -110, -120], ("td3", ""): [-100, -110, -120], ("pk-sac", ""): [-100, -105, -110],
+              ("pk-td3", ""): [-500, -600, -700], ("pk-td3", "paper"): [-110, -115, -120]}
+    table = pd.DataFrame([{"algo": algo, "variant": variant or np.nan, "seed": seed, "eval_0": -1000.0, "eval_20000": value}
+                          for (algo, variant), values in finals.items() for seed, value in enumerate(values)])
+    assert claims.level_with_base(table, "pk-sac")["level"] and claims.level_with_base(table, "pk-td3", "paper")["level"]
+    level = claims.level_with_base(table, "pk-td3")
+    assert not level["level"] and level["pk"] == pytest.approx(-600) and level["base"] == pytest.approx(-110)
+    assert -120 <= level["base low"] <= -110
+    assert claims.pendulum_table(table)["level with its base?"].to_dict() == {
+        "SAC": "", "TD3": "", "PK-SAC": "yes", "PK-TD3": "no", "PK-TD3 (as printed)": "yes"}
+    with pytest.raises(ValueError, match="no runs of 'pk-sac' variant 'paper'"):
+        claims.level_with_base(table, "pk-sac", "paper")
