@@ -150,13 +150,14 @@ KEEP_MARGIN = 0.1
 """How far (as a share) the IQM balance rate may fall below the prior's and the prior still count as kept."""
 
 
-def idp_improvement(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
-    """Per PK run name on the double pendulum (with the recipe and as printed), IQMs [95 %] over seeds of the
-    return and of the balance rate (the per-seed share of balanced evaluation episodes, ``completed``): at step 0
-    (the prior), at step `by`, and the lowest IQM balance rate over the evaluations after step 0."""
+def idp_improvement(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP,
+                    names=("pk-sac", "pk-td3", _as_printed("pk-sac"), _as_printed("pk-td3"))) -> pd.DataFrame:
+    """Per PK run name of `names` on the double pendulum (default: with the recipe and as printed), IQMs [95 %] over
+    seeds of the return and of the balance rate (the per-seed share of balanced evaluation episodes, ``completed``):
+    at step 0 (the prior), at step `by`, and the lowest IQM balance rate over the evaluations after step 0."""
     evals = logs[logs["kind"] == "eval"]
     rows = {}
-    for name in ("pk-sac", "pk-td3", _as_printed("pk-sac"), _as_printed("pk-td3")):
+    for name in names:
         run = evals[evals["algo"] == name]
         row = {"label": run["label"].iloc[0]}
         for step, prefix in ((0, "prior"), (by, "at")):
@@ -181,6 +182,28 @@ def idp_headroom(priors: pd.DataFrame, lqr: pd.DataFrame) -> str:
             f"{int((falls['rail_hits'] > 0).sum())} of the exact LQR's {len(falls)} falls hit the rail. So identifying ψ "
             "exactly would raise the prior's balance rate by that difference only; improving further takes a policy "
             "other than the exact LQR, learned by δu or by a ψ away from the true one.")
+
+
+EXACT_START = model_knowledge.PREFIX + "eps-0"
+"""The model-knowledge condition whose PK agents start from the exact ψ: the ablation of the double pendulum's
+improvement target (is ψ's error what keeps the agents from improving?)."""
+
+
+def idp_exact_start(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
+    """One sentence: whether the double pendulum's PK agents with the recipe improve on their prior by step `by`
+    when they start from the exact ψ (the logs of the model-knowledge condition :data:`EXACT_START`), by the test
+    of the claims table's improvement row (return and balance rate above the prior's 95 % interval)."""
+    table = idp_improvement(logs, by, names=[f"{pk}-{EXACT_START}" for pk in ("pk-sac", "pk-td3")])
+    parts = []
+    for name, row in table.iterrows():
+        improved = row["at return"] > row["prior return high"] and row["at balance"] > row["prior balance high"]
+        parts.append(f"{name.split('-')[1].upper()} balances {share(row['prior balance'])} at step 0 and "
+                     f"{share(row['at balance'])} at {thousands(by)} (return "
+                     f"{interval(row['prior return'], row['prior return low'], row['prior return high'])} → "
+                     f"{row['at return']:.0f}; {'above' if improved else 'not above'} the prior's interval)")
+    return ("The same test on the PK agents of the model-knowledge study started from the exact ψ (its condition "
+            f"`{EXACT_START.removeprefix(model_knowledge.PREFIX)}`), which asks whether ψ's error is what keeps them from "
+            f"improving: PK-{parts[0]}; PK-{parts[1]}.")
 
 
 def prior_phase(logs: pd.DataFrame, jobs: list[Job]) -> str:
@@ -718,6 +741,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "idp_improvement": idp_improvement(idp_logs),
               "idp_prior_phase": prior_phase(idp_logs, idp_curves.jobs(quick=False)),
               "idp_headroom": idp_headroom(load_table("model_knowledge_priors.csv", data), load_table("idp_lqr.csv", data)),
+              "idp_exact_start": idp_exact_start(load_runs(
+                  [job for job in model_knowledge.pk_jobs(quick=False)
+                   if job.env_id == DOUBLE_PENDULUM and job.variant == EXACT_START], data)),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
@@ -778,6 +804,7 @@ def render_results(data: Path = DATA) -> str:
         "few episodes, and sees few falls to learn from, within a budget:",
         markdown(t["idp_experience"]),
         t["idp_headroom"],
+        t["idp_exact_start"],
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "

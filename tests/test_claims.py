@@ -208,3 +208,16 @@ def test_level_with_base_by_hand():
         "SAC": "", "TD3": "", "PK-SAC": "yes", "PK-TD3": "no", "PK-TD3 (as printed)": "yes"}
     with pytest.raises(ValueError, match="no runs of 'pk-sac' variant 'paper'"):
         claims.level_with_base(table, "pk-sac", "paper")
+
+
+def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_hand():
+    name = lambda pk: f"{pk}-{claims.EXACT_START}"  # noqa: E731
+    rows = []
+    for pk, at_5000 in (("pk-sac", (-100.0, 1.0)), ("pk-td3", (-5000.0, 0.0))):
+        for seed in range(5):
+            for step, (ret, completed) in ((0, (-3000.0 - 100 * seed, 0.6)), (2500, (-3000.0, 0.6)), (5000, at_5000)):
+                rows.append({"algo": name(pk), "label": pk, "seed": seed, "kind": "eval", "step": step,
+                             "return": ret, "completed": completed})
+    reading = claims.idp_exact_start(pd.DataFrame(rows))
+    assert "PK-SAC balances 60 % at step 0 and 100 % at 5 000" in reading and "-100; above the prior's interval" in reading
+    assert "PK-TD3 balances 60 % at step 0 and 0 % at 5 000" in reading and "-5000; not above" in reading
