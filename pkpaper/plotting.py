@@ -40,12 +40,13 @@ def save_figure(fig: plt.Figure, name: str) -> list[Path]:
     return paths
 
 
-def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None, **kwargs) -> None:
-    """IQM against steps with its 95 % interval as a band; `curve` has columns step, iqm, low, high.
-    The colour is `color`, else the :data:`COLORS` entry of `name`."""
+def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None, band_alpha: float = 0.2,
+                        **kwargs) -> None:
+    """IQM against steps with its 95 % interval as a band of opacity `band_alpha`; `curve` has columns step,
+    iqm, low, high. The colour is `color`, else the :data:`COLORS` entry of `name`."""
     color = color or COLORS.get(name)
     ax.plot(curve["step"], curve["iqm"], color=color, label=name, lw=1.8 if name.startswith("PK") else 1.3, **kwargs)
-    ax.fill_between(curve["step"], curve["low"], curve["high"], color=color, alpha=0.2, lw=0)
+    ax.fill_between(curve["step"], curve["low"], curve["high"], color=color, alpha=band_alpha, lw=0)
 
 
 def reference_line(ax: plt.Axes, value: float, name: str) -> None:
