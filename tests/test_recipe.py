@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pkpaper.agents import PPO, SAC, TD3, VPG, PPOConfig, SACConfig, TD3Config, VPGConfig, evaluate_policy, train_off_policy
-from pkpaper.envs import CARTPOLE
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import reproduce
 from pkpaper.experiments import pk_ablation
 from pkpaper.lqr import LQRPolicy
@@ -179,6 +179,21 @@ def test_ablation_quick_mode_end_to_end(tmp_path):
             for v in pk_ablation.QUICK_VARIANTS}
     assert set(logs["paper"]["algo"]) == {"pk-td3-ablation-paper"}
     assert logs["paper"]["act_noise"].dropna().eq(0.1).all()
+
+
+def test_ablation_aggregate_by_hand():
+    """Five double-pendulum runs of one variant: IQMs over seeds (the mean of the middle three of five) of the
+    final and the lowest balance rate, the worst return over the prior's, and the seeds that reached 475 (none)."""
+    rows = [{"env": DOUBLE_PENDULUM, "variant": "recipe", "algo": "pk-sac", "seed": seed, "prior_return": -100.0,
+             "prior_balance": 0.6, "steps_to_threshold": np.nan, "min_return": -100.0 * ratio, "min_balance": lowest,
+             "final_return": -50.0, "final_balance": final, "mean_return": -80.0, "exploration": 0.05}
+            for seed, (ratio, lowest, final) in enumerate(((1.0, 0.0, 0.2), (2.0, 0.2, 0.4), (3.0, 0.4, 0.6),
+                                                           (4.0, 0.6, 0.8), (5.0, 0.8, 1.0)))]
+    row = pk_ablation.aggregate(pd.DataFrame(rows)).loc[(DOUBLE_PENDULUM, "PK-SAC", "recipe")]
+    assert row["final balance"] == pytest.approx(0.6) and row["lowest balance"] == pytest.approx(0.4)
+    assert row["min / prior"] == pytest.approx(3.0) and row["final return"] == pytest.approx(-50.0)
+    assert row["lowest balance low"] <= 0.4 <= row["lowest balance high"] and row["final return low"] == pytest.approx(-50.0)
+    assert row["reached 475"] == "0/5" and row["prior balance"] == pytest.approx(0.6) and row["exploration"] == 0.05
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])

@@ -112,18 +112,19 @@ def summarise(out: Path, quick: bool) -> None:
 def aggregate(table: pd.DataFrame) -> pd.DataFrame:
     """Per task, algorithm and variant, over seeds (``pk_ablation.csv`` rows): how many reached 475
     and the median steps to 475 among those (CartPole), the IQM [95 % bootstrap interval] of the final
-    return, of the final balance rate and of the minimum evaluation after step 0 relative to the
-    prior's return, the IQM of the prior's balance rate and of the mean return, and the median
-    calibrated exploration scale."""
+    return, of the final balance rate, of the lowest balance rate after step 0 and of the minimum evaluation
+    after step 0 relative to the prior's return, the IQM of the prior's balance rate and of the mean return,
+    and the median calibrated exploration scale."""
     rows = []
     for (env, algo, variant), runs in table.groupby(["env", "algo", "variant"], sort=False):
-        final, balance = iqm_interval(runs["final_return"]), iqm_interval(runs["final_balance"])
+        final, balance, lowest = (iqm_interval(runs[column]) for column in ("final_return", "final_balance", "min_balance"))
         ratio = iqm_interval(runs["min_return"] / runs["prior_return"])
         rows.append({"env": env, "algo": algo.upper(), "variant": LABELS[variant],
                      "reached 475": f"{int(runs['steps_to_threshold'].notna().sum())}/{len(runs)}",
                      "median steps to 475": runs["steps_to_threshold"].median(),
-                     "final return": final[0], "final low": final[1], "final high": final[2],
+                     "final return": final[0], "final return low": final[1], "final return high": final[2],
                      "final balance": balance[0], "final balance low": balance[1], "final balance high": balance[2],
+                     "lowest balance": lowest[0], "lowest balance low": lowest[1], "lowest balance high": lowest[2],
                      "prior balance": iqm_interval(runs["prior_balance"])[0],
                      "min / prior": ratio[0], "min / prior low": ratio[1], "min / prior high": ratio[2],
                      "mean return": iqm_interval(runs["mean_return"])[0], "exploration": runs["exploration"].median()})
