@@ -65,6 +65,22 @@ def frozen(parameters: Iterable[torch.nn.Parameter]) -> Iterator[None]:
             p.requires_grad_(True)
 
 
+def critic_step(agent, batch: dict[str, torch.Tensor], backup: torch.Tensor) -> dict[str, float]:
+    """One step of the agent's ``q_optimizer`` on its twin critics' squared error to `backup`, then the
+    actor's ``fit_model(batch)`` (:class:`~pkpaper.networks.ActorHooks`: a PK actor's fit of ψ; nothing for
+    an MLP actor); returns ``{"loss_q"}`` and, when the fit stepped, ``"loss_fit"``."""
+    o, a = batch["obs"], batch["act"]
+    loss_q = ((agent.q1(o, a) - backup) ** 2).mean() + ((agent.q2(o, a) - backup) ** 2).mean()
+    agent.q_optimizer.zero_grad()
+    loss_q.backward()
+    agent.q_optimizer.step()
+    info = {"loss_q": float(loss_q.detach())}
+    fit = agent.actor.fit_model(batch)
+    if fit is not None:
+        info["loss_fit"] = fit
+    return info
+
+
 def actor_step(actor, optimizer: torch.optim.Optimizer, loss: torch.Tensor, obs: torch.Tensor, q: torch.Tensor,
                critic: Callable[[torch.Tensor], torch.Tensor]) -> float:
     """One step of `optimizer` on the actor's `loss` plus the actor's own ``regularizer(obs, mean |q|,

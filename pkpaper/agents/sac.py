@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pkpaper.agents.common import POSITIVE, validate
-from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, frozen
+from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, critic_step, frozen
 from pkpaper.networks import QCritic, SquashedGaussianActor
 
 
@@ -76,19 +76,12 @@ class SAC:
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
         alpha = self.log_alpha.exp().detach()
-        o, a, r, o2, d = batch["obs"], batch["act"], batch["rew"], batch["next_obs"], batch["done"]
+        o, r, o2, d = batch["obs"], batch["rew"], batch["next_obs"], batch["done"]
         with torch.no_grad():
             a2, logp2 = self.actor(o2)
             q_targ = torch.min(self.q1_targ(o2, a2), self.q2_targ(o2, a2))
             backup = r + c.gamma * (1 - d) * (q_targ - alpha * logp2)
-        loss_q = ((self.q1(o, a) - backup) ** 2).mean() + ((self.q2(o, a) - backup) ** 2).mean()
-        self.q_optimizer.zero_grad()
-        loss_q.backward()
-        self.q_optimizer.step()
-        info = {"loss_q": float(loss_q.detach())}
-        fit = self.actor.fit_model(batch)
-        if fit is not None:
-            info["loss_fit"] = fit
+        info = critic_step(self, batch, backup)
         if self.actor.trains(self.updates):
             info.update(self._update_actor(o, alpha))
         self.updates += 1

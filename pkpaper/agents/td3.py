@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pkpaper.agents.common import COUNT, NON_NEGATIVE, OPEN_UNIT, validate
-from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, frozen
+from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, critic_step, frozen
 from pkpaper.networks import DeterministicActor, QCritic
 
 
@@ -73,21 +73,14 @@ class TD3:
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         c = self.config
-        o, a, r, o2, d = batch["obs"], batch["act"], batch["rew"], batch["next_obs"], batch["done"]
+        o, r, o2, d = batch["obs"], batch["rew"], batch["next_obs"], batch["done"]
         with torch.no_grad():
             a_targ = self.actor_targ(o2)
             noise = (c.target_noise * self.act_limit * torch.randn_like(a_targ)).clamp(
                 -c.noise_clip * self.act_limit, c.noise_clip * self.act_limit)
             a2 = (a_targ + noise).clamp(-self.act_limit, self.act_limit)
             backup = r + c.gamma * (1 - d) * torch.min(self.q1_targ(o2, a2), self.q2_targ(o2, a2))
-        loss_q = ((self.q1(o, a) - backup) ** 2).mean() + ((self.q2(o, a) - backup) ** 2).mean()
-        self.q_optimizer.zero_grad()
-        loss_q.backward()
-        self.q_optimizer.step()
-        info = {"loss_q": float(loss_q.detach())}
-        fit = self.actor.fit_model(batch)
-        if fit is not None:
-            info["loss_fit"] = fit
+        info = critic_step(self, batch, backup)
         trains = self.actor.trains(self.updates)
         self.updates += 1
         if self.updates % c.policy_delay == 0:
