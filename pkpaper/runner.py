@@ -282,11 +282,36 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     return csv
 
 
+RECIPE_FIELDS_ADDED_OFF = {"psi_fit": False, "linear_region": False, "prior_within_exploration": False}
+"""Recipe fields that are on by default today but were added switched off: a run whose JSON record lacks one
+trained before it existed, that is without it. A field missing from a record and not named here takes its
+default, which is what the recipe did before it existed."""
+
+
+def recorded_job(job: Job, out: Path) -> Job:
+    """`job` with the recipe its finished run recorded (``seed<S>.json``), so that a PK actor is rebuilt as it
+    trained even when the recipe's defaults have changed since; `job` itself for a baseline or a run without
+    a record. A record with a field this :class:`~pkpaper.recipe.Recipe` does not have is an error."""
+    record = job.stem(out).with_suffix(".json")
+    recipe = json.loads(record.read_text()).get("recipe") if job.is_pk and record.exists() else None
+    if recipe is None:
+        return job
+    unknown = set(recipe) - _RECIPE_FIELDS
+    if unknown:
+        raise ValueError(f"{record} was trained with recipe field(s) {sorted(unknown)}, which this version's Recipe "
+                         "does not have: rebuild it with the commit its record names")
+    defaults = dataclasses.asdict(Recipe())
+    recorded = {name: recipe.get(name, RECIPE_FIELDS_ADDED_OFF.get(name, defaults[name])) for name in _RECIPE_FIELDS}
+    return dataclasses.replace(job, config={**job.config, **recorded})
+
+
 def load_agent(job: Job, out: Path):
-    """Rebuild the agent of a finished `job` with its saved final actor (for evaluation)."""
+    """Rebuild the agent of a finished `job` with its saved final actor (for evaluation), a PK actor with the
+    recipe its run recorded (:func:`recorded_job`)."""
     weights = job.stem(out).with_suffix(".pt")
     if not weights.exists():
         raise FileNotFoundError(f"no saved policy {weights}: run the job first (python -m pkpaper sweep …)")
+    job = recorded_job(job, out)
     seed_everything(job.seed)
     env = job.make_env()
     agent, _ = build_agent(job, env)

@@ -8,6 +8,7 @@ import pytest
 from pkpaper.__main__ import main
 from pkpaper.agents import evaluate_policy
 from pkpaper.envs import CARTPOLE
+from pkpaper.recipe import Recipe
 from pkpaper.runner import ALGORITHMS, Job, load_agent, load_log, run, sweep
 from pkpaper.seeding import EVALUATION, episode_seeds
 
@@ -155,3 +156,27 @@ def test_recipe_runs_record_their_calibration(tmp_path):
     assert record["hyperparameters"]["act_noise"] == 0.1  # the config keeps the stock value; the agent uses σ
     log = pd.read_csv(tmp_path / "pkpaper__CartPoleContinuous-v0" / "pk-td3" / "seed0.csv")
     assert set(log["act_noise"].dropna()) == {calibration["fraction"]}
+
+
+def test_load_agent_rebuilds_a_pk_actor_with_the_recipe_its_run_recorded(tmp_path):
+    job = short_job("pk-td3", steps=200)
+    run(job, tmp_path, progress=False)
+    record_path = job.stem(tmp_path).with_suffix(".json")
+    record = json.loads(record_path.read_text())
+    assert load_agent(job, tmp_path).actor.recipe == job.recipe()
+    # a run trained under other defaults: its recorded values win over today's
+    record["recipe"].update(residual_penalty=0.25, linear_region=False)
+    record_path.write_text(json.dumps(record))
+    recipe = load_agent(job, tmp_path).actor.recipe
+    assert recipe.residual_penalty == 0.25 and not recipe.linear_region and recipe.psi_fit == job.recipe().psi_fit
+    # a run recorded before prior_within_exploration existed trained without it; a field it lacks that was added
+    # at its neutral default takes that default
+    del record["recipe"]["prior_within_exploration"], record["recipe"]["exploration_reference"]
+    record_path.write_text(json.dumps(record))
+    recipe = load_agent(job, tmp_path).actor.recipe
+    assert not recipe.prior_within_exploration and recipe.exploration_reference == Recipe().exploration_reference
+    record["recipe"]["retired_field"] = 1.0
+    record_path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"recipe field\(s\) \['retired_field'\]"):
+        load_agent(job, tmp_path)
+

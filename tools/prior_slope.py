@@ -1,8 +1,9 @@
 """How much of the time a stored PK run's prior acts inside its linear range: the measurement behind
 ``Recipe.linear_region``.
 
-For seeds 0–2 of the stored SAC, TD3, PK-SAC and PK-TD3 runs on CartPole, the double pendulum and
-Pendulum-v1 (``data/runs/``; PK with the recipe, and on Pendulum-v1 also its variants), rolls out 5
+For seeds 0–2 of the stored SAC, TD3, PK-SAC and PK-TD3 runs on CartPole, the double pendulum,
+Pendulum-v1 and the Mecanum track (``data/runs/``; PK with the recipe, and on Pendulum-v1 also its variants;
+the Mecanum task is held out from the recipe's selection, and measured here only), rolls out 5
 episodes of the run's final actor, deterministic, and for the PK runs with the recipe also of the
 initial prior with the run's calibrated exploration noise (pre-tanh; the states its first replay data
 hold). Over the visited states it records the mean slope 1 − tanh² of the whole pre-tanh mean (the factor
@@ -22,8 +23,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.experiments import cartpole_curves, idp_curves, pendulum_validation
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.experiments import cartpole_curves, idp_curves, mecanum_tracking, pendulum_validation
 from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import build_agent, load_agent
 
@@ -69,9 +70,9 @@ def row(job, policy: str, prior: np.ndarray | None, mean: np.ndarray) -> dict:
 
 def main() -> None:
     torch.set_num_threads(1)
-    jobs = cartpole_curves.jobs(False) + idp_curves.jobs(False) + pendulum_validation.jobs(False)
+    jobs = cartpole_curves.jobs(False) + idp_curves.jobs(False) + pendulum_validation.jobs(False) + mecanum_tracking.jobs(False)
     rows = []
-    for env_id in (CARTPOLE, DOUBLE_PENDULUM, pendulum_validation.ENV):
+    for env_id in (CARTPOLE, DOUBLE_PENDULUM, pendulum_validation.ENV, MECANUM):
         chosen = [j for j in jobs if j.env_id == env_id and j.seed < 3 and j.algo in ("sac", "td3", "pk-sac", "pk-td3")
                   and (j.variant == "" or env_id == pendulum_validation.ENV)]
         for job in chosen:
