@@ -831,7 +831,8 @@ def render_results(data: Path = DATA) -> str:
         markdown(t["selection"]),
         selection_verdict(t["selection"]),
         "## Ablation of the recipe",
-        "`notebooks/05_pk_ablation.ipynb`, `figures/pk_ablation.png` (curves) and `figures/pk_ablation_summary.png` (every variant); settings in `pkpaper/experiments/pk_ablation.py`. Per variant, IQMs over "
+        "`notebooks/05_pk_ablation.ipynb`, `figures/pk_ablation.png` (curves) and `figures/pk_ablation_summary.png` "
+        "(every variant); settings in `pkpaper/experiments/pk_ablation.py`. Per variant, IQMs over "
         "seeds: on CartPole the seeds reaching 475 (median step); on the double pendulum the prior's balance rate → "
         "the final one; on both the worst evaluation return after step 0 over the prior's (for the double pendulum's "
         "negative returns, above 1 is worse).",
