@@ -34,7 +34,7 @@ reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
 
 studies: $(STAMP)
-	$(BIN)/python -m pkpaper reproduce recipe_selection pk_ablation model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines
+	$(BIN)/python -m pkpaper reproduce recipe_selection pk_ablation model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines mecanum_parts
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg

@@ -1,6 +1,8 @@
 """The experiment pipeline end to end in quick mode (train → summaries), resumability, and the
 result helpers the notebooks use."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -48,3 +50,17 @@ def test_quick_mode_never_writes_into_data_and_names_are_checked():
         reproduce(["cartpole_curves"], quick=True, out=DATA)
     with pytest.raises(ValueError, match="unknown experiment"):
         reproduce(["fig9"], quick=True)
+
+
+def test_mecanum_parts_trains_the_recipe_less_its_weak_prior_parts_and_evaluates_them_on_real(tmp_path):
+    from pkpaper.experiments import mecanum_parts
+    from pkpaper.paths import runs_folder
+
+    reproduce(["mecanum_parts"], quick=True, out=tmp_path, workers=2, progress=False)
+    recipes = {job.variant: json.loads(job.stem(runs_folder(tmp_path)).with_suffix(".json").read_text())["recipe"]
+               for job in mecanum_parts.jobs(quick=True)}
+    assert recipes["no-prior-bound"]["prior_within_exploration"] is False and recipes["no-prior-bound"]["linear_region"]
+    assert not recipes["no-linear-region"]["prior_within_exploration"] and not recipes["no-linear-region"]["linear_region"]
+    table = pd.read_csv(tmp_path / "mecanum_parts.csv")
+    assert set(table["policy"]) == {"lqr", "pk-sac-no-prior-bound", "pk-sac-no-linear-region"}
+    assert set(table["start"]) == {"upper", "lower"} and len(table) == 6 and (table["cost"] > 0).all()

@@ -74,10 +74,12 @@ def rollout(policy, start: str, config: str = EVAL_CONFIG, seed: int = EVAL_SEED
     return pd.DataFrame(rows)
 
 
-def summarise(out: Path, quick: bool) -> None:
-    task = TASKS[MECANUM]
-    policies = [(LQR, None, LQRPolicy(task.controller(), -1, 1))]
-    for job in jobs(quick):
+def tracking(jobs_: list[Job], out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The nominal LQR's and each finished job's final deterministic policy's episode on the ``"real"``
+    configuration from each start: one row per episode (policy, seed, start, cost, length, terminated) and one
+    per step of them (pose, commands, increments, cost)."""
+    policies = [(LQR, None, LQRPolicy(TASKS[MECANUM].controller(), -1, 1))]
+    for job in jobs_:
         agent = load_agent(job, runs_folder(out))
         policies.append((job.name, job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
     episodes, steps = [], []
@@ -87,6 +89,11 @@ def summarise(out: Path, quick: bool) -> None:
             steps.append(trajectory)
             episodes.append({"policy": name, "seed": seed, "start": start, "cost": trajectory["cost"].sum(),
                              "length": len(trajectory), "terminated": bool(trajectory["terminated"].iloc[-1])})
-    pd.DataFrame(episodes).to_csv(Path(out) / "mecanum_tracking.csv", index=False, float_format="%.6g")
     columns = ["policy", "seed", "start", "step", "x", "y", "theta", "v", "omega", "dv", "domega", "cost"]
-    pd.concat(steps)[columns].to_csv(Path(out) / "mecanum_trajectories.csv", index=False, float_format="%.6g")
+    return pd.DataFrame(episodes), pd.concat(steps)[columns]
+
+
+def summarise(out: Path, quick: bool) -> None:
+    episodes, steps = tracking(jobs(quick), out)
+    episodes.to_csv(Path(out) / "mecanum_tracking.csv", index=False, float_format="%.6g")
+    steps.to_csv(Path(out) / "mecanum_trajectories.csv", index=False, float_format="%.6g")
