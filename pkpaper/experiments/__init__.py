@@ -133,11 +133,10 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
     short hash with its number of runs, most runs first), ``dirty`` (runs trained from a tree with
     uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of one core) and
     ``longest_min`` (the longest run, in minutes)."""
-    seen: set[Path] = set()
-    rows = []
+    experiments, seen, rows = _experiments(), set(), []
     for name in EXPERIMENTS + STUDIES:
         records = []
-        jobs = [job for job in _unique(_experiments()[name].jobs(False)) if job.stem(Path()) not in seen]
+        jobs = [job for job in _unique(experiments[name].jobs(False)) if job.stem(Path()) not in seen]
         seen |= {job.stem(Path()) for job in jobs}
         if not jobs:  # an experiment that reads others' runs or trains nothing
             continue
