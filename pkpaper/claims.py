@@ -193,17 +193,19 @@ def idp_exact_start(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
     """One sentence: whether the double pendulum's PK agents with the recipe improve on their prior by step `by`
     when they start from the exact ψ (the logs of the model-knowledge condition :data:`EXACT_START`), by the test
     of the claims table's improvement row (return and balance rate above the prior's 95 % interval)."""
-    table = idp_improvement(logs, by, names=[f"{pk}-{EXACT_START}" for pk in ("pk-sac", "pk-td3")])
+    algorithms = ("pk-sac", "pk-td3")
+    table = idp_improvement(logs, by, names=[f"{pk}-{EXACT_START}" for pk in algorithms])
     parts = []
-    for name, row in table.iterrows():
+    for pk in algorithms:
+        row = table.loc[f"{pk}-{EXACT_START}"]
         improved = row["at return"] > row["prior return high"] and row["at balance"] > row["prior balance high"]
-        parts.append(f"{name.split('-')[1].upper()} balances {share(row['prior balance'])} at step 0 and "
+        parts.append(f"{pk.upper()} balances {share(row['prior balance'])} at step 0 and "
                      f"{share(row['at balance'])} at {thousands(by)} (return "
                      f"{interval(row['prior return'], row['prior return low'], row['prior return high'])} → "
                      f"{row['at return']:.0f}; {'above' if improved else 'not above'} the prior's interval)")
     return ("The same test on the PK agents of the model-knowledge study started from the exact ψ (its condition "
             f"`{EXACT_START.removeprefix(model_knowledge.PREFIX)}`), which asks whether ψ's error is what keeps them from "
-            f"improving: PK-{parts[0]}; PK-{parts[1]}.")
+            f"improving: {'; '.join(parts)}.")
 
 
 def prior_phase(logs: pd.DataFrame, jobs: list[Job]) -> str:
@@ -542,7 +544,7 @@ def level_with_base(table: pd.DataFrame, algo: str, variant: str = "") -> dict:
     Returns ``{"level", "pk": IQM, "base": IQM, "base low": the interval's lower end}``."""
     final = [c for c in table.columns if c.startswith("eval_")][-1]
     variants = table["variant"].fillna("")
-    base_algo = Job(pendulum_validation.ENV, algo, 0, 1).base_algo
+    base_algo = algo.removeprefix("pk-")
     runs = table.loc[(table["algo"] == algo) & (variants == variant), final]
     base = table.loc[(table["algo"] == base_algo) & (variants == ""), final]
     if runs.empty or base.empty:
