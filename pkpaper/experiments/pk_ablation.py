@@ -37,11 +37,16 @@ PARTS = {
     "psi-region": ("trust region", {"action_radius": None}),
     "slow-psi": ("ψ's slow learning rate", {"psi_lr_scale": 1.0}),
     "psi-fit": ("ψ fit", {"psi_fit": False}),
+    "linear-region": ("δu penalty × prior's slope", {"linear_region": False}),
+    "prior-bound": ("prior σ inside the box", {"prior_within_exploration": False}),
     "trust": ("trust scaling", {"trust_scaled": False}),
     "warmup": ("critic warm-up", {"critic_warmup": 0}),
     "calibration": ("calibration", {"calibrate_exploration": False}),
 }
 """Part name → (display name, the override that removes it from the recipe)."""
+
+SQUASHED_ONLY = ("linear-region", "prior-bound")
+"""Parts that act on a squashed actor only: PK-PG does not run their variants, which would repeat its recipe's."""
 
 
 def variants(recipe: Recipe | None = None) -> dict[str, dict]:
@@ -85,7 +90,7 @@ def jobs(quick: bool) -> list[Job]:
     return [Job(env, algo, seed, STEPS[env, algo], config=config, eval_every=EVAL_EVERY[env, algo], eval_episodes=5,
                 variant=PREFIX + variant)
             for env, algorithms in ALGORITHMS.items() for variant, config in VARIANTS.items() for algo in algorithms
-            for seed in SEEDS]
+            for seed in SEEDS if not (algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY)]
 
 
 def per_run(job: Job, out: Path) -> dict:
