@@ -454,7 +454,8 @@ SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (
 
 def sb3_table(table: pd.DataFrame) -> pd.DataFrame:
     """Per agent (rows of ``sb3_comparison.csv``) and task, the IQM [95 % stratified bootstrap] over seeds of
-    the last evaluation's return and balance rate within the comparison's budget."""
+    the last evaluation's return and balance rate within the comparison's budget, and that evaluation's step
+    (its values over seeds, joined by "/")."""
     rows = {}
     for agent, label in SB3_AGENTS.items():
         row = {}
@@ -462,6 +463,7 @@ def sb3_table(table: pd.DataFrame) -> pd.DataFrame:
             runs = table[(table["agent"] == agent) & (table["env"] == env)]
             if runs.empty:
                 continue
+            row[f"{name}: step"] = "/".join(str(step) for step in sorted(set(runs["step"].astype(int))))
             row[f"{name}: return"] = interval(*iqm_interval(runs["return"]))
             row[f"{name}: balance"] = interval(*(100 * np.asarray(iqm_interval(runs["balance"]))))
         rows[label] = row
@@ -704,8 +706,10 @@ def render_results(data: Path = DATA) -> str:
         markdown(t["pendulum"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
-        "read to the same budget). CartPole from the wrong ψ, 10 000 steps; the double pendulum, 5 000 steps; the last "
-        "evaluation's return and balance rate (%), IQM [95 %] over 5 seeds:",
+        "and, on the double pendulum, SB3's SAC's `sb3_baselines` runs, read to the same budget). CartPole from the "
+        "wrong ψ, 10 000 steps; the double pendulum, 5 000 steps; the last evaluation within the budget (its step: the "
+        f"double pendulum's baselines evaluate every {idp_curves.EVAL_EVERY['sac']:,} steps".replace(",", " ")
+        + "), its return and balance rate (%), IQM [95 %] over 5 seeds:",
         markdown(t["sb3"]),
         "Does `PKSAC` match our PK-SAC with the recipe?",
         markdown(t["sb3_agreement"], index=False),

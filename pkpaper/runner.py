@@ -66,6 +66,10 @@ VARIANT_LABELS = {"paper": "as printed", "no-residual-penalty": "recipe − δu 
 _VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba", "stable-baselines3")
 
 
+_PROTOCOL_FIELDS = ("steps", "eval_every", "eval_episodes", "env_kwargs", "model", "initial_psi")
+"""The fields of a :class:`Job` that fix what its run's files hold, checked by :meth:`Job.done`."""
+
+
 @dataclass(frozen=True)
 class Job:
     """One training run.
@@ -184,7 +188,21 @@ class Job:
         return Path(out) / self.env_id.replace("/", "__") / self.name / f"seed{self.seed}"
 
     def done(self, out: Path) -> bool:
-        return self.stem(out).with_suffix(".csv").exists()
+        """Whether `out` holds this job's finished run. A finished run under this job's name with another
+        protocol (:data:`_PROTOCOL_FIELDS`: one name, two definitions) is a ``ValueError`` naming what differs.
+        The config is not compared: a stored run records it as it was written then, against the defaults of
+        its commit (its JSON's ``hyperparameters`` and ``recipe`` hold the values that ran)."""
+        stem = self.stem(out)
+        if not stem.with_suffix(".csv").exists():
+            return False
+        recorded = json.loads(stem.with_suffix(".json").read_text())["job"]
+        ours = json.loads(json.dumps(dataclasses.asdict(self), default=list))
+        differ = [key for key in _PROTOCOL_FIELDS if key in recorded and recorded[key] != ours[key]]
+        if differ:
+            raise ValueError(f"{stem}.csv is the finished run of another job with this name: "
+                             + "; ".join(f"{key} {recorded[key]!r} there, {ours[key]!r} here" for key in differ)
+                             + " (give one of the two a variant name, or move the old run away)")
+        return True
 
 
 def build_agent(job: Job, env: gym.Env):
@@ -252,7 +270,7 @@ def provenance() -> dict:
 def run(job: Job, out: Path, progress: bool = True) -> Path:
     """Train `job` unless its CSV exists in `out`; return the CSV's path."""
     csv = job.stem(out).with_suffix(".csv")
-    if csv.exists():
+    if job.done(out):
         return csv
     csv.parent.mkdir(parents=True, exist_ok=True)
     seed_everything(job.seed)

@@ -65,9 +65,10 @@ def test_sb3_table_gives_each_agents_iqm_per_task():
     from pkpaper.claims import SB3_AGENTS, sb3_table
     rng = np.random.default_rng(0)
     table = pd.DataFrame([{"env": env, "agent": agent, "seed": seed, "return": float(rng.normal(100, 20)),
-                           "balance": float(rng.uniform())}
+                           "balance": float(rng.uniform()), "step": 4000 if agent == "sac" else 5000}
                           for env in (CARTPOLE, DOUBLE_PENDULUM) for agent in SB3_AGENTS for seed in range(8)])
     shown = sb3_table(table)
+    assert shown.loc[SB3_AGENTS["sac"], "CartPole: step"] == "4000"
     assert list(shown.index) == list(SB3_AGENTS.values())
     runs = table[(table["agent"] == "pk-sb3-sac") & (table["env"] == CARTPOLE)]
     point = shown.loc[SB3_AGENTS["pk-sb3-sac"], "CartPole: return"].split(" ")[0]

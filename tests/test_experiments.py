@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pkpaper.experiments import EXPERIMENTS, reproduce
+from pkpaper.experiments import EXPERIMENTS, STUDIES, reproduce, sweep_order
 from pkpaper.paths import DATA
 
 
@@ -41,6 +41,12 @@ def test_rerun_trains_nothing_and_keeps_results(quick):
     assert before == {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("*.csv")}
     log = pd.read_csv(quick / "reproduce_log.csv")
     assert list(log["runs_trained_now"]) == [4] * len(EXPERIMENTS) + [0] * len(EXPERIMENTS)
+
+
+def test_every_experiment_and_study_defines_each_run_it_shares_alike():
+    # make studies runs them in one invocation, which refuses one run's files under two definitions
+    jobs = sweep_order(EXPERIMENTS + STUDIES)
+    assert len({job.stem(DATA) for job in jobs}) == len(jobs)
 
 
 def test_quick_mode_never_writes_into_data_and_names_are_checked():

@@ -1,5 +1,6 @@
 """The runner and CLI: every algorithm name trains, same seed → same log, resumable sweeps, clear errors."""
 
+import dataclasses
 import json
 
 import pandas as pd
@@ -63,6 +64,17 @@ def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
     again = evaluate_policy(lambda o: agent.act(o, deterministic=True), env, 1,
                             episode_seeds(EVALUATION, job.seed, job.eval_episodes).start)
     assert again["return"] == log[log["kind"] == "eval"]["return"].iloc[-1]
+
+
+def test_a_finished_run_with_another_protocol_under_the_same_name_is_refused(tmp_path):
+    job = short_job("td3", steps=200)
+    run(job, tmp_path, progress=False)
+    longer = dataclasses.replace(job, steps=400, eval_every=100)
+    with pytest.raises(ValueError, match="steps 200 there, 400 here; eval_every 200 there, 100 here"):
+        longer.done(tmp_path)
+    with pytest.raises(ValueError, match="another job with this name"):
+        run(longer, tmp_path, progress=False)
+    assert dataclasses.replace(job, config={"batch_size": 50}).done(tmp_path)  # the config is not compared
 
 
 def test_sweep_runs_the_rest_in_a_pool_and_keeps_finished_runs(tmp_path):

@@ -6,7 +6,9 @@ starts (5 000 steps, every 250 over 3), 5 seeds: SB3's SAC with its defaults (``
 with :class:`~pkpaper.sb3.PKSACPolicy` as printed (``pk-sb3-sac-paper``) and :class:`~pkpaper.sb3.PKSAC`
 with the recipe (``pk-sb3-sac``). Our SAC and our PK-SAC with the recipe are the curve experiments'
 runs (:mod:`~pkpaper.experiments.cartpole_curves`, :mod:`~pkpaper.experiments.idp_curves`, the same
-evaluation settings and seeds), read up to the same budget, not retrained.
+evaluation settings and seeds), and on the double pendulum SB3's SAC is
+:mod:`~pkpaper.experiments.sb3_baselines`'s (idp_curves' protocol for SAC, like ours), each read up to the
+same budget, not retrained.
 
 Summary: ``sb3_comparison.csv``, one row per run: env, agent (its run name), seed, the prior's
 evaluation (step 0) return and balance rate, and the last evaluation within the budget: its step,
@@ -20,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.experiments import cartpole_curves, idp_curves
+from pkpaper.experiments import cartpole_curves, idp_curves, sb3_baselines
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
@@ -35,20 +37,23 @@ QUICK_STEPS = 600
 
 
 def sb3_jobs(quick: bool) -> list[Job]:
-    """The runs this comparison trains: SB3's SAC, PKSAC with the recipe and as printed."""
+    """The runs this comparison trains: SB3's SAC (on CartPole), PKSAC with the recipe and as printed."""
     if quick:
         return [Job(CARTPOLE, algo, 0, QUICK_STEPS, eval_every=300, eval_episodes=1) for algo in ("sb3-sac", "pk-sb3-sac")]
     return with_paper_variants([Job(env, algo, seed, STEPS[env], eval_every=EVAL_EVERY[env],
                                     eval_episodes=EVAL_EPISODES[env])
-                                for env in STEPS for algo in ("sb3-sac", "pk-sb3-sac") for seed in SEEDS])
+                                for env in STEPS for algo in ("sb3-sac", "pk-sb3-sac") for seed in SEEDS
+                                if not (env == DOUBLE_PENDULUM and algo == "sb3-sac")])
 
 
 def our_jobs(quick: bool) -> list[Job]:
-    """Our SAC's and PK-SAC's runs that the comparison reads (trained by the curve experiments)."""
+    """The runs the comparison reads that other experiments train: our SAC's and PK-SAC's (the curve
+    experiments'), and SB3's SAC's on the double pendulum (sb3_baselines')."""
     if quick:
         return []
-    return [job for env, module in OURS.items() for job in module.jobs(False)
-            if job.algo in ("sac", "pk-sac") and not job.variant]
+    return ([job for env, module in OURS.items() for job in module.jobs(False)
+             if job.algo in ("sac", "pk-sac") and not job.variant]
+            + [job for job in sb3_baselines.jobs(False) if job.algo == "sb3-sac" and not job.variant])
 
 
 def jobs(quick: bool) -> list[Job]:
