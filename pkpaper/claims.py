@@ -19,8 +19,9 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_tracking,
-                                 model_knowledge, pendulum_validation, pk_ablation, recipe_selection, stored_runs)
+from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
+                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_selection,
+                                 stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
@@ -323,9 +324,10 @@ def cost_reading(statistics: pd.DataFrame) -> str:
 # ---------------------------------------------------------------------------------------------
 # Mecanum (paper §V-B, Table III, Fig. 6)
 
-def mecanum_costs(episodes: pd.DataFrame) -> pd.DataFrame:
-    """Per start and policy label: mean and std (over seeds) of the tracking cost on "real"."""
-    labelled = episodes.assign(label=episodes["policy"].map(mecanum_tracking.LABELS))
+def mecanum_costs(episodes: pd.DataFrame, labels: dict[str, str] = mecanum_tracking.LABELS) -> pd.DataFrame:
+    """Per start and policy label (`labels`: policy → display name): mean and std (over seeds) of the tracking
+    cost on "real"."""
+    labelled = episodes.assign(label=episodes["policy"].map(labels))
     stats = labelled.groupby(["start", "label"])["cost"].agg(["mean", lambda c: c.std(ddof=0)])
     stats.columns = ["mean", "std"]
     return stats
@@ -348,6 +350,16 @@ def mecanum_table(costs: pd.DataFrame) -> pd.DataFrame:
     table = pd.DataFrame(rows).T
     table.index.name = "start"
     return table
+
+
+def mecanum_parts_table(tracking: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
+    """The held-out Mecanum task's tracking cost on "real" (mean ± std over seeds) per start: the nominal LQR, PK-SAC
+    with the recipe (``mecanum_tracking.csv``) and with the recipe less its weak-prior parts (``mecanum_parts.csv``)."""
+    labels = {**mecanum_tracking.LABELS, **{job.name: job.label for job in mecanum_parts.jobs(quick=False)}}
+    costs = mecanum_costs(pd.concat([tracking, parts[parts["policy"] != mecanum_tracking.LQR]]), labels)
+    rows = ["LQR", "PK-SAC"] + list(dict.fromkeys(job.label for job in mecanum_parts.jobs(quick=False)))
+    return pd.DataFrame({start: {label: f"{costs.loc[(start, label), 'mean']:.2f} ± {costs.loc[(start, label), 'std']:.2f}"
+                                 for label in rows} for start in ("upper", "lower")})
 
 
 def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:
@@ -748,6 +760,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
+              "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
+                                                   load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
     ablation_logs = load_runs(pk_ablation.jobs(quick=False), data)
     tables["ablation"] = ablation_table(load_table("pk_ablation.csv", data), ablation_logs)
@@ -820,6 +834,10 @@ def render_results(data: Path = DATA) -> str:
         markdown(mecanum_table(t["mecanum"]).T),
         "Action smoothness from the lower start (total variation per episode, mean and std over seeds):",
         markdown(t["variation"].map(lambda x: f"{x:.2f}")),
+        "The recipe's two weak-prior parts on this held-out task (`pkpaper/experiments/mecanum_parts.py`; a measurement "
+        "of their effect, not a tuning: the recipe stays as the selection chose it). Tracking cost on \"real\", mean ± "
+        "std over seeds:",
+        markdown(t["mecanum_parts"]),
         "## Selection of the recipe's setting",
         "`pkpaper/experiments/recipe_selection.py` states the candidates (with why each later one was added) and "
         "the rule (conditions 1–3 fixed before the runs, the pruning of rule 4 added during them, the tie-break of rule 5 "

@@ -221,3 +221,18 @@ def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_h
     reading = claims.idp_exact_start(pd.DataFrame(rows))
     assert "PK-SAC balances 60 % at step 0 and 100 % at 5 000" in reading and "-100; above the prior's interval" in reading
     assert "PK-TD3 balances 60 % at step 0 and 0 % at 5 000" in reading and "-5000; not above" in reading
+
+
+def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_hand():
+    rows = [{"policy": policy, "seed": seed, "start": start, "cost": cost + seed, "length": 200, "terminated": False}
+            for policy, cost in (("pk-sac", 50.0), ("sac", 200.0)) for seed in (0, 2) for start in ("upper", "lower")]
+    lqr = [{"policy": "lqr", "seed": np.nan, "start": start, "cost": 44.0, "length": 200, "terminated": False}
+           for start in ("upper", "lower")]
+    parts = [{"policy": policy, "seed": seed, "start": start, "cost": cost, "length": 200, "terminated": False}
+             for policy, cost in (("pk-sac-no-prior-bound", 60.0), ("pk-sac-no-linear-region", 45.0))
+             for seed in (0, 1) for start in ("upper", "lower")]
+    table = claims.mecanum_parts_table(pd.DataFrame(lqr + rows), pd.DataFrame(lqr + parts))
+    assert table["lower"].to_dict() == {"LQR": "44.00 ± 0.00", "PK-SAC": "51.00 ± 1.00",
+                                        "PK-SAC (recipe − prior σ inside the box)": "60.00 ± 0.00",
+                                        "PK-SAC (recipe − prior σ inside the box − δu penalty × prior's slope)": "45.00 ± 0.00"}
+
