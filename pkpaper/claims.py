@@ -354,12 +354,27 @@ def mecanum_table(costs: pd.DataFrame) -> pd.DataFrame:
 
 def mecanum_parts_table(tracking: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
     """The held-out Mecanum task's tracking cost on "real" (mean ± std over seeds) per start: the nominal LQR, PK-SAC
-    with the recipe (``mecanum_tracking.csv``) and with the recipe less its weak-prior parts (``mecanum_parts.csv``)."""
+    with the recipe (``mecanum_tracking.csv``) and with the recipe less its weak-prior parts (``mecanum_parts.csv``);
+    beside them the share of seeds whose cost is at most the LQR's from each start, and whether the mean is at most
+    the LQR's from both (the held-out claim "no worse than the nominal LQR from either start")."""
     labels = {**mecanum_tracking.LABELS, **{job.name: job.label for job in mecanum_parts.jobs(quick=False)}}
-    costs = mecanum_costs(pd.concat([tracking, parts[parts["policy"] != mecanum_tracking.LQR]]), labels)
+    episodes = pd.concat([tracking, parts[parts["policy"] != mecanum_tracking.LQR]])
+    episodes = episodes.assign(label=episodes["policy"].map(labels))
+    costs = mecanum_costs(episodes, labels)
     rows = ["LQR", "PK-SAC"] + list(dict.fromkeys(job.label for job in mecanum_parts.jobs(quick=False)))
-    return pd.DataFrame({start: {label: f"{costs.loc[(start, label), 'mean']:.2f} ± {costs.loc[(start, label), 'std']:.2f}"
-                                 for label in rows} for start in ("upper", "lower")})
+    starts = ("upper", "lower")
+    table = pd.DataFrame({start: {label: f"{costs.loc[(start, label), 'mean']:.2f} ± {costs.loc[(start, label), 'std']:.2f}"
+                                  for label in rows} for start in starts})
+    lqr = {start: costs.loc[(start, "LQR"), "mean"] for start in starts}
+    for start in starts:
+        runs = episodes[(episodes["start"] == start) & (episodes["label"] != "LQR")]
+        at_most = (runs["cost"] <= lqr[start]).groupby(runs["label"])
+        table[f"seeds ≤ LQR, {start}"] = {label: f"{int(at_most.sum()[label])}/{int(at_most.size()[label])}"
+                                          for label in rows[1:]}
+    table["no worse than the LQR from both starts"] = {
+        label: "yes" if all(costs.loc[(start, label), "mean"] <= lqr[start] for start in starts) else "no"
+        for label in rows[1:]}
+    return table.fillna("")
 
 
 def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:

@@ -235,4 +235,11 @@ def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_
     assert table["lower"].to_dict() == {"LQR": "44.00 ± 0.00", "PK-SAC": "51.00 ± 1.00",
                                         "PK-SAC (recipe − prior σ inside the box)": "60.00 ± 0.00",
                                         "PK-SAC (recipe − prior σ inside the box − δu penalty × prior's slope)": "45.00 ± 0.00"}
+    assert table["seeds ≤ LQR, upper"].tolist() == ["", "0/2", "0/2", "0/2"]
+    assert table["no worse than the LQR from both starts"].tolist() == ["", "no", "no", "no"]
+    at_lqr = pd.DataFrame(lqr + [{**row, "cost": 44.0} if row["policy"] == "pk-sac-no-linear-region" else row
+                                  for row in parts])
+    table = claims.mecanum_parts_table(pd.DataFrame(lqr + rows), at_lqr)
+    assert table.loc["PK-SAC (recipe − prior σ inside the box − δu penalty × prior's slope)",
+                     ["seeds ≤ LQR, lower", "no worse than the LQR from both starts"]].tolist() == ["2/2", "yes"]
 
