@@ -187,20 +187,29 @@ class Job:
         """``out/<env>/<algo>/seed<S>``, the path of this job's files without suffix."""
         return Path(out) / self.env_id.replace("/", "__") / self.name / f"seed{self.seed}"
 
+    def protocol_differences(self, out: Path) -> list[str]:
+        """How the finished run stored under this job's name in `out` differs from this job in
+        :data:`_PROTOCOL_FIELDS`, one ``"<field> <there> there, <here> here"`` each; empty where they agree or
+        nothing is stored. The config is not compared: a stored run records it as it was written then, against
+        the defaults of its commit (its JSON's ``hyperparameters`` and ``recipe`` hold the values that ran)."""
+        record = self.stem(out).with_suffix(".json")
+        if not record.exists():
+            return []
+        recorded = json.loads(record.read_text())["job"]
+        ours = json.loads(json.dumps(dataclasses.asdict(self), default=list))
+        return [f"{key} {recorded[key]!r} there, {ours[key]!r} here"
+                for key in _PROTOCOL_FIELDS if key in recorded and recorded[key] != ours[key]]
+
     def done(self, out: Path) -> bool:
         """Whether `out` holds this job's finished run. A finished run under this job's name with another
-        protocol (:data:`_PROTOCOL_FIELDS`: one name, two definitions) is a ``ValueError`` naming what differs.
-        The config is not compared: a stored run records it as it was written then, against the defaults of
-        its commit (its JSON's ``hyperparameters`` and ``recipe`` hold the values that ran)."""
+        protocol (:meth:`protocol_differences`: one name, two definitions) is a ``ValueError`` naming what
+        differs."""
         stem = self.stem(out)
         if not stem.with_suffix(".csv").exists():
             return False
-        recorded = json.loads(stem.with_suffix(".json").read_text())["job"]
-        ours = json.loads(json.dumps(dataclasses.asdict(self), default=list))
-        differ = [key for key in _PROTOCOL_FIELDS if key in recorded and recorded[key] != ours[key]]
+        differ = self.protocol_differences(out)
         if differ:
-            raise ValueError(f"{stem}.csv is the finished run of another job with this name: "
-                             + "; ".join(f"{key} {recorded[key]!r} there, {ours[key]!r} here" for key in differ)
+            raise ValueError(f"{stem}.csv is the finished run of another job with this name: " + "; ".join(differ)
                              + " (give one of the two a variant name, or move the old run away)")
         return True
 

@@ -2,6 +2,7 @@
 (regenerated and compared with the committed files), and its tables compute what they say on
 hand-made inputs."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -175,16 +176,18 @@ def test_data_readme_lists_the_stored_runs():
 
 def test_stored_runs_reads_the_runs_records(tmp_path):
     jobs = cartpole_curves.jobs(quick=False)
+    stale = dataclasses.replace(jobs[3], steps=jobs[3].steps // 2)  # a run of an older definition of the job
     for job, commit, dirty, wall in ((jobs[0], "a" * 40, False, 3600.0), (jobs[1], "b" * 40, True, 1800.0),
-                                     (jobs[2], "a" * 40, False, 360.0)):
+                                     (jobs[2], "a" * 40, False, 360.0), (stale, "c" * 40, False, 60.0)):
         stem = job.stem(runs_folder(tmp_path))
         stem.parent.mkdir(parents=True, exist_ok=True)
         stem.with_suffix(".csv").write_text("step\n")
-        stem.with_suffix(".json").write_text(json.dumps({"commit": commit, "dirty": dirty, "wall_time_s": wall}))
+        stem.with_suffix(".json").write_text(json.dumps({"job": dataclasses.asdict(job), "commit": commit,
+                                                         "dirty": dirty, "wall_time_s": wall}))
     table = stored_runs(tmp_path).set_index("experiment")
     assert table.loc["cartpole_curves"].to_dict() == {
-        "runs": len(jobs), "stored": 3, "commits": "aaaaaaa ×2, bbbbbbb ×1", "dirty": 1, "core_h": 1.6,
-        "longest_min": 60.0}
+        "runs": len(jobs), "stored": 3, "other_protocol": 1, "commits": "aaaaaaa ×2, bbbbbbb ×1", "dirty": 1,
+        "core_h": 1.6, "longest_min": 60.0}
     # idp_cost_table reads idp_curves' runs and trains none of its own
     assert "idp_cost_table" not in table.index and table.loc["idp_curves", "stored"] == 0
     (tmp_path / "README.md").write_text("no markers here\n")

@@ -129,24 +129,28 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
 def stored_runs(out: Path = DATA) -> pd.DataFrame:
     """Where the runs stored under `out` come from, one row per experiment of :data:`EXPERIMENTS` +
     :data:`STUDIES` that trains runs, each run counted under the first of them that defines it, read from the runs' JSON
-    records (:func:`~pkpaper.runner.run`): ``runs`` defined, ``stored`` (finished), ``commits`` (each
+    records (:func:`~pkpaper.runner.run`): ``runs`` defined, ``stored`` (finished), ``other_protocol`` (finished
+    runs under a job's name whose protocol differs from the job's, :meth:`~pkpaper.runner.Job.protocol_differences`:
+    stale runs that a rerun must replace, not counted in the later columns), ``commits`` (each
     short hash with its number of runs, most runs first), ``dirty`` (runs trained from a tree with
     uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of one core) and
     ``longest_min`` (the longest run, in minutes)."""
     experiments, seen, rows = _experiments(), set(), []
     for name in EXPERIMENTS + STUDIES:
-        records = []
+        records, other_protocol = [], 0
         jobs = [job for job in _unique(experiments[name].jobs(False)) if job.stem(Path()) not in seen]
         seen |= {job.stem(Path()) for job in jobs}
         if not jobs:  # an experiment that reads others' runs or trains nothing
             continue
         for job in jobs:
             record = job.stem(runs_folder(out)).with_suffix(".json")
-            if job.done(runs_folder(out)) and record.exists():
+            if job.protocol_differences(runs_folder(out)):
+                other_protocol += 1
+            elif job.done(runs_folder(out)) and record.exists():
                 records.append(json.loads(record.read_text()))
         commits = Counter(record["commit"][:7] for record in records)
         wall = [record["wall_time_s"] for record in records]
-        rows.append({"experiment": name, "runs": len(jobs), "stored": len(records),
+        rows.append({"experiment": name, "runs": len(jobs), "stored": len(records), "other_protocol": other_protocol,
                      "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
                      "dirty": sum(bool(record["dirty"]) for record in records),
                      "core_h": round(sum(wall) / 3600, 2), "longest_min": round(max(wall, default=0) / 60, 1)})
