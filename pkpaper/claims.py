@@ -800,6 +800,23 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     return tables
 
 
+def incomplete_runs_note(stored: pd.DataFrame) -> str:
+    """A sentence naming each experiment of `stored` (:func:`~pkpaper.experiments.stored_runs`) whose stored runs
+    are not all of its current definition: runs stored under another protocol, or runs not stored; empty when
+    every experiment has all of its runs."""
+    parts = []
+    for row in stored.itertuples():
+        gaps = [f"{row.other_protocol} stored under another protocol"] if row.other_protocol else []
+        missing = row.runs - row.stored - row.other_protocol
+        gaps += [f"{missing} not stored"] if missing else []
+        if gaps:
+            parts.append(f"`{row.experiment}` ({' and '.join(gaps)}, of {row.runs} runs)")
+    if not parts:
+        return ""
+    return ("Not every experiment's stored runs are of its current definition: " + "; ".join(parts)
+            + ". Their sections read the summaries written from the runs stored then (`data/README.md`).")
+
+
 def render_results(data: Path = DATA) -> str:
     """The markdown of ``docs/results.md`` from the results stored in `data`."""
     t = load_all(data)
@@ -812,6 +829,7 @@ def render_results(data: Path = DATA) -> str:
         "bootstrap intervals (`pkpaper.stats`). Every PK agent runs twice: **as printed** (its algorithm's stock "
         "settings, as in the paper) and **with the recipe** ([recipe.md](recipe.md)). The notebooks in `notebooks/` "
         "draw the figures from the same data.",
+        *filter(None, [incomplete_runs_note(stored_runs(data))]),
         "## The paper's claims",
         markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"],
                               t["pendulum_runs"]),
@@ -897,8 +915,8 @@ def render_results(data: Path = DATA) -> str:
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
         "and, on the double pendulum, SB3's SAC's `sb3_baselines` runs, read to the same budget). CartPole from the "
         "wrong ψ, 10 000 steps; the double pendulum, 5 000 steps; the last evaluation within the budget (its step: the "
-        f"double pendulum's baselines evaluate every {idp_curves.EVAL_EVERY['sac']:,} steps".replace(",", " ")
-        + "), its return and balance rate (%), IQM [95 %] over 5 seeds:",
+        f"double pendulum's baselines evaluate every {thousands(idp_curves.EVAL_EVERY['sac'])} steps), its return and "
+        "balance rate (%), IQM [95 %] over 5 seeds:",
         markdown(t["sb3"]),
         "Does `PKSAC` match our PK-SAC with the recipe?",
         markdown(t["sb3_agreement"], index=False),

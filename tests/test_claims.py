@@ -247,3 +247,21 @@ def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_
     assert table.loc["PK-SAC (recipe − prior σ inside the box − δu penalty × prior's slope)",
                      ["seeds ≤ LQR, lower", "no worse than the LQR from both starts"]].tolist() == ["2/2", "yes"]
 
+
+
+def test_incomplete_runs_note_names_each_experiment_with_a_gap():
+    stored = pd.DataFrame({"experiment": ["a", "b", "c"], "runs": [10, 10, 4], "stored": [10, 4, 0],
+                           "other_protocol": [0, 6, 0]})
+    assert claims.incomplete_runs_note(stored) == (
+        "Not every experiment's stored runs are of its current definition: `b` (6 stored under another protocol, "
+        "of 10 runs); `c` (4 not stored, of 4 runs). Their sections read the summaries written from the runs stored "
+        "then (`data/README.md`).")
+    assert claims.incomplete_runs_note(stored.iloc[:1]) == ""
+
+
+def test_the_generated_pages_prose_loses_no_words():
+    """A doubled space in a sentence is where formatting dropped text (a method applied to a whole implicitly
+    concatenated string once replaced every comma of a paragraph)."""
+    for page in ("results.md", "performance.md"):
+        prose = [line for line in (DOCS / page).read_text().splitlines() if not line.startswith("|")]
+        assert not [line for line in prose if "  " in line.strip()], page
