@@ -668,15 +668,13 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
         texts, holds = [], True
         for pk, base in (("PK-SAC", "SAC"), ("PK-TD3", "TD3")):
             label = f"{pk} (as printed)" if variant else pk
-            run = idp.xs(label, level="algo")
-            at_1000, at_end = run.loc[1000], idp.loc[(base, idp_curves.STEPS[base.lower()])]
-            prior = run.loc[0, "balance rate"]
-            kept = bool((run.loc[run.index > 0, "balance rate"] >= prior).all())
-            holds &= bool(at_1000["return IQM"] > at_end["return IQM"]) and kept
-            texts.append(f"{pk} {at_1000['return IQM']:.0f} vs {base} {at_end['return IQM']:.0f}; "
-                         f"balance {share(run['balance rate'].min())}–{share(run['balance rate'].max())} (prior {share(prior)})")
+            at_1000 = idp.loc[(label, 1000), "return IQM"]
+            at_end = idp.loc[(base, idp_curves.STEPS[base.lower()]), "return IQM"]
+            holds &= bool(at_1000 > at_end)
+            texts.append(f"{pk} {at_1000:.0f} vs {base} {at_end:.0f}")
         return holds, "; ".join(texts)
-    add("Double pendulum: PK agents at 1 000 steps beat SAC / TD3 at 80 000, and never balance less often than their prior",
+    # whether they keep the prior's balance rate is the next claim's, at every evaluation and as IQMs over seeds
+    add("Double pendulum: PK agents' IQM return at 1 000 steps above SAC's / TD3's at 80 000",
         "high return from the outset; SAC and TD3 fail beyond 80 000 steps (Fig. 3b)", idp_outset)
 
     def idp_kept(variant):
