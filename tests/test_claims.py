@@ -248,7 +248,6 @@ def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_
                      ["seeds ≤ LQR, lower", "no worse than the LQR from both starts"]].tolist() == ["2/2", "yes"]
 
 
-
 def test_incomplete_runs_note_names_each_experiment_with_a_gap():
     stored = pd.DataFrame({"experiment": ["a", "b", "c"], "runs": [10, 10, 4], "stored": [10, 4, 0],
                            "other_protocol": [0, 6, 0]})
