@@ -254,6 +254,31 @@ def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS
     return pd.DataFrame(rows).T
 
 
+def residual_share(logs: pd.DataFrame, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
+    """How far training moved each PK actor from its prior: per run label and step of `steps` at which its runs
+    evaluate, the IQM over seeds of δu's root-mean-square over the prior's (the evaluation's ``residual_rms`` /
+    ``prior_rms``, the actor's own diagnostics on the states it visits) with its 95 % interval; columns label,
+    step, iqm, low, high. Runs without the diagnostics (baselines) are left out."""
+    evals = logs[(logs["kind"] == "eval") & logs["prior_rms"].notna() & logs["step"].isin(steps)]
+    rows = [{"label": label, "step": step,
+             **dict(zip(("iqm", "low", "high"), iqm_interval((at["residual_rms"] / at["prior_rms"]).to_numpy())))}
+            for (label, step), at in evals.groupby(["label", "step"], sort=False)]
+    return pd.DataFrame(rows)
+
+
+def residual_share_markdown(shares: pd.DataFrame) -> str:
+    """:func:`residual_share` as a table of ``IQM [low, high]`` per label and step, and a sentence with the
+    largest IQM share with the recipe and as printed."""
+    text = shares.assign(cell=lambda f: [f"{r.iqm:.3f} [{r.low:.3f}, {r.high:.3f}]" for r in f.itertuples()],
+                         step=lambda f: "at " + f["step"].map(thousands))
+    table = text.pivot(index="label", columns="step", values="cell").reindex(
+        index=list(dict.fromkeys(shares["label"])), columns=list(dict.fromkeys(text["step"]))).fillna("")
+    printed = shares["label"].str.endswith("(as printed)")
+    reading = (f"With the recipe the IQM share stays at or below {shares.loc[~printed, 'iqm'].max():.3f}; "
+               f"as printed it reaches {shares.loc[printed, 'iqm'].max():.2f}.")
+    return markdown(table.rename_axis(None).rename_axis(None, axis=1)) + "\n\n" + reading
+
+
 def balance_curves(logs: pd.DataFrame) -> pd.DataFrame:
     """Per run name and evaluation step: the balance rate, the share of all evaluation episodes
     over the seeds that balanced the whole horizon (the mean of the logs' ``completed``)."""
@@ -774,6 +799,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
                   [job for job in model_knowledge.pk_jobs(quick=False)
                    if job.env_id == DOUBLE_PENDULUM and job.variant == EXACT_START], data)),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
+              "idp_residual_share": residual_share(idp_logs),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
@@ -852,6 +878,10 @@ def render_results(data: Path = DATA) -> str:
         "fell, medians over seeds. An episode that does not fall lasts 1 000 steps, so an agent that balances finishes "
         "few episodes, and sees few falls to learn from, within a budget:",
         markdown(t["idp_experience"]),
+        "How far training moved each PK actor from its prior: the root-mean-square of δu over that of the prior's "
+        "action on the states of each evaluation (the actor's own diagnostics), IQM [95 %] over seeds (the ablation "
+        "below removes the recipe's restoring force on δu):",
+        residual_share_markdown(t["idp_residual_share"]),
         t["idp_headroom"],
         t["idp_exact_start"],
         "## Table I: cost against the LQR",

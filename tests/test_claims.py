@@ -264,3 +264,18 @@ def test_the_generated_pages_prose_loses_no_words():
     for page in ("results.md", "performance.md"):
         prose = [line for line in (DOCS / page).read_text().splitlines() if not line.startswith("|")]
         assert not [line for line in prose if "  " in line.strip()], page
+
+
+def test_residual_share_by_hand():
+    """Two seeds of a PK agent with δu at 1 % and 3 % of the prior's rms at step 1 000 (IQM of two values: their
+    mean), one as printed at 50 % and 150 %; the baseline's rows carry no diagnostics and are left out."""
+    rows = [("PK-SAC", 0, 0.01), ("PK-SAC", 1, 0.03), ("PK-SAC (as printed)", 0, 0.5), ("PK-SAC (as printed)", 1, 1.5)]
+    frame = pd.DataFrame([{"label": label, "seed": seed, "step": 1000, "kind": "eval", "residual_rms": share * 0.2,
+                           "prior_rms": 0.2} for label, seed, share in rows]
+                         + [{"label": "SAC", "seed": 0, "step": 1000, "kind": "eval", "residual_rms": np.nan,
+                             "prior_rms": np.nan}])
+    shares = claims.residual_share(frame, steps=(1000, 5000)).set_index("label")
+    assert shares.loc["PK-SAC", "iqm"] == pytest.approx(0.02) and shares.loc["PK-SAC (as printed)", "iqm"] == 1.0
+    assert "SAC" not in shares.index and set(shares["step"]) == {1000}
+    text = claims.residual_share_markdown(shares.reset_index())
+    assert text.endswith("With the recipe the IQM share stays at or below 0.020; as printed it reaches 1.00.")
