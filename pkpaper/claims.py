@@ -21,12 +21,13 @@ import pandas as pd
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
                                  mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_selection,
-                                 stored_runs)
+                                 sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import Job
-from pkpaper.stats import improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold, total_variation
+from pkpaper.stats import (first_step_reaching, improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold,
+                           total_variation)
 from pkpaper.tasks import TASKS
 
 # ---------------------------------------------------------------------------------------------
@@ -644,6 +645,94 @@ def sb3_agreement(table: pd.DataFrame, ours: str = "pk-sac", theirs: str = "pk-s
     return pd.DataFrame(rows)
 
 
+SB3_BASELINE_AGENTS = {"sac": "our SAC", "sb3-sac": "SB3 SAC", "td3": "our TD3", "sb3-td3": "SB3 TD3"}
+"""Display names of ``sb3_baselines.csv``'s agents at their defaults (ours: Spinning Up's), in the table's order."""
+SB3_BASELINE_STEPS = (20_000, 40_000, 80_000)
+"""The steps at which :func:`sb3_baselines_table` reads the balance rate."""
+
+
+def _first_full_balance(runs: pd.DataFrame) -> pd.Series:
+    """Per seed of `runs` (evaluations of one agent): the first step at which every evaluation episode
+    balanced (NaN where none did)."""
+    return runs.groupby("seed").apply(lambda run: first_step_reaching(run["step"], run["completed"], 1.0),
+                                      include_groups=False)
+
+
+def _balance_cell(values) -> str:
+    return interval(*(100 * np.asarray(iqm_interval(values))))
+
+
+def sb3_baselines_table(table: pd.DataFrame, steps=SB3_BASELINE_STEPS) -> pd.DataFrame:
+    """Per agent of ``sb3_baselines.csv`` at its defaults (setting ``""``, :data:`SB3_BASELINE_AGENTS`): the balance
+    rate (%) at each of `steps` and the return at the last, IQM [95 %] over seeds, and how many seeds balanced every
+    evaluation episode at some evaluation by the last of `steps` (the median over them of the first such step)."""
+    table = table.assign(setting=table["setting"].fillna(""))  # an empty setting reads back from CSV as NaN
+    rows = {}
+    for agent, label in SB3_BASELINE_AGENTS.items():
+        runs = table[(table["agent"] == agent) & (table["setting"] == "") & (table["step"] <= steps[-1])]
+        if runs.empty:
+            raise ValueError(f"sb3_baselines.csv has no runs of {agent!r} at its defaults")
+        at = {step: runs[runs["step"] == step] for step in steps}
+        short = [step for step, rows_at in at.items() if rows_at["seed"].nunique() != runs["seed"].nunique()]
+        if short:
+            raise ValueError(f"sb3_baselines.csv: not every run of {agent!r} was evaluated at step(s) {short}")
+        row = {f"balance at {thousands(step)}": _balance_cell(at[step]["completed"]) for step in steps}
+        row[f"return at {thousands(steps[-1])}"] = interval(*iqm_interval(at[steps[-1]]["return"]))
+        first = _first_full_balance(runs)
+        reached = first.dropna()
+        row["seeds balancing every episode"] = (f"{len(reached)}/{len(first)}"
+                                                + (f" (from {thousands(reached.median())})" if len(reached) else ""))
+        rows[label] = row
+    return pd.DataFrame(rows).T
+
+
+def sb3_settings_table(table: pd.DataFrame, budget: int = sb3_baselines.ABLATION_STEPS,
+                       seeds=sb3_baselines.ABLATION_SEEDS) -> pd.DataFrame:
+    """The ablation of ``sb3_baselines.csv``: SB3's SAC at its defaults, with each setting of
+    :data:`~pkpaper.experiments.sb3_baselines.SETTINGS` at Spinning Up's value, and our SAC, on the ablation's `seeds`
+    and evaluations up to `budget`. Per row, IQM [95 %] over seeds of the balance rate (%) at `budget` and of its mean
+    over the evaluations (each seed's area under its balance curve), the seeds that balanced every episode at some
+    evaluation, and (for the settings) ``above the defaults``: whether that mean's IQM lies above the upper end of the
+    defaults' interval."""
+    table = table.assign(setting=table["setting"].fillna(""))  # an empty setting reads back from CSV as NaN
+    selected = table[table["seed"].isin(seeds) & (table["step"] <= budget)]
+    groups = {"SB3 SAC (its defaults)": ("sb3-sac", "")}
+    groups |= {f"SB3 SAC, {name}": ("sb3-sac", name) for name in sb3_baselines.SETTINGS}
+    groups["our SAC"] = ("sac", "")
+    rows, defaults_high = {}, None
+    for label, (agent, setting) in groups.items():
+        runs = selected[(selected["agent"] == agent) & (selected["setting"] == setting)]
+        if runs["seed"].nunique() != len(seeds) or (runs["step"] == budget).sum() != len(seeds):
+            raise ValueError(f"sb3_baselines.csv: {label} lacks a run of seeds {list(seeds)} evaluated at {budget}")
+        mean_balance = runs.groupby("seed")["completed"].mean()
+        point, _, high = iqm_interval(mean_balance)
+        first = _first_full_balance(runs)
+        rows[label] = {f"balance at {thousands(budget)}": _balance_cell(runs.loc[runs["step"] == budget, "completed"]),
+                       "mean balance over evaluations": _balance_cell(mean_balance),
+                       "seeds balancing every episode": f"{first.notna().sum()}/{len(first)}",
+                       "above the defaults": None if setting == "" or agent != "sb3-sac" else bool(point > defaults_high)}
+        if agent == "sb3-sac" and setting == "":
+            defaults_high = high
+    return pd.DataFrame(rows).T
+
+
+def sb3_baselines_reading(baselines: pd.DataFrame, settings: pd.DataFrame) -> str:
+    """The paper's claim that SAC and TD3 fail on the double pendulum beyond 80 000 steps (§V-B), read from
+    :func:`sb3_baselines_table` and :func:`sb3_settings_table`: which implementations it holds for (no seed
+    balancing every evaluation episode at any evaluation) and which settings move SB3's SAC above its defaults."""
+    counts = baselines["seeds balancing every episode"].str.split(" ").str[0]
+    failing = [label for label, count in counts.items() if count.startswith("0/")]
+    holds = ("it holds for " + " and ".join(failing)) if failing else "it holds for none of them"
+    lifted = [label.removeprefix("SB3 SAC, ") for label, above in settings["above the defaults"].items() if above is True]
+    lift = (("SB3's SAC with " + ", ".join(f"`{name}`" for name in lifted)
+             + " at Spinning Up's value lies above its defaults' interval in the mean balance rate") if lifted
+            else "no single setting at Spinning Up's value lifts SB3's SAC above its defaults' interval in the mean "
+                 "balance rate")
+    return (f"The paper's claim that SAC and TD3 consistently fail beyond 80 000 steps, read as no seed balancing every "
+            f"evaluation episode at any evaluation: {holds} ("
+            + "; ".join(f"{label} {count}" for label, count in counts.items()) + f" seeds). In the ablation, {lift}.")
+
+
 # ---------------------------------------------------------------------------------------------
 # the paper's claims, checked
 
@@ -821,7 +910,30 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
+    if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so
+        baselines = load_table("sb3_baselines.csv", data)
+        tables["sb3_baselines"], tables["sb3_settings"] = sb3_baselines_table(baselines), sb3_settings_table(baselines)
     return tables
+
+
+def sb3_baselines_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``sb3_baselines`` from :func:`load_all`'s `tables`; one sentence saying
+    the summary is not stored where it is not."""
+    head = ("The double pendulum's baselines beside a peer (`pkpaper/experiments/sb3_baselines.py`): our SAC and TD3 "
+            "(Spinning Up's defaults, the curve runs of Fig. 3b) and Stable-Baselines3's, each with its own defaults, on "
+            f"the same environment, starts and evaluation ({sb3_baselines.EVAL_EPISODES} episodes every "
+            f"{thousands(sb3_baselines.EVAL_EVERY)} steps), {len(sb3_baselines.SEEDS)} seeds, "
+            f"{thousands(sb3_baselines.STEPS)} steps; balance rate in %, IQM [95 %] over seeds:")
+    if "sb3_baselines" not in tables:
+        return [head.removesuffix(":") + ". Its summary `sb3_baselines.csv` is not stored yet (`make studies` trains "
+                "its runs and writes it)."]
+    return [head, markdown(tables["sb3_baselines"]),
+            f"Which setting separates SB3's SAC from ours: SB3's SAC with one setting at a time at Spinning Up's value "
+            f"(`SETTINGS` of the module), seeds {', '.join(map(str, sb3_baselines.ABLATION_SEEDS))}, "
+            f"{thousands(sb3_baselines.ABLATION_STEPS)} steps, beside its defaults and our SAC on the same seeds and "
+            "steps:",
+            markdown(tables["sb3_settings"]),
+            sb3_baselines_reading(tables["sb3_baselines"], tables["sb3_settings"])]
 
 
 def incomplete_runs_note(stored: pd.DataFrame) -> str:
@@ -948,6 +1060,7 @@ def render_results(data: Path = DATA) -> str:
         markdown(t["sb3"]),
         "Does `PKSAC` match our PK-SAC with the recipe?",
         markdown(t["sb3_agreement"], index=False),
+        *sb3_baselines_section(t),
     ]
     return "\n\n".join(sections) + "\n"
 

@@ -279,3 +279,57 @@ def test_residual_share_by_hand():
     assert "SAC" not in shares.index and set(shares["step"]) == {1000}
     text = claims.residual_share_markdown(shares.reset_index())
     assert text.endswith("With the recipe the IQM share stays at or below 0.020; as printed it reaches 1.00.")
+
+
+def _sb3_baselines_rows(agent, setting, seeds, steps, completed_at):
+    """Evaluation rows of ``sb3_baselines.csv``: `completed_at(seed, step)` the balance rate; return −1000·(1 − it)."""
+    return [{"agent": agent, "setting": setting, "seed": seed, "step": step, "completed": completed_at(seed, step),
+             "return": -1000.0 * (1 - completed_at(seed, step))} for seed in seeds for step in steps]
+
+
+def test_sb3_baselines_tables_and_reading_by_hand(tmp_path):
+    from pkpaper.experiments import sb3_baselines
+    steps = range(0, 80_001, 2000)
+    rows = _sb3_baselines_rows("sac", "", range(5), steps, lambda seed, step: float(step >= 10_000 * (seed + 1)))
+    rows += _sb3_baselines_rows("td3", "", range(5), steps, lambda seed, step: float(seed == 0 and step >= 30_000))
+    rows += _sb3_baselines_rows("sb3-sac", "", range(5), steps, lambda seed, step: 0.0)
+    rows += _sb3_baselines_rows("sb3-td3", "", range(5), steps, lambda seed, step: 1 / 3 if step >= 40_000 else 0.0)
+    for name in sb3_baselines.SETTINGS:  # only the learning rate lifts SB3's SAC: full balance from 20 000 on
+        rows += _sb3_baselines_rows("sb3-sac", name, range(3), range(0, 40_001, 2000),
+                                    lambda seed, step, lifts=name == "spinup-lr": float(lifts and step >= 20_000))
+    pd.DataFrame(rows).to_csv(tmp_path / "sb3_baselines.csv", index=False)  # as the study writes it: "" reads as NaN
+    table = pd.read_csv(tmp_path / "sb3_baselines.csv")
+
+    baselines = claims.sb3_baselines_table(table)
+    assert list(baselines.index) == ["our SAC", "SB3 SAC", "our TD3", "SB3 TD3"]
+    # our SAC's seeds balance from 10 000, 20 000, …, 50 000: at 20 000 two of five, IQM over the middle three = 1/3
+    assert baselines.loc["our SAC", "balance at 20 000"].startswith("33 [")
+    assert baselines.loc["our SAC", "balance at 80 000"] == "100 [100, 100]"
+    assert baselines.loc["our SAC", "seeds balancing every episode"] == "5/5 (from 30 000)"
+    assert baselines.loc["our TD3", "seeds balancing every episode"] == "1/5 (from 30 000)"
+    assert baselines.loc["SB3 TD3", "seeds balancing every episode"] == "0/5"  # a third of the episodes is not all
+    assert baselines.loc["SB3 SAC", "return at 80 000"] == "-1000 [-1000, -1000]"
+
+    settings = claims.sb3_settings_table(table)
+    assert settings.loc["SB3 SAC, spinup-lr", "above the defaults"] is True
+    assert not any(settings.loc[f"SB3 SAC, {name}", "above the defaults"] for name in sb3_baselines.SETTINGS
+                   if name != "spinup-lr")
+    assert settings.loc["SB3 SAC, spinup-lr", "mean balance over evaluations"] == "52 [52, 52]"  # 11 of 21 evaluations
+    # our SAC on seeds 0–2 to 40 000: balanced from 10 000, 20 000, 30 000
+    assert settings.loc["our SAC", "seeds balancing every episode"] == "3/3"
+    assert pd.isna(settings.loc["our SAC", "above the defaults"])  # not a setting: an empty cell
+
+    reading = claims.sb3_baselines_reading(baselines, settings)
+    assert "it holds for SB3 SAC and SB3 TD3 (" in reading and "`spinup-lr`" in reading
+    assert "`spinup-batch`" not in reading
+    section = claims.sb3_baselines_section({"sb3_baselines": baselines, "sb3_settings": settings})
+    assert section[-1] == reading and claims.markdown(settings) in section
+    assert "is not stored yet" in " ".join(claims.sb3_baselines_section({}))
+
+
+def test_sb3_baselines_tables_name_a_missing_run():
+    table = pd.DataFrame(_sb3_baselines_rows("sac", "", range(5), range(0, 40_001, 2000), lambda seed, step: 0.0))
+    with pytest.raises(ValueError, match="not every run of 'sac' was evaluated at step"):
+        claims.sb3_baselines_table(table)
+    with pytest.raises(ValueError, match="lacks a run of seeds"):
+        claims.sb3_settings_table(table)
