@@ -128,21 +128,23 @@ IDP_PAPER = {"pk-sac": "high return from the outset, improves within a few hundr
 
 def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
     """Per run name at step 0, at its first evaluation from step 1 000 on and at its end: the
-    evaluation return (IQM [95 %] over seeds), the balance rate (share of all evaluation episodes
-    that balanced the whole horizon) and the mean episode length; the exact LQR last."""
+    evaluation return and the balance rate (each seed's share of evaluation episodes that balanced the
+    whole horizon), IQM [95 %] over seeds, and the mean episode length; the exact LQR last (one policy, so
+    over its episodes: the IQM of their returns and the share that balanced, without an interval)."""
     evals = logs[logs["kind"] == "eval"]
     rows = []
     for name in ("pk-sac", "pk-td3", _as_printed("pk-sac"), _as_printed("pk-td3"), "sac", "td3"):
         run = evals[evals["algo"] == name]
         for step in sorted({0, int(run.loc[run["step"] >= 1000, "step"].min()), int(run["step"].max())}):
             at = run[run["step"] == step]
-            point, low, high = iqm_interval(at["return"])
-            rows.append({"algo": run["label"].iloc[0], "step": step, "return IQM": point, "95% low": low,
-                         "95% high": high, "balance rate": at["completed"].mean(), "mean length": at["length"].mean(),
-                         "seeds": len(at)})
+            returns, balance = iqm_interval(at["return"]), iqm_interval(at["completed"])
+            rows.append({"algo": run["label"].iloc[0], "step": step,
+                         **dict(zip(("return IQM", "95% low", "95% high"), returns)),
+                         **dict(zip(("balance IQM", "balance low", "balance high"), balance)),
+                         "mean length": at["length"].mean(), "seeds": len(at)})
     point, low, high = iqm_interval(lqr["return"])
     rows.append({"algo": "LQR (exact)", "step": None, "return IQM": point, "95% low": low, "95% high": high,
-                 "balance rate": 1 - lqr["fell"].mean(), "mean length": lqr["length"].mean(), "seeds": None})
+                 "balance IQM": 1 - lqr["fell"].mean(), "mean length": lqr["length"].mean(), "seeds": None})
     return pd.DataFrame(rows).set_index(["algo", "step"])
 
 
@@ -281,10 +283,10 @@ def residual_share_markdown(shares: pd.DataFrame) -> str:
 
 
 def balance_curves(logs: pd.DataFrame) -> pd.DataFrame:
-    """Per run name and evaluation step: the balance rate, the share of all evaluation episodes
-    over the seeds that balanced the whole horizon (the mean of the logs' ``completed``)."""
-    evals = logs[logs["kind"] == "eval"]
-    return evals.groupby(["algo", "label", "step"])["completed"].mean().rename("share").reset_index()
+    """Per run label and evaluation step: the balance rate (each seed's share of evaluation episodes that
+    balanced the whole horizon, the logs' ``completed``) as :func:`~pkpaper.stats.iqm_curves` gives it, IQM
+    [95 %] over seeds."""
+    return iqm_curves(logs, "completed", by="label")
 
 
 def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
@@ -293,7 +295,7 @@ def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
 
     def at(label, step):
         row = evaluations.loc[(label, step)]
-        return f"{interval(row['return IQM'], row['95% low'], row['95% high'])}, balanced {share(row['balance rate'])}"
+        return f"{interval(row['return IQM'], row['95% low'], row['95% high'])}, balanced {share(row['balance IQM'])}"
     rows = {}
     for name, label in labels.items():
         pk = name.startswith("pk-")
