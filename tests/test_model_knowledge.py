@@ -125,6 +125,16 @@ def test_study_quick_mode_end_to_end(tmp_path):
     assert row["prior_lqr_return"] == row["prior_squashed_return"] == 500 and row["seeds"] == 1 and row["auc_low"] == row["auc"] == row["auc_high"]
 
 
+def test_the_studys_runs_have_its_budget_and_the_shared_condition_is_the_curve_run():
+    from pkpaper.experiments import idp_curves
+    jobs = model_knowledge.pk_jobs(quick=False)
+    steps = {(job.env_id, job.variant == ""): job.steps for job in jobs}
+    assert steps == {(CARTPOLE, False): 20_000, (CARTPOLE, True): 20_000, (DOUBLE_PENDULUM, False): 5_000,
+                     (DOUBLE_PENDULUM, True): idp_curves.STEPS["pk-sac"]}
+    curves = idp_curves.jobs(quick=False)
+    assert all(job in curves for job in jobs if job.env_id == DOUBLE_PENDULUM and not job.variant)
+
+
 def test_partial_psi_is_an_error_not_a_silent_default():
     with pytest.raises(ValueError, match=r"lacks the model .*'masspole'"):
         TASKS[CARTPOLE].with_knowledge("", {"masscart": 1.0, "length": 0.5})

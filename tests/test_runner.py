@@ -35,6 +35,16 @@ def test_on_policy_same_seed_same_log(algo, tmp_path):
     assert (first["kind"] == "eval").sum() == 3
 
 
+@pytest.mark.parametrize("algo", ["pk-sac", "pk-td3"])
+def test_a_runs_first_steps_do_not_depend_on_its_budget(algo, tmp_path):
+    # the model-knowledge study reads the curve experiment's longer runs up to its own budget
+    short = pd.read_csv(run(short_job(algo, steps=400), tmp_path / "short", progress=False))
+    long = pd.read_csv(run(short_job(algo, steps=800), tmp_path / "long", progress=False))
+    columns = [c for c in short.columns if c != "wall_time"]
+    pd.testing.assert_frame_equal(long.loc[long["step"] <= 400, columns].reset_index(drop=True), short[columns],
+                                  check_exact=True)
+
+
 def test_pk_variants_start_at_the_lqr_prior_and_skip_random_warm_up(tmp_path):
     assert Job(CARTPOLE, "pk-sac", 0, 10).hyperparameters().start_steps == 0
     assert Job(CARTPOLE, "sac", 0, 10).hyperparameters().start_steps == 10_000

@@ -1,10 +1,10 @@
 """How much model knowledge is enough: PK agents from wrong ψ and wrong structure, and where ψ goes.
 
 A study beyond the paper (``make studies``). PK-SAC and PK-TD3 with the recipe's defaults
-(:mod:`pkpaper.recipe`, not retuned per condition), 5 seeds, with the budgets and
-evaluations of the training-curve experiments (:mod:`~pkpaper.experiments.cartpole_curves`:
-20 000 steps; :mod:`~pkpaper.experiments.idp_curves`: 5 000 steps on the charged protocol), under
-the :data:`CONDITIONS` of each task:
+(:mod:`pkpaper.recipe`, not retuned per condition), 5 seeds, with the evaluations of the
+training-curve experiments and the budgets of :data:`STEPS` (:mod:`~pkpaper.experiments.cartpole_curves`'
+20 000 steps; on the double pendulum 5 000 steps on the charged protocol, of
+:mod:`~pkpaper.experiments.idp_curves`' 20 000), under the :data:`CONDITIONS` of each task:
 
 * parameter error ``eps-<100ε>``: the task's own model from ψ₀ = ψ_true · (1 + ε·s) with the fixed
   sign pattern s of :data:`SIGNS` (alternating over the parameters in the model's order), ε ∈
@@ -15,7 +15,8 @@ the :data:`CONDITIONS` of each task:
 * CartPole's reactionless model (:class:`~pkpaper.models.ReactionlessCartPoleModel`) as a prior
   only (:data:`PRIOR_ONLY`);
 * the curve experiments' own PK runs: CartPole from the paper's deliberately wrong ψ (``wrong``),
-  the double pendulum from the task's ψ₀ (``task``) — shared, not rerun.
+  the double pendulum from the task's ψ₀ (``task``) — shared, not rerun, and read up to the study's
+  budget (a run's first N steps do not depend on its total budget: ``tests/test_runner.py``).
 
 Also PPO and PK-PPO on CartPole (100 000 steps, evaluated every 4 000-step epoch, as PG), which
 the paper does not show.
@@ -79,6 +80,10 @@ at the upright, see :class:`~pkpaper.models.CartPoleModel`.)"""
 SHARED = {CARTPOLE: "wrong", DOUBLE_PENDULUM: "task"}
 """The condition name of each task's curve-experiment PK runs (its :attr:`~pkpaper.tasks.Task.initial_psi`)."""
 
+STEPS = {CARTPOLE: cartpole_curves.STEPS["pk-sac"], DOUBLE_PENDULUM: 5_000}
+"""The study's budget per task. On the double pendulum it is the step by which issue 24's target asks the PK
+agents to have improved on their prior, a quarter of the curve experiment's budget, for the study's cost: the
+study asks how the prior's quality shapes the start of learning."""
 ALGORITHMS = ("pk-sac", "pk-td3")
 BASELINES = ("sac", "td3")
 SEEDS = (0, 1, 2, 3, 4)
@@ -129,14 +134,24 @@ CONDITIONS = {env_id: conditions(env_id) for env_id in (CARTPOLE, DOUBLE_PENDULU
 """Task → its conditions."""
 
 
+def _curve_job(env_id: str, algo: str, seed: int, quick: bool) -> Job:
+    return next(job for job in CURVES[env_id].jobs(quick) if job.algo == algo and job.seed == seed and not job.variant)
+
+
+def budget(env_id: str, quick: bool) -> int:
+    """The steps of the study's PK runs on `env_id`: :data:`STEPS`, or the curve experiment's budget where that is
+    shorter (quick mode)."""
+    return min(STEPS[env_id], _curve_job(env_id, ALGORITHMS[-1], SEEDS[0], quick).steps)
+
+
 def _job(condition: Condition, algo: str, seed: int, quick: bool) -> Job:
-    """The curve experiment's run of `algo` and `seed` (its budget and evaluations), with the
-    condition's model and ψ₀."""
-    curve = next(job for job in CURVES[condition.env_id].jobs(quick)
-                 if job.algo == algo and job.seed == seed and not job.variant)
+    """The curve experiment's run of `algo` and `seed` (its evaluations) with the condition's model and ψ₀ and the
+    study's :func:`budget`; for the shared condition, the curve experiment's run itself."""
+    curve = _curve_job(condition.env_id, algo, seed, quick)
     if not condition.variant:
         return curve
-    return replace(curve, variant=condition.variant, model=condition.model, initial_psi=condition.initial_psi)
+    return replace(curve, steps=budget(condition.env_id, quick), variant=condition.variant, model=condition.model,
+                   initial_psi=condition.initial_psi)
 
 
 def _quick_conditions() -> list[Condition]:
@@ -223,14 +238,16 @@ def summarise(out: Path, quick: bool) -> None:
     pd.DataFrame(priors).to_csv(out / "model_knowledge_priors.csv", index=False, float_format="%.6g")
 
     rows, psi_rows = [], []
-    pk_budget = {job.env_id: job.steps for job in pk_jobs(quick)}
     for job in pk_jobs(quick) + baseline_jobs(quick):
         log = load_log(job, runs_folder(out))
+        pk_budget = budget(job.env_id, quick)
+        if job.is_pk:  # the shared condition's curve runs, read as the study's budget would have trained them
+            log = log[log["step"] <= pk_budget]
         evals = log.query("kind == 'eval'").sort_values("step")
         zero, exact = anchors[job.env_id]["zero_return"], anchors[job.env_id]["exact_return"]
         normalised = (evals["return"] - zero) / (exact - zero)
         row = {"env": job.env_id, "algo": job.algo, "seed": job.seed, "auc": float(normalised.mean()),
-               "auc_pk_budget": float(normalised[evals["step"] <= pk_budget[job.env_id]].mean()),
+               "auc_pk_budget": float(normalised[evals["step"] <= pk_budget].mean()),
                "final_return": float(evals["return"].iloc[-1]),
                "final_balanced": float(evals["completed"].iloc[-1]) if job.env_id in BALANCE_TASKS else np.nan}
         if job.is_pk:
