@@ -261,6 +261,27 @@ def _version(name: str) -> str | None:
         return None
 
 
+TRAINING_CODE_SINCE = "5963a931b173a980b266d6e30f3e65e96e7fbf1f"
+"""The commit that made today's evaluation and seeding (``pkpaper.seeding``), from which the one rerun of issues #23
+and #24 descends: a stored run trained at a commit that does not descend from it is of older code
+(:func:`trained_since`). ``tools/stored_run_check.py`` retrains stored runs at HEAD and compares them bit for bit."""
+
+
+def trained_since(commit: str, since: str = TRAINING_CODE_SINCE) -> bool:
+    """Whether `commit` (a run's recorded commit) is `since` or one of its descendants, by git in this checkout; a
+    commit the checkout does not have is a ``ValueError`` that says so."""
+    try:
+        known = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True,
+                               cwd=Path(__file__).parent)
+        if known.returncode:
+            raise ValueError(f"commit {commit} is not in this checkout's history (a shallow clone?): cannot tell "
+                             f"whether it is older than {since[:7]}")
+        return subprocess.run(["git", "merge-base", "--is-ancestor", since, commit], capture_output=True,
+                              cwd=Path(__file__).parent).returncode == 0
+    except OSError as error:
+        raise ValueError(f"git is needed to compare a run's commit with {since[:7]}: {error}") from None
+
+
 def provenance() -> dict:
     """Python, package versions, git commit (and whether the tree had uncommitted changes), torch
     threads, and the kernels of :func:`numerics`."""

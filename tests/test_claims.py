@@ -4,6 +4,8 @@ hand-made inputs."""
 
 import dataclasses
 import json
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -13,6 +15,7 @@ from pkpaper import claims, performance
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import cartpole_curves, stored_runs
 from pkpaper.paths import DATA, DOCS, runs_folder
+from pkpaper.runner import TRAINING_CODE_SINCE
 
 
 def test_results_page_is_what_data_gives():
@@ -174,20 +177,32 @@ def test_data_readme_lists_the_stored_runs():
         "data/README.md's table of stored runs is stale: run `python -m pkpaper docs` (make figures)"
 
 
+def _git(*args) -> str:
+    return subprocess.run(["git", *args], capture_output=True, text=True, check=True, cwd=DATA).stdout.strip()
+
+
 def test_stored_runs_reads_the_runs_records(tmp_path):
+    current, older = TRAINING_CODE_SINCE, _git("rev-parse", f"{TRAINING_CODE_SINCE}^")  # the rerun's root and its parent
     jobs = cartpole_curves.jobs(quick=False)
     stale = dataclasses.replace(jobs[3], steps=jobs[3].steps // 2)  # a run of an older definition of the job
-    for job, commit, dirty, wall in ((jobs[0], "a" * 40, False, 3600.0), (jobs[1], "b" * 40, True, 1800.0),
-                                     (jobs[2], "a" * 40, False, 360.0), (stale, "c" * 40, False, 60.0)):
+
+    def store(job, commit, dirty=False, wall=60.0):
         stem = job.stem(runs_folder(tmp_path))
         stem.parent.mkdir(parents=True, exist_ok=True)
         stem.with_suffix(".csv").write_text("step\n")
         stem.with_suffix(".json").write_text(json.dumps({"job": dataclasses.asdict(job), "commit": commit,
                                                          "dirty": dirty, "wall_time_s": wall}))
+    for job, commit, dirty, wall in ((jobs[0], current, False, 3600.0), (jobs[1], older, True, 1800.0),
+                                     (jobs[2], current, False, 360.0), (stale, older, False, 60.0)):
+        store(job, commit, dirty, wall)
     table = stored_runs(tmp_path).set_index("experiment")
     assert table.loc["cartpole_curves"].to_dict() == {
-        "runs": len(jobs), "stored": 3, "other_protocol": 1, "commits": "aaaaaaa ×2, bbbbbbb ×1", "dirty": 1,
-        "core_h": 1.6, "longest_min": 60.0}
+        "runs": len(jobs), "stored": 3, "other_protocol": 1, "older_code": 1,
+        "commits": f"{current[:7]} ×2, {older[:7]} ×1", "dirty": 1, "core_h": 1.6, "longest_min": 60.0}
+    store(jobs[4], "0" * 40)
+    with pytest.raises(ValueError, match="is not in this checkout's history"):
+        stored_runs(tmp_path)
+    (runs_folder(tmp_path) / jobs[4].stem(Path()).with_suffix(".csv")).unlink()
     # idp_cost_table reads idp_curves' runs and trains none of its own
     assert "idp_cost_table" not in table.index and table.loc["idp_curves", "stored"] == 0
     (tmp_path / "README.md").write_text("no markers here\n")
@@ -250,11 +265,11 @@ def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_
 
 def test_incomplete_runs_note_names_each_experiment_with_a_gap():
     stored = pd.DataFrame({"experiment": ["a", "b", "c"], "runs": [10, 10, 4], "stored": [10, 4, 0],
-                           "other_protocol": [0, 6, 0]})
+                           "other_protocol": [0, 6, 0], "older_code": [0, 3, 0]})
     assert claims.incomplete_runs_note(stored) == (
-        "Not every experiment's stored runs are of its current definition: `b` (6 stored under another protocol, "
-        "of 10 runs); `c` (4 not stored, of 4 runs). Their sections read the summaries written from the runs stored "
-        "then (`data/README.md`).")
+        "Not every experiment's stored runs are of its current definition: `b` (6 stored under another protocol and "
+        "3 trained by code older than the rerun's, of 10 runs); `c` (4 not stored, of 4 runs). Their sections read the "
+        "summaries written from the runs stored then (`data/README.md`).")
     assert claims.incomplete_runs_note(stored.iloc[:1]) == ""
 
 

@@ -39,7 +39,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  sb3_baselines, sb3_comparison)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
-from pkpaper.runner import Job, provenance, sweep
+from pkpaper.runner import Job, provenance, sweep, trained_since
 
 QUICK_OUT = SCRATCH / "quick"
 """Default output folder of quick mode."""
@@ -126,15 +126,21 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
     return out
 
 
+HISTORICAL = ("recipe_selection",)
+"""Experiments whose stored runs are a record of how a choice was made: they keep the code they were made with, and
+:func:`stored_runs` does not count them as of older code."""
+
+
 def stored_runs(out: Path = DATA) -> pd.DataFrame:
     """Where the runs stored under `out` come from, one row per experiment of :data:`EXPERIMENTS` +
     :data:`STUDIES` that trains runs, each run counted under the first of them that defines it, read from the runs' JSON
     records (:func:`~pkpaper.runner.run`): ``runs`` defined, ``stored`` (finished), ``other_protocol`` (finished
     runs under a job's name whose protocol differs from the job's, :meth:`~pkpaper.runner.Job.protocol_differences`:
-    stale runs that a rerun must replace, not counted in the later columns), ``commits`` (each
-    short hash with its number of runs, most runs first), ``dirty`` (runs trained from a tree with
-    uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of one core) and
-    ``longest_min`` (the longest run, in minutes)."""
+    stale runs that a rerun must replace, not counted in the later columns), ``older_code`` (stored runs trained at a
+    commit older than :data:`~pkpaper.runner.TRAINING_CODE_SINCE`, :func:`~pkpaper.runner.trained_since`; 0 for the
+    :data:`HISTORICAL` experiments), ``commits`` (each short hash with its number of runs, most runs first),
+    ``dirty`` (runs trained from a tree with uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of
+    one core) and ``longest_min`` (the longest run, in minutes)."""
     experiments, seen, rows = _experiments(), set(), []
     for name in EXPERIMENTS + STUDIES:
         records, other_protocol = [], 0
@@ -149,9 +155,11 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
             elif job.done(runs_folder(out)) and record.exists():
                 records.append(json.loads(record.read_text()))
         commits = Counter(record["commit"][:7] for record in records)
+        since = {} if name in HISTORICAL else {commit: trained_since(commit) for commit in {r["commit"] for r in records}}
+        older = sum(not current for commit, current in since.items() for record in records if record["commit"] == commit)
         wall = [record["wall_time_s"] for record in records]
         rows.append({"experiment": name, "runs": len(jobs), "stored": len(records), "other_protocol": other_protocol,
-                     "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
+                     "older_code": older, "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
                      "dirty": sum(bool(record["dirty"]) for record in records),
                      "core_h": round(sum(wall) / 3600, 2), "longest_min": round(max(wall, default=0) / 60, 1)})
     return pd.DataFrame(rows)
