@@ -982,8 +982,8 @@ def render_results(data: Path = DATA) -> str:
         markdown(cartpole_table(t["cartpole"])),
         "## Double pendulum (Fig. 3b)",
         "`notebooks/02_idp_curves.ipynb`, `figures/idp_curves.png`; settings in `pkpaper/experiments/idp_curves.py`. "
-        "Widened initial states, the charged protocol ([environments.md](environments.md)); balance rate: the share "
-        "of evaluation episodes that stayed up for all 1 000 steps.",
+        "Widened initial states, the charged protocol ([environments.md](environments.md)); balance rate: each seed's "
+        "share of evaluation episodes that stayed up for all 1 000 steps, IQM over seeds.",
         markdown(idp_table(t["idp"])),
         t["idp_prior_phase"],
         "Evaluation at step 0 (the prior, for PK agents), at 1 000 steps and at the end of each run:",
