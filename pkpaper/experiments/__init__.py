@@ -156,7 +156,7 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
                 records.append(json.loads(record.read_text()))
         commits = Counter(record["commit"][:7] for record in records)
         since = {} if name in HISTORICAL else {commit: trained_since(commit) for commit in {r["commit"] for r in records}}
-        older = sum(not current for commit, current in since.items() for record in records if record["commit"] == commit)
+        older = sum(not since.get(record["commit"], True) for record in records)
         wall = [record["wall_time_s"] for record in records]
         rows.append({"experiment": name, "runs": len(jobs), "stored": len(records), "other_protocol": other_protocol,
                      "older_code": older, "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
