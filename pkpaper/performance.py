@@ -143,8 +143,12 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
     envs = _read(results, "envs.csv").assign(env=lambda f: f["env"].map(TASKS))
     ray = _read(results, "ray_sweep.csv")[["backend", "jobs", "steps_per_job", "workers", "wall_s"]]
     totals = _read(results, "reproduce_budget_totals.csv").set_index("suite")
-    hours = (totals[["replayed_wall_s_2_workers", "free_pk_wall_s_2_workers"]] / 3600).map(lambda h: f"{h:.2f}")
-    totals = pd.concat([totals[["runs", "core_s"]], hours.rename(columns={
+    # an incomplete suite has no replay (reproduce_budget.py): say how much of it is stored instead of "nan"
+    hours = (totals[["replayed_wall_s_2_workers", "free_pk_wall_s_2_workers"]] / 3600).map(
+        lambda h: "not all stored" if pd.isna(h) else f"{h:.2f}")
+    runs = totals.apply(lambda suite: f"{suite.runs:.0f}" if suite.stored == suite.runs
+                        else f"{suite.stored:.0f} of {suite.runs:.0f} stored", axis=1).rename("runs")
+    totals = pd.concat([runs, totals["core_s"].map(lambda s: f"{s:.0f}"), hours.rename(columns={
         "replayed_wall_s_2_workers": "replayed on 2 workers (h)", "free_pk_wall_s_2_workers": "with a free PK module (h)"})],
         axis=1)
     sections = [
