@@ -50,5 +50,5 @@ def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None
 
 
 def reference_line(ax: plt.Axes, value: float, name: str) -> None:
-    """A horizontal reference (e.g. the LQR's mean return), drawn dashed in the LQR colour."""
+    """A horizontal reference (e.g. the LQR's return), drawn dashed in the LQR colour."""
     ax.axhline(value, color=COLORS["LQR"], ls="--", lw=1.2, label=name)
