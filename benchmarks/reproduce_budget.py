@@ -11,9 +11,10 @@ each started on the first worker to become free, taking its recorded time. That 
 time of one invocation from scratch on `workers` cores, as far as the recorded times are those of
 a pool of that size (the sweeps that stored them ran 2 workers, partly beside other work:
 ``data/README.md``). It is a replay of stored timings, recorded at different commits, not a timing
-of HEAD. A second replay bounds what any speed-up of the PK module could give: every PK run takes
-its baseline's mean recorded time per step (the stored runs, of any suite, of the same environment
-and base algorithm without a PK module) instead of its own. Writes
+of HEAD. A second replay bounds what any speed-up of the PK module could give: every PK run's recorded
+time divided by its PK module's cost, the ratio of the mean time per step of the PK agent's stored runs to
+that of its base algorithm's on the same environment, both within one suite (whose runs were trained on
+one machine: ``data/README.md``), the first suite that has both. Writes
 benchmarks/results/reproduce_budget.csv (one row per suite, environment and algorithm) and
 benchmarks/results/reproduce_budget_totals.csv (one row per suite: core-seconds, both replays).
 """
@@ -56,10 +57,26 @@ def replay(wall_times: list[float], workers: int) -> float:
     return max(free_at)
 
 
-def free_pk_wall_times(jobs: list, runs: pd.DataFrame, per_step: pd.Series) -> list[float]:
-    """The recorded wall times, each PK run's replaced by its steps × its baseline's time per step
-    (`per_step`, indexed by environment and algorithm; a PK run without a stored baseline keeps its own)."""
-    return [per_step.get((job.env_id, job.base_algo), wall / job.steps) * job.steps if job.is_pk else wall
+def pk_cost_ratios(suites: list[pd.DataFrame]) -> dict[tuple[str, str], float]:
+    """(environment, PK algorithm) → the PK agent's mean time per step over its base algorithm's, from the
+    first of `suites` (each one suite's runs) that holds runs of both: a ratio within one machine's runs, as
+    the suites' runs were trained on different machines."""
+    ratios = {}
+    for runs in suites:
+        if runs.empty:
+            continue
+        per_step = (runs["wall_s"] / runs["steps"]).groupby([runs["env"], runs["algo"]]).mean()
+        for (env, algo), seconds in per_step.items():
+            base = algo.removeprefix("pk-")
+            if algo != base and (env, base) in per_step.index:
+                ratios.setdefault((env, algo), seconds / per_step[(env, base)])
+    return ratios
+
+
+def free_pk_wall_times(jobs: list, runs: pd.DataFrame, ratios: dict[tuple[str, str], float]) -> list[float]:
+    """The recorded wall times, each PK run's divided by its PK module's cost (`ratios`, from
+    :func:`pk_cost_ratios`; a PK run without a stored baseline keeps its own)."""
+    return [wall / ratios.get((job.env_id, job.algo), 1.0) if job.is_pk else wall
             for job, wall in zip(jobs, runs["wall_s"])]
 
 
@@ -74,8 +91,8 @@ def main() -> None:
         runs = pd.DataFrame([{"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
                               "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records])
         stored[suite] = (jobs, [job for job, _ in records], runs)
-    every_run = pd.concat([runs for _, _, runs in stored.values()])
-    per_step = (every_run["wall_s"] / every_run["steps"]).groupby([every_run["env"], every_run["algo"]]).mean()
+    ratios = pk_cost_ratios([runs.assign(algo=[job.algo for job in stored_jobs])
+                             for _, stored_jobs, runs in stored.values()])
     rows, totals = [], []
     for suite, (jobs, stored_jobs, runs) in stored.items():
         rows.append(runs.groupby(["suite", "env", "algo"], sort=False).agg(
@@ -87,7 +104,7 @@ def main() -> None:
                        f"replayed_wall_s_{args.workers}_workers":
                            replay(list(runs["wall_s"]), args.workers) if complete else nan,
                        f"free_pk_wall_s_{args.workers}_workers":
-                           replay(free_pk_wall_times(stored_jobs, runs, per_step), args.workers) if complete else nan})
+                           replay(free_pk_wall_times(stored_jobs, runs, ratios), args.workers) if complete else nan})
     table = pd.concat(rows, ignore_index=True)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(RESULTS, index=False, float_format="%.3f")
