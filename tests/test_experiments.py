@@ -70,3 +70,20 @@ def test_mecanum_parts_trains_the_recipe_less_its_weak_prior_parts_and_evaluates
     table = pd.read_csv(tmp_path / "mecanum_parts.csv")
     assert set(table["policy"]) == {"lqr", "pk-sac-no-prior-bound", "pk-sac-no-linear-region"}
     assert set(table["start"]) == {"upper", "lower"} and len(table) == 6 and (table["cost"] > 0).all()
+
+
+def test_a_rerun_names_the_finished_runs_of_older_code_it_keeps(quick, tmp_path):
+    import shutil
+    import subprocess
+
+    from pkpaper.experiments import cartpole_curves
+    from pkpaper.paths import runs_folder
+    from pkpaper.runner import TRAINING_CODE_SINCE
+
+    shutil.copytree(quick / "runs", runs_folder(tmp_path))
+    older = subprocess.run(["git", "rev-parse", f"{TRAINING_CODE_SINCE}^"], capture_output=True, text=True, check=True,
+                           cwd=DATA).stdout.strip()  # the parent of the rerun's root
+    record = cartpole_curves.jobs(quick=True)[0].stem(runs_folder(tmp_path)).with_suffix(".json")
+    record.write_text(json.dumps({**json.loads(record.read_text()), "commit": older}))
+    with pytest.warns(UserWarning, match=f"1 finished runs .* older than {TRAINING_CODE_SINCE[:7]}"):
+        reproduce(["cartpole_curves"], quick=True, out=tmp_path, workers=1, progress=False)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections import Counter
 from collections.abc import Sequence
 from datetime import datetime, timezone
@@ -39,7 +40,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  sb3_baselines, sb3_comparison)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
-from pkpaper.runner import Job, provenance, sweep, trained_since
+from pkpaper.runner import TRAINING_CODE_SINCE, Job, provenance, sweep, trained_since
 
 QUICK_OUT = SCRATCH / "quick"
 """Default output folder of quick mode."""
@@ -103,12 +104,20 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
               address: str | None = None) -> Path:
     """Train every unfinished run of the experiments `names`, then write their summaries; return `out`.
 
-    `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`)."""
+    `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`). Every finished run in `out`
+    is kept, whatever code trained it; a warning names how many of them are of code older than
+    :data:`~pkpaper.runner.TRAINING_CODE_SINCE` (:func:`older_code_runs`; not counting the :data:`HISTORICAL` ones)."""
     jobs, experiments = sweep_order(names, quick), _experiments()
     out = Path(out) if out is not None else (QUICK_OUT if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
         raise ValueError("quick mode never writes into data/: pass another --out")
     todo = sum(not job.done(runs_folder(out)) for job in jobs)
+    historical = {job.stem(Path()) for name in names if name in HISTORICAL for job in experiments[name].jobs(quick)}
+    kept = older_code_runs([job for job in jobs if job.stem(Path()) not in historical], runs_folder(out))
+    if kept:
+        warnings.warn(f"{len(kept)} finished runs in {runs_folder(out)} were trained by code older than "
+                      f"{TRAINING_CODE_SINCE[:7]} (e.g. {kept[0].stem(Path())}): they are kept, not retrained, as every "
+                      "finished run is; move them out of the folder to retrain them", stacklevel=2)
     start = time.perf_counter()
     sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)
     trained = time.perf_counter() - start
@@ -131,6 +140,15 @@ HISTORICAL = ("recipe_selection",)
 :func:`stored_runs` does not count them as of older code."""
 
 
+def older_code_runs(jobs: Sequence[Job], folder: Path) -> list[Job]:
+    """The jobs of `jobs` whose finished run in the runs folder `folder` was trained at a commit older than
+    :data:`~pkpaper.runner.TRAINING_CODE_SINCE` (:func:`~pkpaper.runner.trained_since`, asked once per commit)."""
+    commits = [(job, json.loads(job.stem(folder).with_suffix(".json").read_text())["commit"])
+               for job in jobs if job.done(folder) and job.stem(folder).with_suffix(".json").exists()]
+    since = {commit: trained_since(commit) for commit in {commit for _, commit in commits}}
+    return [job for job, commit in commits if not since[commit]]
+
+
 def stored_runs(out: Path = DATA) -> pd.DataFrame:
     """Where the runs stored under `out` come from, one row per experiment of :data:`EXPERIMENTS` +
     :data:`STUDIES` that trains runs, each run counted under the first of them that defines it, read from the runs' JSON
@@ -143,7 +161,7 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
     one core) and ``longest_min`` (the longest run, in minutes)."""
     experiments, seen, rows = _experiments(), set(), []
     for name in EXPERIMENTS + STUDIES:
-        records, other_protocol = [], 0
+        records, done, other_protocol = [], [], 0
         jobs = [job for job in _unique(experiments[name].jobs(False)) if job.stem(Path()) not in seen]
         seen |= {job.stem(Path()) for job in jobs}
         if not jobs:  # an experiment that reads others' runs or trains nothing
@@ -154,9 +172,9 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
                 other_protocol += 1
             elif job.done(runs_folder(out)) and record.exists():
                 records.append(json.loads(record.read_text()))
+                done.append(job)
         commits = Counter(record["commit"][:7] for record in records)
-        since = {} if name in HISTORICAL else {commit: trained_since(commit) for commit in {r["commit"] for r in records}}
-        older = sum(not since.get(record["commit"], True) for record in records)
+        older = 0 if name in HISTORICAL else len(older_code_runs(done, runs_folder(out)))
         wall = [record["wall_time_s"] for record in records]
         rows.append({"experiment": name, "runs": len(jobs), "stored": len(records), "other_protocol": other_protocol,
                      "older_code": older, "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
