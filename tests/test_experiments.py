@@ -2,13 +2,16 @@
 result helpers the notebooks use."""
 
 import json
+import shutil
+import subprocess
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from pkpaper.experiments import EXPERIMENTS, STUDIES, reproduce, sweep_order
-from pkpaper.paths import DATA
+from pkpaper.experiments import EXPERIMENTS, STUDIES, cartpole_curves, reproduce, sweep_order
+from pkpaper.paths import DATA, runs_folder
+from pkpaper.runner import TRAINING_CODE_SINCE
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +63,6 @@ def test_quick_mode_never_writes_into_data_and_names_are_checked():
 
 def test_mecanum_parts_trains_the_recipe_less_its_weak_prior_parts_and_evaluates_them_on_real(tmp_path):
     from pkpaper.experiments import mecanum_parts
-    from pkpaper.paths import runs_folder
 
     reproduce(["mecanum_parts"], quick=True, out=tmp_path, workers=2, progress=False)
     recipes = {job.variant: json.loads(job.stem(runs_folder(tmp_path)).with_suffix(".json").read_text())["recipe"]
@@ -73,13 +75,6 @@ def test_mecanum_parts_trains_the_recipe_less_its_weak_prior_parts_and_evaluates
 
 
 def test_a_rerun_names_the_finished_runs_of_older_code_it_keeps(quick, tmp_path):
-    import shutil
-    import subprocess
-
-    from pkpaper.experiments import cartpole_curves
-    from pkpaper.paths import runs_folder
-    from pkpaper.runner import TRAINING_CODE_SINCE
-
     shutil.copytree(quick / "runs", runs_folder(tmp_path))
     older = subprocess.run(["git", "rev-parse", f"{TRAINING_CODE_SINCE}^"], capture_output=True, text=True, check=True,
                            cwd=DATA).stdout.strip()  # the parent of the rerun's root
