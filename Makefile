@@ -37,7 +37,7 @@ studies: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce recipe_selection pk_ablation model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines mecanum_parts
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg
+	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg --durations=10
 
 ray: $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[ray]'

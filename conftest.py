@@ -1,10 +1,18 @@
-"""pytest hooks for the whole suite: one line per notebook with its wall time (nbval runs each
-notebook as one item per cell)."""
+"""pytest hooks for the whole suite: one intra-op thread for torch, and one line per notebook
+with its wall time (nbval runs each notebook as one item per cell)."""
 
 from collections import defaultdict
 from pathlib import Path
 
+import torch
+
 _NOTEBOOK_SECONDS: dict[str, float] = defaultdict(float)
+
+
+def pytest_configure(config):
+    # the suite's networks are small: a second intra-op thread buys nothing, and on a 2-core machine
+    # it contends with the sweep workers the tests start (and with any other work), which stalls every step
+    torch.set_num_threads(1)
 
 
 def pytest_runtest_logreport(report):
