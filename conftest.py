@@ -10,8 +10,8 @@ _NOTEBOOK_SECONDS: dict[str, float] = defaultdict(float)
 
 
 def pytest_configure(config):
-    # the suite's networks are small: a second intra-op thread buys nothing, and on a 2-core machine
-    # it contends with the sweep workers the tests start (and with any other work), which stalls every step
+    # one intra-op thread, as the sweep workers and the benchmarks use: on a 2-core machine a second one
+    # competes with whatever else runs (the worker pools some tests start, a sweep) and stalls small-network steps
     torch.set_num_threads(1)
 
 
