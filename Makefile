@@ -36,8 +36,10 @@ reproduce: $(STAMP)
 studies: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce recipe_selection pk_ablation model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines mecanum_parts
 
+# two pytest workers (pytest-xdist), one per core of the project's 2-core machine; --dist loadscope keeps each
+# module, and each notebook's cells, on one worker in order, as nbval requires (nbval README, "Parallel execution")
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg --durations=10
+	$(BIN)/python -m pytest -q -n 2 --dist loadscope tests notebooks --nbval --nbval-sanitize-with notebooks/sanitize.cfg --durations=10
 
 ray: $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-build-isolation -e '.[ray]'
