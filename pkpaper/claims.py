@@ -922,7 +922,8 @@ def sb3_baselines_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``sb3_baselines`` from :func:`load_all`'s `tables`; one sentence saying
     the summary is not stored where it is not."""
     head = ("The double pendulum's baselines beside a peer (`pkpaper/experiments/sb3_baselines.py`): our SAC and TD3 "
-            "(Spinning Up's defaults, the curve runs of Fig. 3b) and Stable-Baselines3's, each with its own defaults, on "
+            "(Spinning Up's defaults, the curve runs of Fig. 3b) and Stable-Baselines3's, each with its own defaults "
+            "(SB3's TD3: no action noise, `pkpaper.sb3.SB3TD3Config`; the ablation below is of SAC only), on "
             f"the same environment, starts and evaluation ({sb3_baselines.EVAL_EPISODES} episodes every "
             f"{thousands(sb3_baselines.EVAL_EVERY)} steps), {len(sb3_baselines.SEEDS)} seeds, "
             f"{thousands(sb3_baselines.STEPS)} steps; balance rate in %, IQM [95 %] over seeds:")
