@@ -3,10 +3,12 @@ name) of the paper's artifacts, retrain the first few evaluations at HEAD on thi
 thread, as the sweeps run) and compare the evaluation returns with the stored log, bit for bit.
 Usage::
 
-    python tools/stored_run_check.py [--seeds 0 1]
+    python tools/stored_run_check.py [--seeds 0 1] [--runs ENV:NAME ...] [--data DIR] [--out CSV]
 
-writes tools/results/stored_run_check.csv: per run, its recorded commit, the steps rerun, and
-whether the evaluations are identical. A mismatch means the stored run was made by code (or on a
+writes tools/results/stored_run_check.csv (or `--out`): per run, its recorded commit, the steps rerun,
+whether the evaluations are identical, and the rerun's evaluation returns. Run from a worktree of another
+commit (``PYTHONPATH=<worktree>``, ``--data`` this checkout's ``data/``), it tells a change of code from a
+change of machine: the stored run's own commit reruns to the same returns as HEAD where only the machine differs. A mismatch means the stored run was made by code (or on a
 machine) whose floating-point path differs from HEAD's on this machine: it is rerun, not kept.
 """
 
@@ -39,23 +41,30 @@ def prefix_steps(job) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--runs", nargs="+", metavar="ENV:NAME", help="only these runs (default: every run)")
+    parser.add_argument("--data", type=Path, default=DATA, help="the data folder whose stored runs are compared")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    jobs = [job for job in sweep_order(EXPERIMENTS) if job.seed in args.seeds]
+    jobs = [job for job in sweep_order(EXPERIMENTS)
+            if job.seed in args.seeds and (args.runs is None or f"{job.env_id}:{job.name}" in args.runs)]
+    if not jobs:
+        raise SystemExit(f"no run of the paper's artifacts matches --runs {args.runs} with --seeds {args.seeds}")
     rows, scratch = [], Path(tempfile.mkdtemp())
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))
         rerun = pd.read_csv(run(short, scratch, progress=False)).query("kind == 'eval'")["return"].to_numpy()
-        stem = job.stem(runs_folder(DATA))
+        stem = job.stem(runs_folder(args.data))
         stored = pd.read_csv(stem.with_suffix(".csv")).query("kind == 'eval'")["return"].to_numpy()[:len(rerun)]
         rows.append({"env": job.env_id, "run": job.name, "seed": job.seed,
                      "commit": json.loads(stem.with_suffix(".json").read_text())["commit"][:7],
                      "steps_rerun": short.steps, "evaluations": len(rerun),
                      "identical": bool(np.array_equal(rerun, stored)),
-                     "max_abs_difference": float(np.max(np.abs(rerun - stored)))})
+                     "max_abs_difference": float(np.max(np.abs(rerun - stored))),
+                     "rerun_returns": " ".join(map(repr, rerun.tolist()))})
     table = pd.DataFrame(rows)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(RESULTS, index=False, float_format="%.6g")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out, index=False, float_format="%.6g")
     print(table.to_string(index=False))
 
 
