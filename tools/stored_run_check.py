@@ -6,10 +6,11 @@ Usage::
     python tools/stored_run_check.py [--seeds 0 1] [--runs ENV:NAME ...] [--data DIR] [--out CSV]
 
 writes tools/results/stored_run_check.csv (or `--out`): per run, its recorded commit, the steps rerun,
-whether the evaluations are identical, and the rerun's evaluation returns. Run from a worktree of another
-commit (``PYTHONPATH=<worktree>``, ``--data`` this checkout's ``data/``), it tells a change of code from a
-change of machine: the stored run's own commit reruns to the same returns as HEAD where only the machine differs. A mismatch means the stored run was made by code (or on a
-machine) whose floating-point path differs from HEAD's on this machine: it is rerun, not kept.
+whether the evaluations are identical, and the rerun's evaluation returns. A mismatch means the stored run
+was made by code (or on a machine) whose floating-point path differs from HEAD's on this machine: it is
+rerun, not kept. Run from a worktree of the stored run's own commit (``PYTHONPATH=<worktree>``, ``--data``
+this checkout's ``data/``), it tells the two apart: where only the machine differs, that commit reruns to
+the same returns as HEAD.
 """
 
 from __future__ import annotations
@@ -48,8 +49,11 @@ def main() -> None:
     torch.set_num_threads(1)
     jobs = [job for job in sweep_order(EXPERIMENTS)
             if job.seed in args.seeds and (args.runs is None or f"{job.env_id}:{job.name}" in args.runs)]
+    unknown = set(args.runs or ()) - {f"{job.env_id}:{job.name}" for job in jobs}
+    if unknown:
+        raise SystemExit(f"no run of the paper's artifacts with --seeds {args.seeds} is named {sorted(unknown)}")
     if not jobs:
-        raise SystemExit(f"no run of the paper's artifacts matches --runs {args.runs} with --seeds {args.seeds}")
+        raise SystemExit(f"no run of the paper's artifacts has --seeds {args.seeds}")
     rows, scratch = [], Path(tempfile.mkdtemp())
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))
