@@ -4,7 +4,8 @@ On the continuous CartPole from the wrong initial ψ of :data:`pkpaper.tasks.TAS
 and PK-PG) and on the double pendulum with its widened starts (PK-SAC, PK-TD3), 5 seeds, under the
 variants of :func:`variants`: the paper as printed (the algorithms' stock settings), ψ only (δu held
 at zero), δu only (ψ frozen), the recipe, and the recipe minus each of its parts (:data:`PARTS`,
-those the recipe's defaults switch on). Budgets: CartPole 5 000 steps for the off-policy agents
+those the recipe's defaults switch on), and on the double pendulum the recipe with a weaker δu penalty
+(:data:`PENALTY_WEAKENINGS`). Budgets: CartPole 5 000 steps for the off-policy agents
 (evaluated every 250), 40 000 (ten epochs) for PK-PG (evaluated every epoch); the double pendulum
 8 000 steps (evaluated every 500); 5 evaluation episodes.
 
@@ -49,6 +50,27 @@ SQUASHED_ONLY = ("linear-region", "prior-bound")
 """Parts that act on a squashed actor only: PK-PG does not run their variants, which would repeat its recipe's."""
 
 
+PENALTY_WEAKENINGS = (3, 10, 30, 100)
+"""Divisors k of the δu penalty's β (``residual_penalty``) in the double pendulum's strength variants
+``recipe-weaker-<k>`` (β/k), the rest of the recipe unchanged. Added after the artifacts' rerun, to ask of the double
+pendulum's improvement target what the part ablation cannot: with the recipe its agents keep the prior and do not
+rise above it; with the penalty removed, or measured in action units (``recipe-no-exploration-units``: at the
+calibrated fraction f = 0.05 a penalty 1/f² = 400 times weaker), they collapse. Is there a strength between that
+keeps and improves? Stated before their runs, the reading (:func:`pkpaper.claims.penalty_strength_reading`): a
+strength *keeps* if the IQM balance rate over seeds at every evaluation after step 0 is at least the prior's − 0.1,
+and *improves* if by step 5 000 the IQM return and balance rate lie above the prior's 95 % interval (the claims
+table's tests). If some β does both for PK-SAC and PK-TD3, the recipe's β is what stands between it and the
+paper's claim; if none does, keeping and improving do not meet along the penalty's strength within 8 000 steps."""
+
+STRENGTH_TASKS = (DOUBLE_PENDULUM,)
+"""The tasks the strength variants run on: the double pendulum's improvement target is their question."""
+
+
+def strength_variant(divisor: int) -> str:
+    """The variant name of the δu penalty's β divided by `divisor`."""
+    return f"recipe-weaker-{divisor}"
+
+
 def variants(recipe: Recipe | None = None) -> dict[str, dict]:
     """Variant name → config overrides of the PK agents' defaults (which are the recipe): as printed,
     ψ only, δu only, the recipe, and ``recipe-no-<part>`` for every part of :data:`PARTS` that
@@ -58,14 +80,16 @@ def variants(recipe: Recipe | None = None) -> dict[str, dict]:
           if any(getattr(recipe, field) != value for field, value in removal.items())}
     return {"paper": PAPER_AS_PRINTED, "psi-only": {**PAPER_AS_PRINTED, "freeze_residual": True},
             "residual-only": {**PAPER_AS_PRINTED, "freeze_psi": True}, "recipe": {},
-            **{f"recipe-no-{name}": removal for name, removal in on.items()}}
+            **{f"recipe-no-{name}": removal for name, removal in on.items()},
+            **{strength_variant(k): {"residual_penalty": recipe.residual_penalty / k} for k in PENALTY_WEAKENINGS}}
 
 
 VARIANTS = variants()
 """The variants of the recipe's defaults."""
 
 LABELS = {"paper": "paper as printed", "psi-only": "ψ only", "residual-only": "δu only", "recipe": "recipe",
-          **{f"recipe-no-{name}": f"recipe − {label}" for name, (label, _) in PARTS.items()}}
+          **{f"recipe-no-{name}": f"recipe − {label}" for name, (label, _) in PARTS.items()},
+          **{strength_variant(k): f"recipe, δu penalty ÷ {k}" for k in PENALTY_WEAKENINGS}}
 """Display names of the variants."""
 
 PREFIX = "ablation-"
@@ -90,7 +114,15 @@ def jobs(quick: bool) -> list[Job]:
     return [Job(env, algo, seed, STEPS[env, algo], config=config, eval_every=EVAL_EVERY[env, algo], eval_episodes=5,
                 variant=PREFIX + variant)
             for env, algorithms in ALGORITHMS.items() for variant, config in VARIANTS.items() for algo in algorithms
-            for seed in SEEDS if not (algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY)]
+            for seed in SEEDS if runs_on(env, algo, variant)]
+
+
+def runs_on(env: str, algo: str, variant: str) -> bool:
+    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, and the strength variants run
+    on :data:`STRENGTH_TASKS` only."""
+    if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY:
+        return False
+    return env in STRENGTH_TASKS or variant not in {strength_variant(k) for k in PENALTY_WEAKENINGS}
 
 
 def per_run(job: Job, out: Path) -> dict:
