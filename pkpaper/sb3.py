@@ -61,6 +61,7 @@ from gymnasium import spaces
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.sac.policies import LOG_STD_MAX, SACPolicy
@@ -636,6 +637,8 @@ def train_sb3(agent: SB3Agent, env: gym.Env, eval_env: gym.Env, total_steps: int
         model._calibrate_exploration()  # before the evaluation at step 0, as our agents calibrate
     log = RunLog(agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
+    # a logger without outputs: SB3's default (utils.configure_logger) makes an empty SB3-<date> folder per learn()
+    model.set_logger(Logger(folder=None, output_formats=[]))
     with tqdm(total=total_steps, disable=not progress, desc=type(model).__name__, mininterval=1.0) as bar:
         model.learn(total_steps, callback=_RunLogging(log, eval_every, bar))
     return log.frame()

@@ -1,5 +1,7 @@
 """PK policies inside Stable-Baselines3's own SAC, TD3 and PPO (pkpaper.sb3)."""
 
+import tempfile
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
@@ -219,10 +221,14 @@ def test_sb3_comparison_trains_and_summarises_in_quick_mode(tmp_path):
     assert evals["psi_length"].iloc[-1] != TASKS[CARTPOLE].initial_psi["length"]   # the actor's own ψ is logged
 
 
-def test_an_sb3_run_with_the_same_seed_gives_the_same_log(tmp_path):
+def test_an_sb3_run_with_the_same_seed_gives_the_same_log_and_leaves_no_temporary_folder(tmp_path, monkeypatch):
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))  # where SB3's default logger would make SB3-<date>
     job = Job(CARTPOLE, "pk-sb3-sac", 0, 200, eval_every=100, eval_episodes=1)
     logs = [pd.read_csv(run(job, tmp_path / name, progress=False)).drop(columns="wall_time") for name in ("a", "b")]
     pd.testing.assert_frame_equal(*logs)
+    assert not list(temporary.glob("SB3-*"))
 
 
 def test_pksacs_linear_region_weight_uses_the_prior_in_sb3s_rescaled_units():
