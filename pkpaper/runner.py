@@ -243,13 +243,28 @@ def _atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def cpu() -> str:
+    """The processor: on Linux ``/proc/cpuinfo``'s model name with its family and model numbers, elsewhere
+    :func:`platform.processor`. The architecture and BLAS kernel that runs recorded before it did not tell apart two
+    machines whose runs round differently (``data/README.md``)."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return platform.processor()
+    fields = {}
+    for line in lines:
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    return f"{fields.get('model name', platform.processor())}, family {fields.get('cpu family', '?')} model {fields.get('model', '?')}"
+
+
 def numerics() -> dict:
-    """What the last digits of a PK run depend on: the DARE kernel (:func:`pkpaper.dlqr.kernel`),
-    the BLAS kernel NumPy runs (threadpoolctl) and the OpenBLAS variables that select it."""
+    """What the last digits of a PK run depend on: the processor (:func:`cpu`), the DARE kernel
+    (:func:`pkpaper.dlqr.kernel`), the BLAS kernel NumPy runs (threadpoolctl) and the OpenBLAS variables that select it."""
     from threadpoolctl import threadpool_info
 
     info = next((i for i in threadpool_info() if i.get("user_api") == "blas"), {})
-    return {"dlqr_kernel": dlqr.kernel(),
+    return {"cpu": cpu(), "dlqr_kernel": dlqr.kernel(),
             "blas": " ".join(str(info.get(k, "")) for k in ("internal_api", "version", "architecture")).strip(),
             **{name: os.environ.get(name, "") for name in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}}
 

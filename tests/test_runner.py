@@ -64,6 +64,7 @@ def test_run_writes_log_record_and_policy_and_is_skipped_when_done(tmp_path):
     record = json.loads(csv.with_suffix(".json").read_text())
     assert record["job"]["algo"] == "pk-td3" and record["hyperparameters"]["start_steps"] == 0
     assert {"torch", "gymnasium", "mujoco"} <= set(record["versions"])
+    assert record["cpu"] and record["blas"] and record["dlqr_kernel"]  # what a run's last digits depend on
     log = load_log(job, tmp_path)
     assert {"psi_masscart", "psi_masspole", "psi_length"} <= set(log.columns)
     # diagnostics on the probe states: the untrained PK actor is its prior, δu = 0

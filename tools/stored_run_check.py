@@ -5,7 +5,8 @@ Usage::
 
     python tools/stored_run_check.py [--seeds 0 1] [--runs ENV:NAME ...] [--data DIR] [--out CSV]
 
-writes tools/results/stored_run_check.csv (or `--out`): per run, its recorded commit, the steps rerun,
+writes tools/results/stored_run_check.csv (or `--out`): per run, its recorded commit and processor (runs
+from before processors were recorded say so) beside this machine's, the steps rerun,
 whether the evaluations are identical, and the rerun's evaluation returns. A mismatch means the stored run
 was made by code (or on a machine) whose floating-point path differs from HEAD's on this machine: it is
 rerun, not kept. Run from a worktree of the stored run's own commit (``PYTHONPATH=<worktree>``, ``--data``
@@ -28,7 +29,7 @@ from tqdm.auto import tqdm
 
 from pkpaper.experiments import EXPERIMENTS, sweep_order
 from pkpaper.paths import DATA, runs_folder
-from pkpaper.runner import run
+from pkpaper.runner import cpu, run
 
 RESULTS = Path(__file__).resolve().parent / "results" / "stored_run_check.csv"
 
@@ -60,8 +61,9 @@ def main() -> None:
         rerun = pd.read_csv(run(short, scratch, progress=False)).query("kind == 'eval'")["return"].to_numpy()
         stem = job.stem(runs_folder(args.data))
         stored = pd.read_csv(stem.with_suffix(".csv")).query("kind == 'eval'")["return"].to_numpy()[:len(rerun)]
-        rows.append({"env": job.env_id, "run": job.name, "seed": job.seed,
-                     "commit": json.loads(stem.with_suffix(".json").read_text())["commit"][:7],
+        record = json.loads(stem.with_suffix(".json").read_text())
+        rows.append({"env": job.env_id, "run": job.name, "seed": job.seed, "commit": record["commit"][:7],
+                     "stored_cpu": record.get("cpu", "not recorded"), "this_cpu": cpu(),
                      "steps_rerun": short.steps, "evaluations": len(rerun),
                      "identical": bool(np.array_equal(rerun, stored)),
                      "max_abs_difference": float(np.max(np.abs(rerun - stored))),
