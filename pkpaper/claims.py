@@ -212,6 +212,78 @@ def idp_exact_start(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
             f"improving: {'; '.join(parts)}.")
 
 
+STRENGTH_LADDER = ("recipe", *(pk_ablation.strength_variant(k) for k in pk_ablation.PENALTY_WEAKENINGS),
+                   "recipe-no-exploration-units", "recipe-no-residual-penalty")
+"""The ablation's variants that differ from the recipe in the δu penalty's strength alone, strongest first: the
+recipe, its β divided by each of :data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS`, δu in action units
+(β·f², f the calibrated exploration fraction) and no penalty."""
+
+
+def penalty_strength_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """The double pendulum's PK agents along :data:`STRENGTH_LADDER` (rows: variant label and agent), from the ablation's
+    logs and ``pk_ablation.csv``'s rows (`per_run`, for the calibrated fraction f): the penalty's weight relative to the
+    recipe's (``weight``), :func:`idp_improvement`'s columns at step `by`, and the claims table's two tests, ``keeps``
+    (the lowest IQM balance rate after step 0 at least the prior's − :data:`KEEP_MARGIN`) and ``improves`` (the IQM
+    return and balance rate at `by` above the prior's 95 % intervals). Variants without runs are left out."""
+    pendulum = per_run[per_run["env"] == DOUBLE_PENDULUM]
+    fraction = pendulum.loc[pendulum["variant"] == "recipe-no-exploration-units", "exploration"].median()
+    weights = {"recipe": "1", **{pk_ablation.strength_variant(k): f"1/{k}" for k in pk_ablation.PENALTY_WEAKENINGS},
+               "recipe-no-exploration-units": f"f² = 1/{1 / fraction**2:.0f}" if pd.notna(fraction) else "f²",
+               "recipe-no-residual-penalty": "0"}
+    present = set(logs.loc[logs["env"] == DOUBLE_PENDULUM, "algo"]) if len(logs) else set()
+    rows = []
+    for variant in STRENGTH_LADDER:
+        for pk in pk_ablation.ALGORITHMS[DOUBLE_PENDULUM]:
+            name = f"{pk}-{pk_ablation.PREFIX}{variant}"
+            if name not in present:
+                continue
+            row = idp_improvement(logs[logs["env"] == DOUBLE_PENDULUM], by, names=[name]).iloc[0]
+            rows.append({"variant": pk_ablation.LABELS[variant], "algo": pk.upper(), "weight": weights[variant],
+                         **row.drop("label").astype(float).to_dict(),
+                         "keeps": bool(row["lowest balance"] >= row["prior balance"] - KEEP_MARGIN),
+                         "improves": bool(row["at return"] > row["prior return high"]
+                                          and row["at balance"] > row["prior balance high"])})
+    if not rows:
+        raise ValueError("no run of the ablation's δu penalty strengths on the double pendulum: run `python -m pkpaper "
+                         "reproduce pk_ablation`")
+    return pd.DataFrame(rows).set_index(["variant", "algo"])
+
+
+def penalty_strength_summary(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """:func:`penalty_strength_table` as the results page shows it: per variant, the penalty's weight and, per agent,
+    the prior's → the lowest IQM balance rate, and the IQM balance rate and return at `by` against the prior's."""
+    wide = {}
+    for (variant, algo), row in table.iterrows():
+        cells = wide.setdefault(variant, {"δu penalty × the recipe's": row["weight"]})
+        cells[f"{algo}: prior → lowest balance"] = (f"{share(row['prior balance'])} → {share(row['lowest balance'])} "
+                                                    f"({'keeps' if row['keeps'] else 'falls'})")
+        cells[f"{algo} at {thousands(by)}: balance, return"] = (
+            f"{share(row['at balance'])}, {row['at return']:.0f} "
+            f"({'above' if row['improves'] else 'not above'} the prior's {share(row['prior balance high'])}, "
+            f"{row['prior return high']:.0f})")
+    return pd.DataFrame(wide).T
+
+
+def penalty_strength_reading(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
+    """One sentence from :func:`penalty_strength_table`, by the reading that
+    :data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS` states before the runs: which strengths keep the prior
+    for both agents, which rise above it for either, and whether one does both for both."""
+    variants = list(dict.fromkeys(table.index.get_level_values("variant")))
+    by_variant = {v: table.xs(v, level="variant") for v in variants}
+    keep = [v for v in variants if by_variant[v]["keeps"].all()]
+    both = [v for v in keep if by_variant[v]["improves"].all()]
+    rise = [f"{v} ({', '.join(by_variant[v].index[by_variant[v]['improves']])})" for v in variants
+            if by_variant[v]["improves"].any()]
+    listed = lambda names: "; ".join(names) if names else "none"  # noqa: E731
+    head = (f"Along the δu penalty's strength, the prior is kept by both agents under: {listed(keep)}; an agent rises "
+            f"above the prior's interval by {thousands(by)} steps under: {listed(rise)}. ")
+    if both:
+        return head + (f"Both hold for both agents under {listed(both)}: the recipe's β is what stands between the "
+                       "recipe and the paper's claim of improvement.")
+    return head + ("No strength does both for both agents: keeping the prior and improving on it do not meet along "
+                   "the penalty's strength within these runs.")
+
+
 def prior_phase(logs: pd.DataFrame, jobs: list[Job]) -> str:
     """One sentence on the reading of Fig. 3b that the paper leaves open: the off-policy agents make no gradient
     update before ``update_after`` steps (Spinning Up's 1 000), so a PK curve over the steps before it is the
@@ -898,7 +970,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
                                                    load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
     ablation_logs = load_runs(pk_ablation.jobs(quick=False), data)
-    tables["ablation"] = ablation_table(load_table("pk_ablation.csv", data), ablation_logs)
+    ablation_runs = load_table("pk_ablation.csv", data)
+    tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
+    tables["penalty_strength"] = penalty_strength_table(ablation_logs, ablation_runs)
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
     tables["knowledge"] = model_knowledge.aggregate(runs, priors)
     eps_jobs = [job for job in model_knowledge.pk_jobs(quick=False)
@@ -1036,6 +1110,13 @@ def render_results(data: Path = DATA) -> str:
         "the final one; on both the worst evaluation return after step 0 over the prior's (for the double pendulum's "
         "negative returns, above 1 is worse).",
         markdown(ablation_summary(t["ablation"])),
+        "The double pendulum's agents with the δu penalty between the recipe's and none, the rest of the recipe "
+        "unchanged (`pk_ablation.PENALTY_WEAKENINGS`, whose docstring states the question and the reading before "
+        "the runs). Keeps: the lowest IQM balance rate after step 0 at least the prior's − "
+        f"{KEEP_MARGIN:.1f}; above: the IQM balance rate and return at {thousands(IMPROVEMENT_STEP)} steps above the "
+        "upper ends of the prior's 95 % intervals (the claims table's tests):",
+        markdown(penalty_strength_summary(t["penalty_strength"])),
+        penalty_strength_reading(t["penalty_strength"]),
         "## How much model knowledge is enough",
         "`notebooks/06_model_knowledge.ipynb`; the conditions in [model_knowledge.md](model_knowledge.md). Area: the "
         "mean over evaluations of (R − R_zero force)/(R_exact LQR − R_zero force); \"PK budget\": within the PK runs' "

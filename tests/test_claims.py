@@ -242,6 +242,45 @@ def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_h
     assert "PK-TD3 balances 60 % at step 0 and 0 % at 5 000" in reading and "-5000; not above" in reading
 
 
+def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
+    """Five seeds from a prior balancing 60 % (returns −3 000 … −3 400): the recipe holds it (keeps, not above); its
+    β/10 rises for PK-SAC (keeps and improves) but not for PK-TD3; no penalty collapses both (falls)."""
+    from pkpaper.experiments import pk_ablation
+    paths = {"recipe": ((0.6, -3000.0), (0.6, -3000.0)),
+             pk_ablation.strength_variant(10): ((1.0, -100.0), (0.6, -2900.0)),
+             "recipe-no-residual-penalty": ((0.0, -15000.0), (0.0, -15000.0))}
+    rows = []
+    for variant, (sac, td3) in paths.items():
+        for pk, (completed, ret) in (("pk-sac", sac), ("pk-td3", td3)):
+            for seed in range(5):
+                for step, value in ((0, (0.6, -3000.0 - 100 * seed)), (2500, (completed, ret)), (5000, (completed, ret))):
+                    rows.append({"env": DOUBLE_PENDULUM, "algo": f"{pk}-{pk_ablation.PREFIX}{variant}", "label": pk,
+                                 "seed": seed, "kind": "eval", "step": step, "completed": value[0], "return": value[1]})
+    per_run = pd.DataFrame([{"env": DOUBLE_PENDULUM, "variant": "recipe-no-exploration-units", "exploration": 0.05}])
+    table = claims.penalty_strength_table(pd.DataFrame(rows), per_run)
+    weaker = pk_ablation.LABELS[pk_ablation.strength_variant(10)]
+    assert list(dict.fromkeys(table.index.get_level_values("variant"))) == ["recipe", weaker, "recipe − δu penalty"]
+    assert table[["keeps", "improves"]].to_dict("index") == {
+        ("recipe", "PK-SAC"): {"keeps": True, "improves": False}, ("recipe", "PK-TD3"): {"keeps": True, "improves": False},
+        (weaker, "PK-SAC"): {"keeps": True, "improves": True}, (weaker, "PK-TD3"): {"keeps": True, "improves": False},
+        ("recipe − δu penalty", "PK-SAC"): {"keeps": False, "improves": False},
+        ("recipe − δu penalty", "PK-TD3"): {"keeps": False, "improves": False}}
+    assert table.xs("PK-SAC", level="algo")["weight"].tolist() == ["1", "1/10", "0"]
+    summary = claims.penalty_strength_summary(table)
+    assert summary.loc[weaker, "PK-SAC: prior → lowest balance"] == "60 % → 100 % (keeps)"
+    assert summary.loc["recipe − δu penalty", "PK-TD3: prior → lowest balance"] == "60 % → 0 % (falls)"
+    reading = claims.penalty_strength_reading(table)
+    assert f"kept by both agents under: recipe; {weaker};" in reading
+    assert f"rises above the prior's interval by 5 000 steps under: {weaker} (PK-SAC)." in reading
+    assert "No strength does both for both agents" in reading
+    both = pd.DataFrame([{**row, "completed": 1.0, "return": -100.0} if row["step"] > 0 and "weaker" in row["algo"]
+                         else row for row in rows])
+    assert f"Both hold for both agents under {weaker}" in claims.penalty_strength_reading(
+        claims.penalty_strength_table(both, per_run))
+    with pytest.raises(ValueError, match="reproduce pk_ablation"):
+        claims.penalty_strength_table(pd.DataFrame(rows).iloc[:0], per_run)
+
+
 def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_hand():
     rows = [{"policy": policy, "seed": seed, "start": start, "cost": cost + seed, "length": 200, "terminated": False}
             for policy, cost in (("pk-sac", 50.0), ("sac", 200.0)) for seed in (0, 2) for start in ("upper", "lower")]

@@ -54,8 +54,8 @@ PENALTY_WEAKENINGS = (3, 10, 30, 100)
 """Divisors k of the δu penalty's β (``residual_penalty``) in the double pendulum's strength variants
 ``recipe-weaker-<k>`` (β/k), the rest of the recipe unchanged. Added after the artifacts' rerun, to ask of the double
 pendulum's improvement target what the part ablation cannot: with the recipe its agents keep the prior and do not
-rise above it; with the penalty removed, or measured in action units (``recipe-no-exploration-units``: at the
-calibrated fraction f = 0.05 a penalty 1/f² = 400 times weaker), they collapse. Is there a strength between that
+rise above it; with the penalty removed, or measured in action units (``recipe-no-exploration-units``: a penalty
+1/f² times weaker, f the calibrated exploration fraction), they collapse. Is there a strength between that
 keeps and improves? Stated before their runs, the reading (:func:`pkpaper.claims.penalty_strength_reading`): a
 strength *keeps* if the IQM balance rate over seeds at every evaluation after step 0 is at least the prior's − 0.1,
 and *improves* if by step 5 000 the IQM return and balance rate lie above the prior's 95 % interval (the claims
