@@ -107,9 +107,10 @@ def gain_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
 
 
 def kernels(results: Path = BENCHMARK_RESULTS) -> str:
-    """The DARE and BLAS kernels recorded in the step profile."""
+    """The processor (where recorded), DARE and BLAS kernels of the step profile."""
     row = _read(results, "step_profile.csv").iloc[0]
-    return f"DARE kernel `{row.get('dlqr_kernel', 'numpy')}`, BLAS `{row['blas']}`"
+    processor = f"{row['cpu']}, " if isinstance(row.get("cpu"), str) else ""
+    return f"{processor}DARE kernel `{row.get('dlqr_kernel', 'numpy')}`, BLAS `{row['blas']}`"
 
 
 def dlqr_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
