@@ -244,10 +244,12 @@ def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_h
 
 def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
     """Five seeds from a prior balancing 60 % (returns −3 000 … −3 400): the recipe holds it (keeps, not above); its
-    β/10 rises for PK-SAC (keeps and improves) but not for PK-TD3; no penalty collapses both (falls)."""
+    β/10 rises for PK-SAC (keeps and improves) but not for PK-TD3; δu in action units and no penalty collapse both
+    (falls)."""
     from pkpaper.experiments import pk_ablation
     paths = {"recipe": ((0.6, -3000.0), (0.6, -3000.0)),
              pk_ablation.strength_variant(10): ((1.0, -100.0), (0.6, -2900.0)),
+             "recipe-no-exploration-units": ((0.0, -15000.0), (0.0, -15000.0)),
              "recipe-no-residual-penalty": ((0.0, -15000.0), (0.0, -15000.0))}
     rows = []
     for variant, (sac, td3) in paths.items():
@@ -259,13 +261,16 @@ def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
     per_run = pd.DataFrame([{"env": DOUBLE_PENDULUM, "variant": "recipe-no-exploration-units", "exploration": 0.05}])
     table = claims.penalty_strength_table(pd.DataFrame(rows), per_run)
     weaker = pk_ablation.LABELS[pk_ablation.strength_variant(10)]
-    assert list(dict.fromkeys(table.index.get_level_values("variant"))) == ["recipe", weaker, "recipe − δu penalty"]
+    assert list(dict.fromkeys(table.index.get_level_values("variant"))) == ["recipe", weaker, "recipe − δu in σ units",
+                                                                          "recipe − δu penalty"]
     assert table[["keeps", "improves"]].to_dict("index") == {
         ("recipe", "PK-SAC"): {"keeps": True, "improves": False}, ("recipe", "PK-TD3"): {"keeps": True, "improves": False},
         (weaker, "PK-SAC"): {"keeps": True, "improves": True}, (weaker, "PK-TD3"): {"keeps": True, "improves": False},
+        ("recipe − δu in σ units", "PK-SAC"): {"keeps": False, "improves": False},
+        ("recipe − δu in σ units", "PK-TD3"): {"keeps": False, "improves": False},
         ("recipe − δu penalty", "PK-SAC"): {"keeps": False, "improves": False},
         ("recipe − δu penalty", "PK-TD3"): {"keeps": False, "improves": False}}
-    assert table.xs("PK-SAC", level="algo")["weight"].tolist() == ["1", "1/10", "0"]
+    assert table.xs("PK-SAC", level="algo")["weight"].tolist() == ["1", "1/10", "f² = 1/400", "0"]  # f = 0.05
     summary = claims.penalty_strength_summary(table)
     assert summary.loc[weaker, "PK-SAC: prior → lowest balance"] == "60 % → 100 % (keeps)"
     assert summary.loc["recipe − δu penalty", "PK-TD3: prior → lowest balance"] == "60 % → 0 % (falls)"
