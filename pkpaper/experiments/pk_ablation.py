@@ -5,7 +5,7 @@ and PK-PG) and on the double pendulum with its widened starts (PK-SAC, PK-TD3), 
 variants of :func:`variants`: the paper as printed (the algorithms' stock settings), ψ only (δu held
 at zero), δu only (ψ frozen), the recipe, and the recipe minus each of its parts (:data:`PARTS`,
 those the recipe's defaults switch on), and on the double pendulum the recipe with a weaker δu penalty
-(:data:`PENALTY_WEAKENINGS`). Budgets: CartPole 5 000 steps for the off-policy agents
+(:data:`PENALTY_WEAKENINGS`) and from wider training starts (:data:`WIDE_STARTS`). Budgets: CartPole 5 000 steps for the off-policy agents
 (evaluated every 250), 40 000 (ten epochs) for PK-PG (evaluated every epoch); the double pendulum
 8 000 steps (evaluated every 500); 5 evaluation episodes.
 
@@ -14,6 +14,8 @@ balance rate (the evaluation at step 0, before any update), the first step whose
 475 (CartPole; NaN if none or on the double pendulum), the minimum evaluation return and balance
 rate after step 0, the final and the mean evaluation return, the final balance rate, and the
 calibrated exploration scale (a fraction of a_max; NaN where the variant does not calibrate).
+``pk_ablation_cost_table.csv``: the :data:`WIDE_STARTS` runs' final policies from the cost table's starts, the columns
+of ``idp_cost_table.csv``.
 """
 
 from __future__ import annotations
@@ -25,10 +27,12 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import idp_cost_table
 from pkpaper.paths import runs_folder
 from pkpaper.recipe import PAPER_AS_PRINTED, Recipe
-from pkpaper.runner import Job, load_log
+from pkpaper.runner import Job, load_agent, load_log
 from pkpaper.stats import iqm_interval
+from pkpaper.tasks import TASKS
 
 PARTS = {
     "residual-penalty": ("δu penalty", {"residual_penalty": 0.0}),
@@ -62,8 +66,23 @@ and *improves* if by step 5 000 the IQM return and balance rate lie above the pr
 table's tests). If some β does both for PK-SAC and PK-TD3, the recipe's β is what stands between it and the
 paper's claim; if none does, keeping and improving do not meet along the penalty's strength within 8 000 steps."""
 
-STRENGTH_TASKS = (DOUBLE_PENDULUM,)
-"""The tasks the strength variants run on: the double pendulum's improvement target is their question."""
+WIDE_STARTS = "recipe-wide-starts"
+"""The variant that trains the recipe from wider starts on the double pendulum: each joint's position drawn from
+U(±``idp_cost_table.TILT``) instead of the task's U(±0.1), so that the cost table's tilted starts lie inside the
+training distribution (:data:`WIDE_START_KWARGS`). Added after the strength variants, to test a hypothesis of issue #24
+that nothing here had tested: the paper "broaden[s] the range of initial states ... to include configurations that are
+difficult for LQR", ours trains only from starts the exact LQR mostly balances, and Table I's starts, from which the
+recipe's agents fall, lie outside them. Stated before its runs, the reading
+(:func:`pkpaper.claims.wide_starts_reading`): on its own starts, the keep and improve tests of the strength variants;
+on the cost table's starts (``pk_ablation_cost_table.csv``), the Table I target's tests, above the exact LQR on every
+row with at most half the episodes falling. If both agents pass the cost table's tests, the narrow training starts
+are what kept the recipe from Table I's claim; if not, they are not enough."""
+
+WIDE_START_KWARGS = {**TASKS[DOUBLE_PENDULUM].env_kwargs, "position_noise": idp_cost_table.TILT}
+"""``gymnasium.make`` keywords of :data:`WIDE_STARTS`' runs: the task's, with the wider position range."""
+
+DOUBLE_PENDULUM_ONLY = (*(f"recipe-weaker-{k}" for k in PENALTY_WEAKENINGS), WIDE_STARTS)
+"""Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
 
 
 def strength_variant(divisor: int) -> str:
@@ -81,7 +100,8 @@ def variants(recipe: Recipe | None = None) -> dict[str, dict]:
     return {"paper": PAPER_AS_PRINTED, "psi-only": {**PAPER_AS_PRINTED, "freeze_residual": True},
             "residual-only": {**PAPER_AS_PRINTED, "freeze_psi": True}, "recipe": {},
             **{f"recipe-no-{name}": removal for name, removal in on.items()},
-            **{strength_variant(k): {"residual_penalty": recipe.residual_penalty / k} for k in PENALTY_WEAKENINGS}}
+            **{strength_variant(k): {"residual_penalty": recipe.residual_penalty / k} for k in PENALTY_WEAKENINGS},
+            WIDE_STARTS: {}}
 
 
 VARIANTS = variants()
@@ -89,7 +109,8 @@ VARIANTS = variants()
 
 LABELS = {"paper": "paper as printed", "psi-only": "ψ only", "residual-only": "δu only", "recipe": "recipe",
           **{f"recipe-no-{name}": f"recipe − {label}" for name, (label, _) in PARTS.items()},
-          **{strength_variant(k): f"recipe, δu penalty ÷ {k}" for k in PENALTY_WEAKENINGS}}
+          **{strength_variant(k): f"recipe, δu penalty ÷ {k}" for k in PENALTY_WEAKENINGS},
+          WIDE_STARTS: "recipe, wider training starts"}
 """Display names of the variants."""
 
 PREFIX = "ablation-"
@@ -112,17 +133,17 @@ def jobs(quick: bool) -> list[Job]:
         return [Job(CARTPOLE, algo, 0, QUICK_STEPS, config=VARIANTS[variant], eval_every=500, eval_episodes=2,
                     variant=PREFIX + variant) for variant in QUICK_VARIANTS for algo in QUICK_ALGORITHMS]
     return [Job(env, algo, seed, STEPS[env, algo], config=config, eval_every=EVAL_EVERY[env, algo], eval_episodes=5,
-                variant=PREFIX + variant)
+                env_kwargs=WIDE_START_KWARGS if variant == WIDE_STARTS else None, variant=PREFIX + variant)
             for env, algorithms in ALGORITHMS.items() for variant, config in VARIANTS.items() for algo in algorithms
             for seed in SEEDS if runs_on(env, algo, variant)]
 
 
 def runs_on(env: str, algo: str, variant: str) -> bool:
-    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, and the strength variants run
-    on :data:`STRENGTH_TASKS` only."""
+    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, and the variants of
+    :data:`DOUBLE_PENDULUM_ONLY` run on the double pendulum only."""
     if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY:
         return False
-    return env in STRENGTH_TASKS or variant not in {strength_variant(k) for k in PENALTY_WEAKENINGS}
+    return env == DOUBLE_PENDULUM or variant not in DOUBLE_PENDULUM_ONLY
 
 
 def per_run(job: Job, out: Path) -> dict:
@@ -144,6 +165,14 @@ def per_run(job: Job, out: Path) -> dict:
 def summarise(out: Path, quick: bool) -> None:
     table = pd.DataFrame([per_run(job, out) for job in jobs(quick)])
     table.to_csv(Path(out) / "pk_ablation.csv", index=False, float_format="%.6g")
+    wide = [job for job in jobs(quick) if job.variant == PREFIX + WIDE_STARTS]
+    if wide:
+        rows = []
+        for job in wide:
+            agent = load_agent(job, runs_folder(out))
+            rows += idp_cost_table.episodes(lambda obs, agent=agent: agent.act(obs, deterministic=True), job.name,
+                                            job.seed, TASKS[DOUBLE_PENDULUM].env_kwargs)
+        pd.DataFrame(rows).to_csv(Path(out) / "pk_ablation_cost_table.csv", index=False, float_format="%.6g")
 
 
 def aggregate(table: pd.DataFrame) -> pd.DataFrame:
