@@ -219,20 +219,21 @@ recipe, its β divided by each of :data:`~pkpaper.experiments.pk_ablation.PENALT
 (β·f², f the calibrated exploration fraction) and no penalty."""
 
 
-def penalty_strength_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
-    """The double pendulum's PK agents along :data:`STRENGTH_LADDER` (rows: variant label and agent), from the ablation's
-    logs and ``pk_ablation.csv``'s rows (`per_run`, for the calibrated fraction f): the penalty's weight relative to the
-    recipe's (``weight``), :func:`idp_improvement`'s columns at step `by`, and the claims table's two tests, ``keeps``
+def penalty_strength_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP,
+                           variants: tuple[str, ...] = STRENGTH_LADDER) -> pd.DataFrame:
+    """The double pendulum's PK agents in the ablation's `variants` (default :data:`STRENGTH_LADDER`; rows: variant label
+    and agent), from the ablation's logs and ``pk_ablation.csv``'s rows (`per_run`, for the calibrated fraction f): the
+    δu penalty's weight relative to the recipe's (``weight``), :func:`idp_improvement`'s columns at step `by`, and the claims table's two tests, ``keeps``
     (the lowest IQM balance rate after step 0 at least the prior's − :data:`KEEP_MARGIN`) and ``improves`` (the IQM
     return and balance rate at `by` above the prior's 95 % intervals). Variants without runs are left out."""
     pendulum = per_run[per_run["env"] == DOUBLE_PENDULUM]
     fraction = pendulum.loc[pendulum["variant"] == "recipe-no-exploration-units", "exploration"].median()
     weights = {"recipe": "1", **{pk_ablation.strength_variant(k): f"1/{k}" for k in pk_ablation.PENALTY_WEAKENINGS},
                "recipe-no-exploration-units": f"f² = 1/{1 / fraction**2:.0f}" if pd.notna(fraction) else "f²",
-               "recipe-no-residual-penalty": "0"}
+               "recipe-no-residual-penalty": "0", pk_ablation.WIDE_STARTS: "1"}
     present = set(logs.loc[logs["env"] == DOUBLE_PENDULUM, "algo"]) if len(logs) else set()
     rows = []
-    for variant in STRENGTH_LADDER:
+    for variant in variants:
         for pk in pk_ablation.ALGORITHMS[DOUBLE_PENDULUM]:
             name = f"{pk}-{pk_ablation.PREFIX}{variant}"
             if name not in present:
@@ -380,10 +381,11 @@ def idp_table(evaluations: pd.DataFrame) -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 # Table I
 
-def cost_statistics(episodes: pd.DataFrame) -> pd.DataFrame:
-    """Per start and policy of ``idp_cost_table.csv``: mean and std (over seeds) of the return,
-    the number of policies, how many fell, how many touched the rail, the mean length."""
-    episodes = episodes.assign(rail=episodes["rail_hits"] > 0, label=episodes["policy"].map(idp_cost_table.LABELS))
+def cost_statistics(episodes: pd.DataFrame, labels: dict[str, str] = idp_cost_table.LABELS) -> pd.DataFrame:
+    """Per start and policy of ``idp_cost_table.csv`` (or a table of its columns; `labels`: policy → display name):
+    mean and std (over seeds) of the return, the number of policies, how many fell, how many touched the rail, the
+    mean length."""
+    episodes = episodes.assign(rail=episodes["rail_hits"] > 0, label=episodes["policy"].map(labels))
     return episodes.groupby(["initial_velocity", "label"], sort=False).agg(
         mean=("return", "mean"), std=("return", lambda r: r.std(ddof=0)), policies=("return", "count"),
         fell=("fell", "sum"), rail=("rail", "sum"), length=("length", "mean"))
@@ -395,10 +397,7 @@ def cost_table(statistics: pd.DataFrame) -> pd.DataFrame:
     table = pd.DataFrame(index=paper.index)
 
     def ours(label):
-        at = statistics.xs(label, level="label").loc[paper.index]
-        spread = [f" ± {s:.0f}" if n > 1 else "" for s, n in zip(at["std"], at["policies"])]
-        return [f"{m:.0f}{s} (fell {f}/{n}, rail {r}/{n})"
-                for m, s, f, r, n in zip(at["mean"], spread, at["fell"], at["rail"], at["policies"])]
+        return cost_cells(statistics, label, paper.index)
     for policy in ("LQR", "PK-SAC", "PK-TD3"):
         table[f"{policy} (paper)"] = paper[policy].map(lambda x: f"{x:.0f}")
         if policy == "LQR":
@@ -409,6 +408,66 @@ def cost_table(statistics: pd.DataFrame) -> pd.DataFrame:
             table[f"{policy} (ours with the recipe)"] = ours(policy)
     table.index.name = "initial velocity"
     return table
+
+
+def cost_cells(statistics: pd.DataFrame, label: str, starts) -> list[str]:
+    """`label`'s cells of a cost table from :func:`cost_statistics`, one per start of `starts`: mean ± std over the
+    seeds' policies, falls and rail contacts."""
+    at = statistics.xs(label, level="label").loc[starts]
+    spread = [f" ± {s:.0f}" if n > 1 else "" for s, n in zip(at["std"], at["policies"])]
+    return [f"{m:.0f}{s} (fell {f}/{n}, rail {r}/{n})"
+            for m, s, f, r, n in zip(at["mean"], spread, at["fell"], at["rail"], at["policies"])]
+
+
+def table_one_test(statistics: pd.DataFrame, label: str, lqr: str = "LQR") -> tuple[bool, int, int, float]:
+    """The Table I target for `label` in :func:`cost_statistics`: (passes, rows above the exact LQR, rows, fall
+    share); it passes when it is above `lqr` on every start and falls in at most half the episodes."""
+    at, reference = statistics.xs(label, level="label"), statistics.xs(lqr, level="label")["mean"]
+    above = at["mean"] > reference.loc[at.index]
+    fall_share = float(at["fell"].sum() / at["policies"].sum())
+    return bool(above.all()) and fall_share <= 0.5, int(above.sum()), len(above), fall_share
+
+
+WIDE_LABEL = "{} (wider training starts)"
+"""Display name of an agent of :data:`~pkpaper.experiments.pk_ablation.WIDE_STARTS`, formatted with its label."""
+
+
+def wide_starts_costs(table_one: pd.DataFrame, wide: pd.DataFrame) -> pd.DataFrame:
+    """:func:`cost_statistics` of the cost table's exact LQR and agents with the recipe (``idp_cost_table.csv``,
+    `table_one`) and of the agents trained from the wider starts (``pk_ablation_cost_table.csv``, `wide`)."""
+    names = {job.name: WIDE_LABEL.format(job.algo.upper()) for job in pk_ablation.jobs(quick=False)
+             if job.variant == pk_ablation.PREFIX + pk_ablation.WIDE_STARTS}
+    return pd.concat([cost_statistics(table_one[table_one["policy"].map(idp_cost_table.LABELS).isin(
+        ["LQR", "PK-SAC", "PK-TD3"])]), cost_statistics(wide, names)])
+
+
+def wide_starts_table(costs: pd.DataFrame) -> pd.DataFrame:
+    """The cost table's starts (rows): the exact LQR and each agent with the recipe beside it trained from the wider
+    starts, from :func:`wide_starts_costs`."""
+    starts = list(dict.fromkeys(costs.index.get_level_values("initial_velocity")))
+    columns = ["LQR"] + [label for pk in ("PK-SAC", "PK-TD3") for label in (pk, WIDE_LABEL.format(pk))]
+    table = pd.DataFrame({label: cost_cells(costs, label, starts) for label in columns}, index=starts)
+    table.index.name = "initial velocity"
+    return table
+
+
+def wide_starts_reading(costs: pd.DataFrame, kept: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
+    """One sentence by the reading that :data:`~pkpaper.experiments.pk_ablation.WIDE_STARTS` states before its runs: per
+    agent, the keep and improve tests on its own starts (`kept`, :func:`penalty_strength_table` of that variant) and
+    the Table I target's tests from the cost table's starts (`costs`, :func:`wide_starts_costs`)."""
+    parts, passes = [], True
+    for pk in ("PK-SAC", "PK-TD3"):
+        row = kept.xs(pk, level="algo").iloc[0]
+        ok, above, rows, fell = table_one_test(costs, WIDE_LABEL.format(pk))
+        passes &= ok
+        parts.append(f"{pk} {'keeps' if row['keeps'] else 'loses'} its prior on those starts (lowest "
+                     f"{share(row['lowest balance'])}, prior {share(row['prior balance'])}), "
+                     f"{'rises' if row['improves'] else 'does not rise'} above it by {thousands(by)} steps, and from the "
+                     f"cost table's starts is above the exact LQR on {above}/{rows} rows, falling in {share(fell)}")
+    verdict = ("Both pass the cost table's tests: the narrow training starts were what kept the recipe from Table I's "
+               "claim." if passes else "Not both pass the cost table's tests: the narrow training starts are not enough "
+               "to explain the recipe's gap on Table I.")
+    return "Trained from the wider starts, " + "; ".join(parts) + ". " + verdict
 
 
 def cost_reading(statistics: pd.DataFrame) -> str:
@@ -890,14 +949,11 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
         idp_improves)
 
     def table_one(variant):
-        lqr = costs.xs("LQR", level="label")["mean"]
         texts, holds = [], True
         for pk in ("PK-SAC", "PK-TD3"):
-            at = costs.xs(f"{pk} (as printed)" if variant else pk, level="label")
-            above = at["mean"] > lqr.loc[at.index]
-            fall_share = at["fell"].sum() / at["policies"].sum()
-            holds &= bool(above.all()) and fall_share <= 0.5
-            texts.append(f"{pk} above on {int(above.sum())}/{len(above)} rows, fell in {share(fall_share)}")
+            ok, above, rows, fall_share = table_one_test(costs, f"{pk} (as printed)" if variant else pk)
+            holds &= ok
+            texts.append(f"{pk} above on {above}/{rows} rows, fell in {share(fall_share)}")
         return holds, "; ".join(texts)
     add("Double pendulum, Table I: PK-SAC and PK-TD3 above the exact LQR on every row, and not by falling sooner "
         "(at most half the episodes fall)", "PK −710 … −1 013 against LQR −10 445 … −11 636", table_one)
@@ -973,6 +1029,10 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     ablation_runs = load_table("pk_ablation.csv", data)
     tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
     tables["penalty_strength"] = penalty_strength_table(ablation_logs, ablation_runs)
+    tables["wide_starts_tests"] = penalty_strength_table(ablation_logs, ablation_runs, variants=(pk_ablation.WIDE_STARTS,))
+    tables["wide_starts_kept"] = penalty_strength_summary(tables["wide_starts_tests"])
+    tables["wide_starts_costs"] = wide_starts_costs(load_table("idp_cost_table.csv", data),
+                                                    load_table("pk_ablation_cost_table.csv", data))
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
     tables["knowledge"] = model_knowledge.aggregate(runs, priors)
     eps_jobs = [job for job in model_knowledge.pk_jobs(quick=False)
@@ -1117,6 +1177,14 @@ def render_results(data: Path = DATA) -> str:
         "upper ends of the prior's 95 % intervals (the claims table's tests):",
         markdown(penalty_strength_summary(t["penalty_strength"])),
         penalty_strength_reading(t["penalty_strength"]),
+        "The recipe trained from wider starts on the double pendulum (`pk_ablation.WIDE_STARTS`: each joint's position "
+        f"U(±{idp_cost_table.TILT:g}), so that the cost table's tilted starts lie inside the training distribution; its "
+        "docstring states the question and the reading before the runs), 5 seeds, 8 000 steps: on its own starts the "
+        "tests above, and from the cost table's starts (`pk_ablation_cost_table.csv`) beside the exact LQR and the "
+        "recipe's agents of Table I (trained 20 000 steps from the task's starts), mean ± std over seeds:",
+        markdown(t["wide_starts_kept"].drop(columns="δu penalty × the recipe's")),
+        markdown(wide_starts_table(t["wide_starts_costs"])),
+        wide_starts_reading(t["wide_starts_costs"], t["wide_starts_tests"]),
         "## How much model knowledge is enough",
         "`notebooks/06_model_knowledge.ipynb`; the conditions in [model_knowledge.md](model_knowledge.md). Area: the "
         "mean over evaluations of (R − R_zero force)/(R_exact LQR − R_zero force); \"PK budget\": within the PK runs' "

@@ -286,6 +286,42 @@ def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
         claims.penalty_strength_table(pd.DataFrame(rows).iloc[:0], per_run)
 
 
+def test_wide_starts_tables_and_reading_apply_the_table_one_tests_by_hand():
+    """Three cost-table starts: the exact LQR falls from each (−13 000); trained from the wider starts, PK-SAC's two
+    seeds balance from each (−200, above on 3/3, no falls) and PK-TD3's fall (−14 000, below, all fall)."""
+    from pkpaper.experiments import idp_cost_table, pk_ablation
+    starts = [str(list(v)) for v in idp_cost_table.INITIAL_VELOCITIES]
+    row = lambda policy, seed, ret, fell: [{"policy": policy, "seed": seed, "initial_velocity": start, "return": ret,  # noqa: E731
+                                            "length": 1000 if not fell else 300, "rail_hits": int(fell), "fell": fell}
+                                           for start in starts]
+    table_one = pd.DataFrame(row("lqr", np.nan, -13000.0, True) + row("lqr-rail-aware", np.nan, -100.0, False)
+                             + row("pk-sac", 0, -14000.0, True) + row("pk-td3", 0, -14000.0, True)
+                             + row("pk-sac-paper", 0, -200.0, False))
+    name = lambda pk: f"{pk}-{pk_ablation.PREFIX}{pk_ablation.WIDE_STARTS}"  # noqa: E731
+    wide = pd.DataFrame(row(name("pk-sac"), 0, -150.0, False) + row(name("pk-sac"), 1, -250.0, False)
+                        + row(name("pk-td3"), 0, -14000.0, True) + row(name("pk-td3"), 1, -14000.0, True))
+    costs = claims.wide_starts_costs(table_one, wide)
+    assert set(costs.index.get_level_values("label")) == {"LQR", "PK-SAC", "PK-TD3", "PK-SAC (wider training starts)",
+                                                          "PK-TD3 (wider training starts)"}
+    table = claims.wide_starts_table(costs)
+    assert table.loc[starts[0], "PK-SAC (wider training starts)"] == "-200 ± 50 (fell 0/2, rail 0/2)"
+    assert table.loc[starts[0], "LQR"] == "-13000 (fell 1/1, rail 1/1)"
+    assert claims.table_one_test(costs, "PK-SAC (wider training starts)") == (True, 3, 3, 0.0)
+    assert claims.table_one_test(costs, "PK-TD3 (wider training starts)") == (False, 0, 3, 1.0)
+    label = pk_ablation.LABELS[pk_ablation.WIDE_STARTS]
+    kept = pd.DataFrame([{"variant": label, "algo": pk, "keeps": keeps, "improves": False, "lowest balance": low,
+                          "prior balance": 0.4} for pk, keeps, low in (("PK-SAC", True, 0.4), ("PK-TD3", False, 0.0))]
+                        ).set_index(["variant", "algo"])
+    reading = claims.wide_starts_reading(costs, kept)
+    assert "PK-SAC keeps its prior on those starts (lowest 40 %, prior 40 %), does not rise" in reading
+    assert "is above the exact LQR on 3/3 rows, falling in 0 %" in reading
+    assert "PK-TD3 loses its prior" in reading and "on 0/3 rows, falling in 100 %" in reading
+    assert "Not both pass the cost table's tests" in reading
+    passing = pd.concat([wide[wide["policy"] == name("pk-sac")],
+                         wide[wide["policy"] == name("pk-sac")].assign(policy=name("pk-td3"))])
+    assert "Both pass the cost table's tests" in claims.wide_starts_reading(claims.wide_starts_costs(table_one, passing), kept)
+
+
 def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_hand():
     rows = [{"policy": policy, "seed": seed, "start": start, "cost": cost + seed, "length": 200, "terminated": False}
             for policy, cost in (("pk-sac", 50.0), ("sac", 200.0)) for seed in (0, 2) for start in ("upper", "lower")]
