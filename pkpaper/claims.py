@@ -219,8 +219,8 @@ recipe, its β divided by each of :data:`~pkpaper.experiments.pk_ablation.PENALT
 (β·f², f the calibrated exploration fraction) and no penalty."""
 
 
-def penalty_strength_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP,
-                           variants: tuple[str, ...] = STRENGTH_LADDER) -> pd.DataFrame:
+def keep_improve_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP,
+                       variants: tuple[str, ...] = STRENGTH_LADDER) -> pd.DataFrame:
     """The double pendulum's PK agents in the ablation's `variants` (default :data:`STRENGTH_LADDER`; rows: variant label
     and agent), from the ablation's logs and ``pk_ablation.csv``'s rows (`per_run`, for the calibrated fraction f): the
     δu penalty's weight relative to the recipe's (``weight``), :func:`idp_improvement`'s columns at step `by`, and the claims table's two tests, ``keeps``
@@ -245,13 +245,13 @@ def penalty_strength_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = 
                          "improves": bool(row["at return"] > row["prior return high"]
                                           and row["at balance"] > row["prior balance high"])})
     if not rows:
-        raise ValueError("no run of the ablation's δu penalty strengths on the double pendulum: run `python -m pkpaper "
-                         "reproduce pk_ablation`")
+        raise ValueError(f"no run of the ablation's variants {list(variants)} on the double pendulum: run `python -m "
+                         "pkpaper reproduce pk_ablation`")
     return pd.DataFrame(rows).set_index(["variant", "algo"])
 
 
-def penalty_strength_summary(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
-    """:func:`penalty_strength_table` as the results page shows it: per variant, the penalty's weight and, per agent,
+def keep_improve_summary(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """:func:`keep_improve_table` as the results page shows it: per variant, the penalty's weight and, per agent,
     the prior's → the lowest IQM balance rate, and the IQM balance rate and return at `by` against the prior's."""
     wide = {}
     for (variant, algo), row in table.iterrows():
@@ -266,7 +266,7 @@ def penalty_strength_summary(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) ->
 
 
 def penalty_strength_reading(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
-    """One sentence from :func:`penalty_strength_table`, by the reading that
+    """One sentence from :func:`keep_improve_table` of :data:`STRENGTH_LADDER`, by the reading that
     :data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS` states before the runs: which strengths keep the prior
     for both agents, which rise above it for either, and whether one does both for both."""
     variants = list(dict.fromkeys(table.index.get_level_values("variant")))
@@ -453,7 +453,7 @@ def wide_starts_table(costs: pd.DataFrame) -> pd.DataFrame:
 
 def wide_starts_reading(costs: pd.DataFrame, kept: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
     """One sentence by the reading that :data:`~pkpaper.experiments.pk_ablation.WIDE_STARTS` states before its runs: per
-    agent, the keep and improve tests on its own starts (`kept`, :func:`penalty_strength_table` of that variant) and
+    agent, the keep and improve tests on its own starts (`kept`, :func:`keep_improve_table` of that variant) and
     the Table I target's tests from the cost table's starts (`costs`, :func:`wide_starts_costs`)."""
     parts, passes = [], True
     for pk in ("PK-SAC", "PK-TD3"):
@@ -1028,9 +1028,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     ablation_logs = load_runs(pk_ablation.jobs(quick=False), data)
     ablation_runs = load_table("pk_ablation.csv", data)
     tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
-    tables["penalty_strength"] = penalty_strength_table(ablation_logs, ablation_runs)
-    tables["wide_starts_tests"] = penalty_strength_table(ablation_logs, ablation_runs, variants=(pk_ablation.WIDE_STARTS,))
-    tables["wide_starts_kept"] = penalty_strength_summary(tables["wide_starts_tests"])
+    tables["penalty_strength"] = keep_improve_table(ablation_logs, ablation_runs)
+    tables["wide_starts_tests"] = keep_improve_table(ablation_logs, ablation_runs, variants=(pk_ablation.WIDE_STARTS,))
+    tables["wide_starts_kept"] = keep_improve_summary(tables["wide_starts_tests"])
     tables["wide_starts_costs"] = wide_starts_costs(load_table("idp_cost_table.csv", data),
                                                     load_table("pk_ablation_cost_table.csv", data))
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
@@ -1175,13 +1175,14 @@ def render_results(data: Path = DATA) -> str:
         "the runs). Keeps: the lowest IQM balance rate after step 0 at least the prior's − "
         f"{KEEP_MARGIN:.1f}; above: the IQM balance rate and return at {thousands(IMPROVEMENT_STEP)} steps above the "
         "upper ends of the prior's 95 % intervals (the claims table's tests):",
-        markdown(penalty_strength_summary(t["penalty_strength"])),
+        markdown(keep_improve_summary(t["penalty_strength"])),
         penalty_strength_reading(t["penalty_strength"]),
         "The recipe trained from wider starts on the double pendulum (`pk_ablation.WIDE_STARTS`: each joint's position "
         f"U(±{idp_cost_table.TILT:g}), so that the cost table's tilted starts lie inside the training distribution; its "
-        "docstring states the question and the reading before the runs), 5 seeds, 8 000 steps: on its own starts the "
-        "tests above, and from the cost table's starts (`pk_ablation_cost_table.csv`) beside the exact LQR and the "
-        "recipe's agents of Table I (trained 20 000 steps from the task's starts), mean ± std over seeds:",
+        f"docstring states the question and the reading before the runs), {len(pk_ablation.SEEDS)} seeds, "
+        f"{thousands(pk_ablation.STEPS[DOUBLE_PENDULUM, 'pk-sac'])} steps: on its own starts the tests above, and from "
+        "the cost table's starts (`pk_ablation_cost_table.csv`) beside the exact LQR and the recipe's agents of Table I "
+        f"(trained {thousands(idp_curves.STEPS['pk-sac'])} steps from the task's starts), mean ± std over seeds:",
         markdown(t["wide_starts_kept"].drop(columns="δu penalty × the recipe's")),
         markdown(wide_starts_table(t["wide_starts_costs"])),
         wide_starts_reading(t["wide_starts_costs"], t["wide_starts_tests"]),

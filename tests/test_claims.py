@@ -259,7 +259,7 @@ def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
                     rows.append({"env": DOUBLE_PENDULUM, "algo": f"{pk}-{pk_ablation.PREFIX}{variant}", "label": pk,
                                  "seed": seed, "kind": "eval", "step": step, "completed": value[0], "return": value[1]})
     per_run = pd.DataFrame([{"env": DOUBLE_PENDULUM, "variant": "recipe-no-exploration-units", "exploration": 0.05}])
-    table = claims.penalty_strength_table(pd.DataFrame(rows), per_run)
+    table = claims.keep_improve_table(pd.DataFrame(rows), per_run)
     weaker = pk_ablation.LABELS[pk_ablation.strength_variant(10)]
     assert list(dict.fromkeys(table.index.get_level_values("variant"))) == ["recipe", weaker, "recipe − δu in σ units",
                                                                           "recipe − δu penalty"]
@@ -271,7 +271,7 @@ def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
         ("recipe − δu penalty", "PK-SAC"): {"keeps": False, "improves": False},
         ("recipe − δu penalty", "PK-TD3"): {"keeps": False, "improves": False}}
     assert table.xs("PK-SAC", level="algo")["weight"].tolist() == ["1", "1/10", "f² = 1/400", "0"]  # f = 0.05
-    summary = claims.penalty_strength_summary(table)
+    summary = claims.keep_improve_summary(table)
     assert summary.loc[weaker, "PK-SAC: prior → lowest balance"] == "60 % → 100 % (keeps)"
     assert summary.loc["recipe − δu penalty", "PK-TD3: prior → lowest balance"] == "60 % → 0 % (falls)"
     reading = claims.penalty_strength_reading(table)
@@ -281,9 +281,9 @@ def test_penalty_strength_ladder_applies_the_keep_and_improve_tests_by_hand():
     both = pd.DataFrame([{**row, "completed": 1.0, "return": -100.0} if row["step"] > 0 and "weaker" in row["algo"]
                          else row for row in rows])
     assert f"Both hold for both agents under {weaker}" in claims.penalty_strength_reading(
-        claims.penalty_strength_table(both, per_run))
+        claims.keep_improve_table(both, per_run))
     with pytest.raises(ValueError, match="reproduce pk_ablation"):
-        claims.penalty_strength_table(pd.DataFrame(rows).iloc[:0], per_run)
+        claims.keep_improve_table(pd.DataFrame(rows).iloc[:0], per_run)
 
 
 def test_wide_starts_tables_and_reading_apply_the_table_one_tests_by_hand():

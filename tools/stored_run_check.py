@@ -55,7 +55,7 @@ def main() -> None:
         raise SystemExit(f"no run of the paper's artifacts with --seeds {args.seeds} is named {sorted(unknown)}")
     if not jobs:
         raise SystemExit(f"no run of the paper's artifacts has --seeds {args.seeds}")
-    rows, scratch = [], Path(tempfile.mkdtemp())
+    rows, scratch, this_cpu = [], Path(tempfile.mkdtemp()), cpu()
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))
         rerun = pd.read_csv(run(short, scratch, progress=False)).query("kind == 'eval'")["return"].to_numpy()
@@ -63,7 +63,7 @@ def main() -> None:
         stored = pd.read_csv(stem.with_suffix(".csv")).query("kind == 'eval'")["return"].to_numpy()[:len(rerun)]
         record = json.loads(stem.with_suffix(".json").read_text())
         rows.append({"env": job.env_id, "run": job.name, "seed": job.seed, "commit": record["commit"][:7],
-                     "stored_cpu": record.get("cpu", "not recorded"), "this_cpu": cpu(),
+                     "stored_cpu": record.get("cpu", "not recorded"), "this_cpu": this_cpu,
                      "steps_rerun": short.steps, "evaluations": len(rerun),
                      "identical": bool(np.array_equal(rerun, stored)),
                      "max_abs_difference": float(np.max(np.abs(rerun - stored))),

@@ -64,15 +64,15 @@ keeps and improves? Stated before their runs, the reading (:func:`pkpaper.claims
 strength *keeps* if the IQM balance rate over seeds at every evaluation after step 0 is at least the prior's − 0.1,
 and *improves* if by step 5 000 the IQM return and balance rate lie above the prior's 95 % interval (the claims
 table's tests). If some β does both for PK-SAC and PK-TD3, the recipe's β is what stands between it and the
-paper's claim; if none does, keeping and improving do not meet along the penalty's strength within 8 000 steps."""
+paper's claim; if none does, keeping and improving do not meet along the penalty's strength within the double
+pendulum's budget of :data:`STEPS`."""
 
 WIDE_STARTS = "recipe-wide-starts"
 """The variant that trains the recipe from wider starts on the double pendulum: each joint's position drawn from
-U(±``idp_cost_table.TILT``) instead of the task's U(±0.1), so that the cost table's tilted starts lie inside the
-training distribution (:data:`WIDE_START_KWARGS`). Added after the strength variants, to test a hypothesis of issue #24
+U(±``idp_cost_table.TILT``) instead of the task's narrower range, so that the cost table's tilted starts lie inside
+the training distribution (:data:`WIDE_START_KWARGS`). Added after the strength variants, to test a hypothesis of issue #24
 that nothing here had tested: the paper "broaden[s] the range of initial states ... to include configurations that are
-difficult for LQR", ours trains only from starts the exact LQR mostly balances, and Table I's starts, from which the
-recipe's agents fall, lie outside them. Stated before its runs, the reading
+difficult for LQR", ours trains from the task's narrower starts, and Table I's starts lie outside them. Stated before its runs, the reading
 (:func:`pkpaper.claims.wide_starts_reading`): on its own starts, the keep and improve tests of the strength variants;
 on the cost table's starts (``pk_ablation_cost_table.csv``), the Table I target's tests, above the exact LQR on every
 row with at most half the episodes falling. If both agents pass the cost table's tests, the narrow training starts
@@ -81,13 +81,15 @@ are what kept the recipe from Table I's claim; if not, they are not enough."""
 WIDE_START_KWARGS = {**TASKS[DOUBLE_PENDULUM].env_kwargs, "position_noise": idp_cost_table.TILT}
 """``gymnasium.make`` keywords of :data:`WIDE_STARTS`' runs: the task's, with the wider position range."""
 
-DOUBLE_PENDULUM_ONLY = (*(f"recipe-weaker-{k}" for k in PENALTY_WEAKENINGS), WIDE_STARTS)
-"""Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
 
 
 def strength_variant(divisor: int) -> str:
     """The variant name of the δu penalty's β divided by `divisor`."""
     return f"recipe-weaker-{divisor}"
+
+
+DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS)
+"""Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
 
 
 def variants(recipe: Recipe | None = None) -> dict[str, dict]:
@@ -163,9 +165,10 @@ def per_run(job: Job, out: Path) -> dict:
 
 
 def summarise(out: Path, quick: bool) -> None:
-    table = pd.DataFrame([per_run(job, out) for job in jobs(quick)])
+    all_jobs = jobs(quick)
+    table = pd.DataFrame([per_run(job, out) for job in all_jobs])
     table.to_csv(Path(out) / "pk_ablation.csv", index=False, float_format="%.6g")
-    wide = [job for job in jobs(quick) if job.variant == PREFIX + WIDE_STARTS]
+    wide = [job for job in all_jobs if job.variant == PREFIX + WIDE_STARTS]
     if wide:
         rows = []
         for job in wide:
