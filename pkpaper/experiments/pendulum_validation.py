@@ -13,8 +13,10 @@ off too: the recipe as rules 1–3 of :mod:`~pkpaper.experiments.recipe_selectio
 were designed after this task had shown that recipe's gap, and rule 5 of the selection reads these runs,
 so this task is a development task, not a held-out one.
 
-Trains each agent for 20 000 steps, 3 seeds, evaluated deterministically every 1 000 steps over 10
-episodes.
+Trains each agent for 20 000 steps, 5 seeds, evaluated deterministically every 1 000 steps over 10
+episodes. Seeds 3 and 4 were added after the first three had run, and before their own runs: over three
+seeds the IQM trims no seed (it is the mean) and the interval is a bootstrap of three values. The
+level test and its reading are unchanged.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
 recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`NO_PRIOR_BOUND`,
@@ -38,7 +40,7 @@ from pkpaper.runner import Job, load_log
 
 ENV = "Pendulum-v1"
 ALGORITHMS = ("sac", "td3", "pk-sac", "pk-td3")
-SEEDS = (0, 1, 2)
+SEEDS = (0, 1, 2, 3, 4)
 STEPS, EVAL_EVERY, EVAL_EPISODES = 20_000, 1000, 10
 REPORTED_STEPS = (10_000, 15_000, 20_000)
 QUICK_STEPS = 1000
