@@ -77,6 +77,7 @@ class PKController(nn.Module):
         self.action_scale = float(action_scale)
         self._cache: tuple[tuple, torch.Tensor] | None = None
         self._graph: tuple[tuple, torch.Tensor] | None = None
+        self._costs: tuple[tuple, tuple[np.ndarray, np.ndarray]] | None = None
         self._gain_path: str | None = None
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -125,6 +126,17 @@ class PKController(nn.Module):
             self._gain_path = "complex-step" if closed else "autograd"
         return self._gain_path
 
+    def flat_costs(self, batch: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The symmetric parts of Q and R (only they enter the DARE) as the kernel's flat read-only arrays
+        (N, n, n) and (N, m, m) for a batch of set points; kept until the batch shape or Q or R changes."""
+        key = (batch, *((M.data_ptr(), M._version) for M in (self.Q, self.R)))
+        if self._costs is None or self._costs[0] != key:
+            costs = tuple(_flat(0.5 * (M + M.T), batch) for M in (self.Q.numpy(), self.R.numpy()))
+            for cost in costs:
+                cost.flags.writeable = False
+            self._costs = (key, costs)
+        return self._costs[1]
+
     def _solve(self) -> torch.Tensor:
         if self.gain_path == "complex-step":
             return _GainFromPsi.apply(self.model.log_psi, self)
@@ -163,7 +175,7 @@ class PKController(nn.Module):
     def __getstate__(self) -> dict:
         # a recorded graph cannot be copied or pickled (deepcopy for target networks, Ray, SB3);
         # the copy recomputes K when first asked
-        return {**super().__getstate__(), "_cache": None, "_graph": None}
+        return {**super().__getstate__(), "_cache": None, "_graph": None, "_costs": None}
 
     def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
         """The control law with a given gain K (e.g. a classical LQR's), in environment action units."""
@@ -190,12 +202,8 @@ class _GainFromPsi(torch.autograd.Function):
             tau = controller.tau
             A, B, dA, dB = np.eye(A.shape[-1]) + tau * A, tau * B, tau * dA, tau * dB
         batch, (n, m) = A.shape[:-2], B.shape[-2:]
-
-        def flat(M: np.ndarray, symmetric: bool = False) -> np.ndarray:
-            M = 0.5 * (M + np.swapaxes(M, -1, -2)) if symmetric else M  # only the costs' symmetric parts enter
-            return np.ascontiguousarray(np.broadcast_to(M, (*batch, *M.shape[-2:])).reshape(-1, *M.shape[-2:]))
-        a, b = flat(A), flat(B)
-        q, r = flat(controller.Q.numpy(), symmetric=True), flat(controller.R.numpy(), symmetric=True)
+        a, b = _flat(A, batch), _flat(B, batch)
+        q, r = controller.flat_costs(batch)
         P, K = lqr_arrays(a, b, q, r, batch)
         ctx.arrays = (a, b, r, P, K, dA, dB)
         return torch.from_numpy(K.reshape(*batch, m, n))
@@ -207,8 +215,22 @@ class _GainFromPsi(torch.autograd.Function):
                                                   np.zeros_like(P))
         batch = dA.shape[1:-2]
         grad_A, grad_B = grad_A.reshape(*batch, *grad_A.shape[-2:]), grad_B.reshape(*batch, *grad_B.shape[-2:])
-        grad = np.tensordot(dA, grad_A, axes=grad_A.ndim) + np.tensordot(dB, grad_B, axes=grad_B.ndim)
+        grad = _contract(dA, grad_A) + _contract(dB, grad_B)
         return torch.from_numpy(grad), None
+
+
+def _flat(M: np.ndarray, batch: tuple) -> np.ndarray:
+    """M broadcast to the batch shape and flattened to the kernel's C-contiguous (N, rows, columns)."""
+    if M.shape[:-2] != batch:
+        M = np.broadcast_to(M, (*batch, *M.shape[-2:]))
+    return np.ascontiguousarray(M.reshape(-1, *M.shape[-2:]))
+
+
+def _contract(derivative: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    """Σ over grad's axes of derivative[k, ...] · grad[...], per leading k: ``np.tensordot(derivative, grad,
+    grad.ndim)`` as the one ``np.dot`` that it reduces to, without its bookkeeping of axes (the same BLAS call,
+    the same values)."""
+    return np.dot(derivative.reshape(len(derivative), -1), grad.reshape(-1, 1)).reshape(len(derivative))
 
 
 class PKTrackingController(PKController):

@@ -385,6 +385,34 @@ def test_gain_is_cached_outside_autograd_and_refreshed_after_a_step():
     assert not torch.equal(K1, K2)
 
 
+def test_the_gain_follows_a_change_of_its_costs():
+    """The kernel's flat copies of Q and R are kept between calls: after an in-place change of Q (or R), K is
+    python-control's LQR gain for the new costs, not the old."""
+    controller = cartpole_controller(CartPoleModel(0.5, 0.3, 0.9))
+    for cost in (controller.Q, controller.R):
+        with torch.no_grad():
+            controller.gain()
+            cost.mul_(3.0)
+            controller.model.log_psi.add_(1e-3)  # a new ψ, so that K is solved afresh
+            K = controller.gain()
+        A, B = (M.detach().numpy() for M in controller.linear_model())
+        expected, _, _ = control.dlqr(A, B, controller.Q.numpy(), controller.R.numpy())
+        np.testing.assert_allclose(K.numpy(), expected, rtol=1e-8)
+
+
+def test_the_closed_forms_numpy_stack_equals_np_stack():
+    """:data:`~pkpaper.models.base.NUMPY`'s stack (one np.asarray and a transposed view) gives np.stack's arrays
+    along every axis, and refuses arrays of unequal shapes as np.stack does."""
+    from pkpaper.models.base import NUMPY
+    rng = np.random.default_rng(0)
+    for shape in ((), (3,), (3, 4)):
+        arrays = [rng.normal(size=shape) + 1j * rng.normal(size=shape) for _ in range(5)]
+        for axis in range(-len(shape) - 1, len(shape) + 1):
+            np.testing.assert_array_equal(NUMPY.stack(arrays, axis), np.stack(arrays, axis))
+    with pytest.raises(ValueError):
+        NUMPY.stack([np.zeros(3), np.zeros(2)], -1)
+
+
 def test_psi_is_one_vector_and_state_dicts_of_named_parameters_still_load():
     """ψ is one parameter (one tensor for the optimiser); a state dict saved when each unknown
     parameter was its own entry (``log_psi.<name>``, the stored runs' .pt files) loads into it."""

@@ -23,7 +23,17 @@ TORCH = SimpleNamespace(stack=torch.stack, concatenate=torch.cat, solve=torch.li
                         eye=lambda n: torch.eye(n, dtype=torch.float64))
 """The array functions of :meth:`PartialModel.jacobians_at` on torch tensors (positional axis arguments)."""
 
-NUMPY = SimpleNamespace(stack=np.stack, concatenate=np.concatenate, solve=np.linalg.solve, cos=np.cos, sin=np.sin,
+def _stack(arrays, axis: int = 0) -> np.ndarray:
+    """``np.stack`` of equal-shaped arrays as one ``np.asarray`` and a transposed view, the same values:
+    np.stack's checks per array cost more than a closed form's arithmetic on arrays of a few elements.
+    Arrays of unequal shapes raise ``ValueError``, as with np.stack."""
+    stacked = np.asarray(arrays)
+    order = list(range(1, stacked.ndim))
+    order.insert(axis % stacked.ndim, 0)
+    return stacked.transpose(order)
+
+
+NUMPY = SimpleNamespace(stack=_stack, concatenate=np.concatenate, solve=np.linalg.solve, cos=np.cos, sin=np.sin,
                         zeros_like=np.zeros_like, ones_like=np.ones_like, eye=np.eye)
 """The same functions on NumPy arrays."""
 
@@ -157,7 +167,8 @@ class PartialModel(nn.Module):
         closed = self.jacobians_at(value, x, u, NUMPY)
         if closed is None:
             return None
-        A, B = (np.broadcast_to(M, (p, *x.shape[:-1], *M.shape[-2:])) for M in closed)
+        A, B = (M if M.shape[:-2] == (p, *x.shape[:-1]) else np.broadcast_to(M, (p, *x.shape[:-1], *M.shape[-2:]))
+                for M in closed)
         return A[0].real.copy(), B[0].real.copy(), A.imag / COMPLEX_STEP, B.imag / COMPLEX_STEP
 
     def autodiff_jacobians(self, x_d: torch.Tensor, u_d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
