@@ -708,8 +708,9 @@ def lqr_baselines_table(table: pd.DataFrame) -> pd.DataFrame:
 
 def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
     """Every agent on Pendulum-v1 (IQM [95 %] over seeds of the evaluation return at each reported
-    step) beside the peer's return, and whether a PK agent ends level with its base algorithm (its
-    final IQM at or above the lower end of the base's interval)."""
+    step) beside the peer's return, whether a PK agent ends level with its base algorithm (its
+    final IQM at or above the lower end of the base's interval) and its final return minus the base's,
+    seed by seed (:func:`paired_text`)."""
     steps = [c for c in table.columns if c.startswith("eval_")]
     rows = {}
     table = table.assign(variant=table["variant"].fillna(""))
@@ -719,7 +720,9 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
                interval(*iqm_interval(runs[c])) for c in steps}
         row["SB3 (rl-baselines3-zoo)"] = f"{pendulum_validation.PEER[job.algo]:.0f}" if not job.is_pk else ""
         if job.is_pk:
-            row["level with its base?"] = "yes" if level_with_base(table, algo, variant)["level"] else "no"
+            level = level_with_base(table, algo, variant)
+            row["level with its base?"] = "yes" if level["level"] else "no"
+            row["final return − its base's, by seed"] = paired_text(level)
         rows[job.label] = row
     return pd.DataFrame(rows).T.fillna("")
 
@@ -727,7 +730,9 @@ def pendulum_table(table: pd.DataFrame) -> pd.DataFrame:
 def level_with_base(table: pd.DataFrame, algo: str, variant: str = "") -> dict:
     """Whether the PK runs (`algo`, `variant`) of ``pendulum_validation.csv`` end level with their base
     algorithm's runs: their IQM final return at or above the lower end of the base's 95 % interval.
-    Returns ``{"level", "pk": IQM, "base": IQM, "base low": the interval's lower end}``."""
+    Returns ``{"level", "pk": IQM, "base": IQM, "base low": the interval's lower end, "paired": the mean over
+    the seeds both have of the PK run's final return minus the base run's, "below": how many of those
+    seeds the PK run ends below, "seeds": how many}``."""
     final = [c for c in table.columns if c.startswith("eval_")][-1]
     variants = table["variant"].fillna("")
     base_algo = algo.removeprefix("pk-")
@@ -736,7 +741,17 @@ def level_with_base(table: pd.DataFrame, algo: str, variant: str = "") -> dict:
     if runs.empty or base.empty:
         raise ValueError(f"pendulum_validation.csv has no runs of {algo!r} variant {variant!r} or of {base_algo!r}")
     base_iqm, base_low, _ = iqm_interval(base)
-    return {"level": bool(iqm(runs) >= base_low), "pk": iqm(runs), "base": base_iqm, "base low": base_low}
+    seeds = table["seed"]
+    by_seed = pd.Series(runs.to_numpy(), seeds[runs.index]) - pd.Series(base.to_numpy(), seeds[base.index])
+    by_seed = by_seed.dropna()
+    return {"level": bool(iqm(runs) >= base_low), "pk": iqm(runs), "base": base_iqm, "base low": base_low,
+            "paired": float(by_seed.mean()), "below": int((by_seed < 0).sum()), "seeds": len(by_seed)}
+
+
+def paired_text(level: dict) -> str:
+    """:func:`level_with_base`'s difference by seed in words: the runs of one seed share their evaluation starts
+    (:mod:`pkpaper.seeding`), so PK − base per seed is a paired comparison."""
+    return f"{level['paired']:+.0f} on average, below on {level['below']}/{level['seeds']} seeds"
 
 
 SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
@@ -994,7 +1009,7 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
             level = level_with_base(pendulum, pk, variant)
             holds &= level["level"]
             texts.append(f"{pk.upper()} {level['pk']:.0f} vs {pk.removeprefix('pk-').upper()} {level['base']:.0f} "
-                         f"(its interval from {level['base low']:.0f})")
+                         f"(its interval from {level['base low']:.0f}; by seed {paired_text(level)})")
         return holds, "; ".join(texts)
     add("Pendulum-v1, a weak prior (an LQR at the upright cannot swing up): PK-SAC and PK-TD3 end level with SAC / "
         "TD3 (final IQM return at or above the lower end of the base's 95 % interval)",

@@ -223,8 +223,15 @@ def test_level_with_base_by_hand():
     level = claims.level_with_base(table, "pk-td3")
     assert not level["level"] and level["pk"] == pytest.approx(-600) and level["base"] == pytest.approx(-110)
     assert -120 <= level["base low"] <= -110
-    assert claims.pendulum_table(table)["level with its base?"].to_dict() == {
+    # by seed: pk-sac − sac = 0, +5, +10; pk-td3 (as printed) − td3 = −10, −5, 0
+    assert (level["paired"], level["below"], level["seeds"]) == (pytest.approx(-490), 3, 3)
+    as_printed = claims.level_with_base(table, "pk-td3", "paper")
+    assert (as_printed["paired"], as_printed["below"]) == (pytest.approx(-5), 2)
+    shown = claims.pendulum_table(table)
+    assert shown["level with its base?"].to_dict() == {
         "SAC": "", "TD3": "", "PK-SAC": "yes", "PK-TD3": "no", "PK-TD3 (as printed)": "yes"}
+    assert shown.loc["PK-SAC", "final return − its base's, by seed"] == "+5 on average, below on 0/3 seeds"
+    assert shown.loc["PK-TD3 (as printed)", "final return − its base's, by seed"] == "-5 on average, below on 2/3 seeds"
     with pytest.raises(ValueError, match="no runs of 'pk-sac' variant 'paper'"):
         claims.level_with_base(table, "pk-sac", "paper")
 
