@@ -1218,7 +1218,9 @@ def render_results(data: Path = DATA) -> str:
         "without its restoring force on δu, which measures that force's share of a gap; \"− prior σ inside the box\" "
         "drops `prior_within_exploration`, and \"− δu penalty × prior's slope\" `linear_region` as well (the recipe as "
         "rules 1–3 of the selection chose it). Both parts were designed after this task had shown that recipe's gap, and "
-        "rule 5 of the selection reads these runs, so this task is no longer held out ([recipe.md](recipe.md)):",
+        "rule 5 of the selection reads these runs, so this task is no longer held out ([recipe.md](recipe.md)). "
+        "\"recipe, ψ frozen\" keeps ψ at its initial value: whether ψ's training makes the recipe's gap by seed "
+        "(its question and reading in the module's `FROZEN_PSI`):",
         markdown(t["pendulum"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "

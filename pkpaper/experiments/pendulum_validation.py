@@ -11,7 +11,8 @@ a gap to SAC and TD3 that penalty makes, less the bound that keeps the squashed 
 the δu penalty's weighting by the prior's slope (variant :data:`NO_LINEAR_REGION`, ``Recipe.linear_region``
 off too: the recipe as rules 1–3 of :mod:`~pkpaper.experiments.recipe_selection` chose it). Both parts
 were designed after this task had shown that recipe's gap, and rule 5 of the selection reads these runs,
-so this task is a development task, not a held-out one.
+so this task is a development task, not a held-out one. The PK agents also run with the recipe and ψ
+frozen (variant :data:`FROZEN_PSI`), which asks whether ψ's training makes the recipe's remaining gap.
 
 Trains each agent for 20 000 steps, 5 seeds, evaluated deterministically every 1 000 steps over 10
 episodes. Seeds 3 and 4 were added after the first three had run, and before their own runs: over three
@@ -20,7 +21,7 @@ level test and its reading are unchanged.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
 recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`NO_PRIOR_BOUND`,
-:data:`NO_LINEAR_REGION`), the selection candidate whose recipe the run was trained with
+:data:`NO_LINEAR_REGION`, :data:`FROZEN_PSI`), the selection candidate whose recipe the run was trained with
 (:func:`~pkpaper.experiments.recipe_selection.candidate_of` of the run's recorded recipe; empty for none), seed,
 the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
 """
@@ -50,8 +51,15 @@ NO_PRIOR_BOUND = "no-prior-bound"
 """The variant of the PK jobs with the recipe less ``prior_within_exploration``."""
 NO_LINEAR_REGION = "no-linear-region"
 """The variant of the PK jobs with the recipe less ``linear_region`` and ``prior_within_exploration``."""
+FROZEN_PSI = "frozen-psi"
+"""The variant of the PK jobs with the recipe and ψ kept at its initial value (``Recipe.freeze_psi``: no step of
+Adam, no fit). Added after the five-seed runs had shown the recipe's PK agents ending below their base on every seed
+while passing the level test, and before its own runs, with its question and reading: does ψ's training make that
+gap? If the runs with ψ frozen end below their base on at most 2 of the 5 seeds, it does; on 4 or 5, as with ψ
+trained, it does not, and the gap lies in the prior's action or the PK actor itself; 3 of 5 tells neither."""
 VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
-            NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False}}
+            NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False},
+            FROZEN_PSI: {"freeze_psi": True}}
 """The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
