@@ -754,6 +754,30 @@ def paired_text(level: dict) -> str:
     return f"{level['paired']:+.0f} on average, below on {level['below']}/{level['seeds']} seeds"
 
 
+def frozen_psi_reading(table: pd.DataFrame) -> str:
+    """The reading that :data:`~pkpaper.experiments.pendulum_validation.FROZEN_PSI` states before its runs, applied
+    to ``pendulum_validation.csv``: per PK agent, the share of seeds on which the recipe with ψ frozen ends below its
+    base (:func:`level_with_base`'s paired difference): at most 2 in 5 says ψ's training makes the recipe's gap, 4 in
+    5 or more says it does not, between says neither; beside it, the same with ψ trained."""
+    texts, verdicts = [], []
+    for pk in ("pk-sac", "pk-td3"):
+        frozen, trained = level_with_base(table, pk, pendulum_validation.FROZEN_PSI), level_with_base(table, pk)
+        share = frozen["below"] / frozen["seeds"]
+        verdicts.append("makes" if share <= 2 / 5 else "does not make" if share >= 4 / 5 else "neither")
+        further = " (further below than with ψ trained)" if frozen["paired"] < trained["paired"] else ""
+        texts.append(f"{pk.upper()} with ψ frozen ends below {pk.removeprefix('pk-').upper()} on {frozen['below']}/"
+                     f"{frozen['seeds']} seeds, {frozen['paired']:+.0f} on average{further}; with ψ trained on "
+                     f"{trained['below']}/{trained['seeds']}, {trained['paired']:+.0f}")
+    if verdicts == ["makes", "makes"]:
+        verdict = "So ψ's training makes the recipe's gap, for both agents."
+    elif verdicts == ["does not make", "does not make"]:
+        verdict = ("So ψ's training does not make the recipe's gap, for either agent: the gap lies in the prior's action "
+                   "or the PK actor itself.")
+    else:
+        verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+    return "Reading (`FROZEN_PSI`, stated before its runs): " + ". ".join(texts) + ". " + verdict
+
+
 SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
               "pk-sb3-sac": "PKSAC (SB3 with the recipe)", "sac": "our SAC", "pk-sac": "our PK-SAC (recipe)"}
 """Display names of ``sb3_comparison.csv``'s agents, in the table's order."""
@@ -1222,6 +1246,7 @@ def render_results(data: Path = DATA) -> str:
         "\"recipe, ψ frozen\" keeps ψ at its initial value: whether ψ's training makes the recipe's gap by seed "
         "(its question and reading in the module's `FROZEN_PSI`):",
         markdown(t["pendulum"]),
+        frozen_psi_reading(t["pendulum_runs"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
         "and, on the double pendulum, SB3's SAC's `sb3_baselines` runs, read to the same budget). CartPole from the "

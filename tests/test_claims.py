@@ -236,6 +236,25 @@ def test_level_with_base_by_hand():
         claims.level_with_base(table, "pk-sac", "paper")
 
 
+def test_frozen_psi_reading_applies_its_stated_rule_by_hand():
+    """Below the base on 5/5 seeds with ψ frozen: ψ's training does not make the gap; on 1/5: it does; one agent
+    each way: no reading."""
+    from pkpaper.experiments.pendulum_validation import FROZEN_PSI
+
+    def table(sac_frozen, td3_frozen):
+        finals = {("sac", ""): [-100] * 5, ("td3", ""): [-100] * 5, ("pk-sac", ""): [-110] * 5, ("pk-td3", ""): [-110] * 5,
+                  ("pk-sac", FROZEN_PSI): sac_frozen, ("pk-td3", FROZEN_PSI): td3_frozen}
+        return pd.DataFrame([{"algo": algo, "variant": variant or np.nan, "seed": seed, "eval_20000": value}
+                             for (algo, variant), values in finals.items() for seed, value in enumerate(values)])
+    below, level = [-200] * 5, [-90, -95, -100, -80, -105]
+    reading = claims.frozen_psi_reading(table(below, below))
+    assert "PK-SAC with ψ frozen ends below SAC on 5/5 seeds, -100 on average (further below than with ψ trained)" in reading
+    assert "with ψ trained on 5/5, -10" in reading and "does not make the recipe's gap, for either agent" in reading
+    reading = claims.frozen_psi_reading(table(level, level))
+    assert "below SAC on 1/5 seeds, +6 on average; with" in reading and "makes the recipe's gap, for both agents" in reading
+    assert "no reading for both" in claims.frozen_psi_reading(table(below, level))
+
+
 def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_hand():
     name = lambda pk: f"{pk}-{claims.EXACT_START}"  # noqa: E731
     rows = []
