@@ -53,10 +53,10 @@ NO_LINEAR_REGION = "no-linear-region"
 """The variant of the PK jobs with the recipe less ``linear_region`` and ``prior_within_exploration``."""
 FROZEN_PSI = "frozen-psi"
 """The variant of the PK jobs with the recipe and ψ kept at its initial value (``Recipe.freeze_psi``: no step of
-Adam, no fit). Added after the five-seed runs had shown the recipe's PK agents ending below their base on every seed
-while passing the level test, and before its own runs, with its question and reading: does ψ's training make that
-gap? If the runs with ψ frozen end below their base on at most 2 of the 5 seeds, it does; on 4 or 5, as with ψ
-trained, it does not, and the gap lies in the prior's action or the PK actor itself; 3 of 5 tells neither."""
+Adam, no fit). Added after the five-seed runs and before its own runs, with its question and reading: does ψ's
+training make the recipe's gap to its base, seed by seed (:func:`pkpaper.claims.level_with_base`)? If the runs
+with ψ frozen end below their base on at most 2 of the 5 seeds, it does; on 4 or 5, it does not, and the gap lies
+in the prior's action or the PK actor itself; 3 of 5 tells neither."""
 VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
             NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False},
             FROZEN_PSI: {"freeze_psi": True}}

@@ -23,6 +23,7 @@ TORCH = SimpleNamespace(stack=torch.stack, concatenate=torch.cat, solve=torch.li
                         eye=lambda n: torch.eye(n, dtype=torch.float64))
 """The array functions of :meth:`PartialModel.jacobians_at` on torch tensors (positional axis arguments)."""
 
+
 def _stack(arrays, axis: int = 0) -> np.ndarray:
     """``np.stack`` of equal-shaped arrays as one ``np.asarray`` and a transposed view, the same values:
     np.stack's checks per array cost more than a closed form's arithmetic on arrays of a few elements.
