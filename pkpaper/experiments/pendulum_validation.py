@@ -2,8 +2,9 @@
 our SAC and TD3 (Spinning Up's defaults) beside the returns rl-baselines3-zoo reports for
 Stable-Baselines3's, and PK-SAC and PK-TD3 (with the recipe and as printed) on a *weak* prior. The
 task is a swing-up from uniformly random angles; the PK module's LQR, designed at the upright from
-the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), balances near the top and
-cannot swing up, so the residual must learn what the prior cannot do: the recipe's restoring forces
+the wrong ψ of :data:`pkpaper.tasks.TASKS` (the README's quick start), cannot swing up (how well it holds
+the upright, at ψ₀ and at the ψ the runs end with, is on the results page: :func:`pkpaper.claims.prior_stability`),
+so the residual must learn what the prior cannot do: the recipe's restoring forces
 should not stop it, and the PK agents should end level with SAC and TD3. The PK agents also run
 with the recipe less its δu penalty (variant :data:`NO_RESIDUAL_PENALTY`), which measures how much of
 a gap to SAC and TD3 that penalty makes, less the bound that keeps the squashed prior σ inside the box
@@ -12,7 +13,8 @@ the δu penalty's weighting by the prior's slope (variant :data:`NO_LINEAR_REGIO
 off too: the recipe as rules 1–3 of :mod:`~pkpaper.experiments.recipe_selection` chose it). Both parts
 were designed after this task had shown that recipe's gap, and rule 5 of the selection reads these runs,
 so this task is a development task, not a held-out one. The PK agents also run with the recipe and ψ
-frozen (variant :data:`FROZEN_PSI`), which asks whether ψ's training makes the recipe's remaining gap.
+frozen (variant :data:`FROZEN_PSI`), which asks whether ψ's training makes the recipe's remaining gap, and
+with ψ frozen at the true value (variant :data:`FROZEN_TRUE_PSI`).
 
 Trains each agent for 20 000 steps, 5 seeds, evaluated deterministically every 1 000 steps over 10
 episodes. Seeds 3 and 4 were added after the first three had run, and before their own runs: over three
@@ -21,9 +23,10 @@ level test and its reading are unchanged.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
 recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`NO_PRIOR_BOUND`,
-:data:`NO_LINEAR_REGION`, :data:`FROZEN_PSI`), the selection candidate whose recipe the run was trained with
+:data:`NO_LINEAR_REGION`, :data:`FROZEN_PSI`, :data:`FROZEN_TRUE_PSI`), the selection candidate whose recipe the run was trained with
 (:func:`~pkpaper.experiments.recipe_selection.candidate_of` of the run's recorded recipe; empty for none), seed,
-the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, and the run's wall time.
+the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, for PK runs ψ at the last evaluation
+(``psi_<name>``), and the run's wall time.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from pkpaper.experiments import recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
+from pkpaper.tasks import TASKS
 
 ENV = "Pendulum-v1"
 ALGORITHMS = ("sac", "td3", "pk-sac", "pk-td3")
@@ -57,6 +61,16 @@ Adam, no fit). Added after the five-seed runs and before its own runs, with its 
 training make the recipe's gap to its base, seed by seed (:func:`pkpaper.claims.level_with_base`)? If the runs
 with ψ frozen end below their base on at most 2 of the 5 seeds, it does; on 4 or 5, it does not, and the gap lies
 in the prior's action or the PK actor itself; 3 of 5 tells neither."""
+FROZEN_TRUE_PSI = "frozen-true-psi"
+"""The variant of the PK jobs with the recipe and ψ frozen at the task's true value (``Job.initial_psi``). Added
+after :data:`FROZEN_PSI`'s runs, and before its own, when the prior at ψ₀ was found not to stabilise the true
+upright (:func:`pkpaper.claims.prior_stability`), so that freezing ψ at ψ₀ also froze a prior that lets the
+pendulum fall where the δu penalty is whole. Its question and reading, per agent, by the paired difference to the
+base (:func:`pkpaper.claims.level_with_base`): below the base on at most 2 of the 5 seeds, a frozen prior that
+stabilises the upright ends level, and the recipe's gap with ψ trained lies in ψ's training or its start at ψ₀; on 4
+or 5, with a mean difference nearer that of ψ trained than that of ψ frozen at ψ₀, ψ₀'s prior made the larger gap of
+:data:`FROZEN_PSI`, and the recipe's gap lies in the (stabilising) prior's action or the PK actor itself; on 4 or 5,
+nearer that of ψ frozen at ψ₀, freezing ψ makes that gap whatever its value; 3 of 5 tells neither."""
 VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
             NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False},
             FROZEN_PSI: {"freeze_psi": True}}
@@ -72,8 +86,12 @@ def jobs(quick: bool) -> list[Job]:
         return [Job(ENV, "td3", 0, QUICK_STEPS, eval_every=QUICK_STEPS, eval_episodes=1)]
     recipe = [Job(ENV, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
               for algo in ALGORITHMS for seed in SEEDS]
-    return with_paper_variants(recipe) + [replace(job, config=config, variant=variant)
-                                          for variant, config in VARIANTS.items() for job in recipe if job.is_pk]
+    true_psi = dict(TASKS[ENV].true_psi)
+    return (with_paper_variants(recipe)
+            + [replace(job, config=config, variant=variant) for variant, config in VARIANTS.items()
+               for job in recipe if job.is_pk]
+            + [replace(job, config={"freeze_psi": True}, variant=FROZEN_TRUE_PSI, initial_psi=true_psi)
+               for job in recipe if job.is_pk])
 
 
 def summarise(out: Path, quick: bool) -> None:
@@ -83,7 +101,9 @@ def summarise(out: Path, quick: bool) -> None:
         evals = log[log["kind"] == "eval"].set_index("step")["return"]
         reported = [0] + ([step for step in REPORTED_STEPS if step in evals.index] or [int(evals.index.max())])
         recipe = json.loads(job.stem(runs_folder(out)).with_suffix(".json").read_text()).get("recipe")
+        final = log[log["kind"] == "eval"].iloc[-1]
         rows.append({"algo": job.algo, "variant": job.variant, "candidate": recipe_selection.candidate_of(recipe),
                      "seed": job.seed, **{f"eval_{step}": evals[step] for step in reported},
+                     **{column: final[column] for column in log.columns if column.startswith("psi_")},
                      "wall_time_s": log["wall_time"].iloc[-1]})
     pd.DataFrame(rows).to_csv(Path(out) / "pendulum_validation.csv", index=False, float_format="%.6g")
