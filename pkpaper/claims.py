@@ -23,6 +23,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_selection,
                                  sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
+from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import TRAINING_CODE_SINCE, Job
@@ -778,6 +779,64 @@ def frozen_psi_reading(table: pd.DataFrame) -> str:
     return "Reading (`FROZEN_PSI`, stated before its runs): " + ". ".join(texts) + ". " + verdict
 
 
+def prior_stability(table: pd.DataFrame) -> pd.DataFrame:
+    """How the Pendulum-v1 PK agents' prior holds the true upright, per ψ: the spectral radius of the closed loop
+    of the true linearisation under the prior's gain (:func:`~pkpaper.lqr.closed_loop_radius`; below 1 the prior
+    stabilises the upright to first order), at ψ₀ (where every PK run starts), at the true ψ, and at the ψ each PK
+    agent and variant of ``pendulum_validation.csv`` ends with (the range over its seeds; columns ``psi_<name>``)."""
+    task = TASKS[pendulum_validation.ENV]
+    plant = task.controller(task.true_psi)
+    names = list(task.initial_psi)
+
+    def row(psis: list[dict]) -> dict:
+        radii = [closed_loop_radius(task.controller(psi), plant) for psi in psis]
+        values = {name: [psi[name] for psi in psis] for name in names}
+        return {"ψ": ", ".join(f"{name} {span(values[name], '.3f')}" for name in names),
+                "closed-loop spectral radius": span(radii, ".3f"),
+                "stabilises the upright": f"{sum(r < 1 for r in radii)}/{len(radii)}"}
+    rows = {"ψ₀ (every PK run's start)": row([task.initial_psi]), "true ψ": row([task.true_psi])}
+    pk = table[table["algo"].str.startswith("pk-")].assign(variant=table["variant"].astype(object).fillna(""))
+    for (algo, variant), runs in pk.groupby(["algo", "variant"], sort=False):
+        label = Job(pendulum_validation.ENV, algo, 0, 1, variant=variant).label
+        rows[f"{label}, at the end"] = row([{name: run[f"psi_{name}"] for name in names} for _, run in runs.iterrows()])
+    return pd.DataFrame(rows).T
+
+
+def span(values, spec: str) -> str:
+    """The range of `values` as "lo–hi" (one value where they agree to the format `spec`)."""
+    lo, hi = format(min(values), spec), format(max(values), spec)
+    return lo if lo == hi else f"{lo}–{hi}"
+
+
+def frozen_true_psi_reading(table: pd.DataFrame) -> str:
+    """The reading that :data:`~pkpaper.experiments.pendulum_validation.FROZEN_TRUE_PSI` states before its runs,
+    applied to ``pendulum_validation.csv``: per PK agent, with ψ frozen at the true value, below the base on at most 2
+    of the seeds in 5 says the recipe's gap lies in ψ's training or its start; on 4 in 5 or more, a mean difference
+    nearer that of ψ trained than that of ψ frozen at ψ₀ says ψ₀'s prior made the larger gap, and nearer that of ψ
+    frozen at ψ₀ says freezing ψ makes it; between, neither (:func:`level_with_base`'s paired differences)."""
+    texts, verdicts = [], []
+    for pk in ("pk-sac", "pk-td3"):
+        true, frozen, trained = (level_with_base(table, pk, variant) for variant in
+                                 (pendulum_validation.FROZEN_TRUE_PSI, pendulum_validation.FROZEN_PSI, ""))
+        share = true["below"] / true["seeds"]
+        nearer_trained = abs(true["paired"] - trained["paired"]) < abs(true["paired"] - frozen["paired"])
+        verdicts.append("training" if share <= 2 / 5 else "neither" if share < 4 / 5
+                        else "start" if nearer_trained else "freezing")
+        texts.append(f"{pk.upper()} with ψ frozen at the true value ends below {pk.removeprefix('pk-').upper()} on "
+                     f"{true['below']}/{true['seeds']} seeds, {true['paired']:+.0f} on average (ψ trained: "
+                     f"{trained['paired']:+.0f}; ψ frozen at ψ₀: {frozen['paired']:+.0f})")
+    readings = {"training": "a frozen prior that stabilises the upright ends level, so the recipe's gap with ψ trained "
+                            "lies in ψ's training or its start at ψ₀",
+                "start": "ψ₀'s prior, which does not stabilise the upright, made the larger gap of ψ frozen at ψ₀, and "
+                         "the recipe's gap lies in the stabilising prior's action or the PK actor itself",
+                "freezing": "freezing ψ makes that larger gap whatever its value"}
+    if verdicts[0] == verdicts[1] and verdicts[0] in readings:
+        verdict = f"So, for both agents: {readings[verdicts[0]]}."
+    else:
+        verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+    return "Reading (`FROZEN_TRUE_PSI`, stated before its runs): " + ". ".join(texts) + ". " + verdict
+
+
 SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
               "pk-sb3-sac": "PKSAC (SB3 with the recipe)", "sac": "our SAC", "pk-sac": "our PK-SAC (recipe)"}
 """Display names of ``sb3_comparison.csv``'s agents, in the table's order."""
@@ -1244,9 +1303,16 @@ def render_results(data: Path = DATA) -> str:
         "rules 1–3 of the selection chose it). Both parts were designed after this task had shown that recipe's gap, and "
         "rule 5 of the selection reads these runs, so this task is no longer held out ([recipe.md](recipe.md)). "
         "\"recipe, ψ frozen\" keeps ψ at its initial value: whether ψ's training makes the recipe's gap by seed "
-        "(its question and reading in the module's `FROZEN_PSI`):",
+        "(its question and reading in the module's `FROZEN_PSI`); \"ψ frozen at the true value\" asks the same with a "
+        "prior that holds the upright (`FROZEN_TRUE_PSI`):",
         markdown(t["pendulum"]),
         frozen_psi_reading(t["pendulum_runs"]),
+        "The prior's gain at ψ₀, where every PK run starts and where `FROZEN_PSI` keeps it, at the true ψ, and at the ψ "
+        "each PK agent ends with: the spectral radius of the closed loop of the true model's linearisation at the "
+        "upright under that gain (`pkpaper.lqr.closed_loop_radius`; below 1 the prior holds the upright to first "
+        "order, at or above 1 it lets the pendulum fall from there, however well it holds its own model's):",
+        markdown(prior_stability(t["pendulum_runs"])),
+        frozen_true_psi_reading(t["pendulum_runs"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
         "and, on the double pendulum, SB3's SAC's `sb3_baselines` runs, read to the same budget). CartPole from the "

@@ -83,3 +83,16 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: 
     finally:
         env.close()
     return pd.DataFrame(rows)
+
+
+def closed_loop_radius(design: PKController, plant: PKController) -> float:
+    """The spectral radius of A − B K: the discrete closed loop (paper eq. 13) of `plant`'s linearisation at its
+    set point under the gain K that `design` computes (:meth:`~pkpaper.pk.PKController.gain`, e.g. a PK actor's
+    prior at its ψ), with `plant` the same task's controller at the true ψ. Below 1, the gain stabilises the true
+    set point to first order; at or above 1 it does not, however well it stabilises its own model."""
+    with torch.no_grad():
+        K = design.gain()
+        A, B = plant.linear_model()
+    if A.dim() != 2:
+        raise ValueError("closed_loop_radius takes a regulator (one set point), not a reference trajectory")
+    return float(np.abs(np.linalg.eigvals((A - B @ K).numpy())).max())

@@ -16,6 +16,7 @@ from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import cartpole_curves, stored_runs
 from pkpaper.paths import DATA, DOCS, runs_folder
 from pkpaper.runner import TRAINING_CODE_SINCE
+from pkpaper.tasks import TASKS
 
 
 def test_results_page_is_what_data_gives():
@@ -253,6 +254,46 @@ def test_frozen_psi_reading_applies_its_stated_rule_by_hand():
     reading = claims.frozen_psi_reading(table(level, level))
     assert "below SAC on 1/5 seeds, +6 on average; with" in reading and "makes the recipe's gap, for both agents" in reading
     assert "no reading for both" in claims.frozen_psi_reading(table(below, level))
+
+
+def test_frozen_true_psi_reading_applies_its_stated_rule_by_hand():
+    """ψ trained: −10 by seed, ψ frozen at ψ₀: −100. Frozen at the true ψ, below on 1/5 seeds: the gap lies in ψ's
+    training or start; below on 5/5 at −20 (nearer −10): ψ₀'s prior made the larger gap; at −90: freezing makes it."""
+    from pkpaper.experiments.pendulum_validation import FROZEN_PSI, FROZEN_TRUE_PSI
+
+    def table(true_sac, true_td3):
+        finals = {("sac", ""): [-100] * 5, ("td3", ""): [-100] * 5, ("pk-sac", ""): [-110] * 5, ("pk-td3", ""): [-110] * 5,
+                  ("pk-sac", FROZEN_PSI): [-200] * 5, ("pk-td3", FROZEN_PSI): [-200] * 5,
+                  ("pk-sac", FROZEN_TRUE_PSI): true_sac, ("pk-td3", FROZEN_TRUE_PSI): true_td3}
+        return pd.DataFrame([{"algo": algo, "variant": variant or np.nan, "seed": seed, "eval_20000": value}
+                             for (algo, variant), values in finals.items() for seed, value in enumerate(values)])
+    level, near_trained, near_frozen = [-90, -95, -100, -80, -105], [-120] * 5, [-190] * 5
+    reading = claims.frozen_true_psi_reading(table(level, level))
+    assert "PK-SAC with ψ frozen at the true value ends below SAC on 1/5 seeds, +6 on average" in reading
+    assert "(ψ trained: -10; ψ frozen at ψ₀: -100)" in reading and "lies in ψ's training or its start" in reading
+    assert "ψ₀'s prior, which does not stabilise" in claims.frozen_true_psi_reading(table(near_trained, near_trained))
+    assert "freezing ψ makes" in claims.frozen_true_psi_reading(table(near_frozen, near_frozen))
+    assert "no reading for both" in claims.frozen_true_psi_reading(table(near_trained, near_frozen))
+    three_of_five = [-120, -120, -120, -90, -90]
+    assert "no reading for both" in claims.frozen_true_psi_reading(table(three_of_five, three_of_five))
+
+
+def test_prior_stability_names_each_psi_and_its_closed_loop_by_hand():
+    """ψ₀'s and the true ψ's rows, and a PK agent's final ψ over its seeds as a range; the radius itself is
+    tested against python-control in tests/test_envs_and_lqr.py."""
+    from pkpaper.lqr import closed_loop_radius
+    task = TASKS["Pendulum-v1"]
+    table = pd.DataFrame([{"algo": "sac", "variant": np.nan, "seed": 0, "eval_20000": -150.0},
+                          *({"algo": "pk-sac", "variant": np.nan, "seed": seed, "eval_20000": -150.0,
+                             "psi_mass": mass, "psi_length": 1.0} for seed, mass in enumerate((0.9, 0.8)))])
+    shown = claims.prior_stability(table)
+    assert list(shown.index) == ["ψ₀ (every PK run's start)", "true ψ", "PK-SAC, at the end"]
+    assert shown.loc["ψ₀ (every PK run's start)", "ψ"] == "mass 0.500, length 0.600"
+    assert shown.loc["PK-SAC, at the end", "ψ"] == "mass 0.800–0.900, length 1.000"
+    plant = task.controller(task.true_psi)
+    radii = [closed_loop_radius(task.controller({"mass": m, "length": 1.0}), plant) for m in (0.8, 0.9)]
+    assert shown.loc["PK-SAC, at the end", "closed-loop spectral radius"] == f"{min(radii):.3f}–{max(radii):.3f}"
+    assert shown.loc["true ψ", "stabilises the upright"] == "1/1"
 
 
 def test_idp_exact_start_applies_the_improvement_test_to_the_exact_psi_runs_by_hand():

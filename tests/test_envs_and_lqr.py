@@ -1,5 +1,6 @@
 """The registered environments against gymnasium/MuJoCo, and the LQR baselines against pkpaper.dlqr."""
 
+import control
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,8 +8,8 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 from pkpaper.dlqr import lqr_gain
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.lqr import LQRPolicy, evaluate
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.lqr import LQRPolicy, closed_loop_radius, evaluate
 from pkpaper.pk import PKDeterministicActor
 from pkpaper.tasks import TASKS
 
@@ -208,3 +209,26 @@ def test_non_finite_actions_are_rejected():
         env.reset(seed=0)
         with pytest.raises(ValueError, match="non-finite action"):
             env.step(np.array([np.nan]))
+
+
+def test_closed_loop_radius_matches_python_control_on_autodiff_jacobians():
+    """The radius of A − BK with A, B of the true model by autodiff (not the closed form the gain path uses) and K
+    from control.dlqr on the design model's, against pkpaper.lqr.closed_loop_radius; on Pendulum-v1 the prior at
+    ψ₀ does not stabilise the true upright, at the true ψ it does."""
+    task = TASKS["Pendulum-v1"]
+
+    def discrete(psi):
+        controller = task.controller(psi)
+        with torch.no_grad():
+            A, B = controller.model.autodiff_jacobians(controller.x_d, controller.u_d)
+        return np.eye(A.shape[-1]) + task.tau * A.numpy(), task.tau * B.numpy()
+    A, B = discrete(task.true_psi)
+    for psi in (task.initial_psi, task.true_psi, {"mass": 0.7, "length": 0.9}):
+        K, _, _ = control.dlqr(*discrete(psi), task.Q, task.R)
+        expected = np.abs(np.linalg.eigvals(A - B @ K)).max()
+        assert closed_loop_radius(task.controller(psi), task.controller(task.true_psi)) == pytest.approx(expected, rel=1e-9)
+    assert closed_loop_radius(task.controller(), task.controller(task.true_psi)) > 1
+    assert closed_loop_radius(task.controller(task.true_psi), task.controller(task.true_psi)) < 1
+    with pytest.raises(ValueError, match="not a reference trajectory"):
+        mecanum = TASKS[MECANUM]
+        closed_loop_radius(mecanum.controller(), mecanum.controller())
