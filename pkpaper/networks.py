@@ -91,7 +91,8 @@ class ActorHooks:
         return None
 
     def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
-        """The prior's contribution to a squashed actor's pre-tanh mean, from û/a_max; a plain actor keeps it."""
+        """The prior's contribution to the mean as applied, from û (over a_max for a squashed actor); a plain actor
+        keeps it."""
         return prior
 
     def _saw_residual(self, obs: torch.Tensor, residual: torch.Tensor, prior: torch.Tensor) -> None:
@@ -223,7 +224,7 @@ class GaussianActor(ActorHooks, nn.Module):
         if self.prior is not None:
             prior = self.prior(obs)
             self._saw_residual(obs, mu, prior)
-            mu = mu + prior
+            mu = mu + self._bound_prior(prior)
         return _check_finite(mu, type(self).__name__)
 
     def distribution(self, obs: torch.Tensor) -> Normal:
@@ -248,7 +249,7 @@ class GaussianActor(ActorHooks, nn.Module):
     @torch.no_grad()
     def diagnostics(self, obs: torch.Tensor) -> dict[str, float]:
         """:func:`_diagnostics` in environment action units."""
-        prior = self.prior(obs) if self.prior is not None else None
+        prior = self._bound_prior(self.prior(obs)) if self.prior is not None else None
         return _diagnostics(self.residual(obs), prior, self.log_std.exp())
 
 

@@ -121,6 +121,10 @@ class Recipe:
     """Keep ψ at its initial value (ablation "δu only")."""
     freeze_residual: bool = False
     """Keep δu at zero (ablation "ψ only"); SAC's σ still trains."""
+    without_prior: bool = False
+    """Leave the prior's action out of the mean (û counts as 0, u_d included, wherever the actor and the recipe
+    read it), so that the PK actor is its residual network alone, with its mean's last layer initialised at zero
+    (ablation: what the prior's action adds)."""
 
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
@@ -187,8 +191,10 @@ class RecipeHooks:
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _bound_prior(self, prior: torch.Tensor) -> torch.Tensor:
-        """With ``prior_within_exploration``, a squashed actor and a calibrated fraction f < 1, the prior's
-        pre-tanh mean clamped to ±atanh(1 − f); else unchanged."""
+        """With ``without_prior``, zero; with ``prior_within_exploration``, a squashed actor and a calibrated fraction
+        f < 1, the prior's pre-tanh mean clamped to ±atanh(1 − f); else unchanged."""
+        if self.recipe.without_prior:
+            return torch.zeros_like(prior)
         if not self.recipe.prior_within_exploration or self._MEAN_IN_ACTION_UNITS:
             return prior
         fraction = float(self.recipe_unit)
@@ -201,6 +207,7 @@ class RecipeHooks:
         # the actor loss's own forward pass: its residual, in the graph, serves the δu penalty (`prior`: û/a_max
         # before _bound_prior)
         grad = torch.is_grad_enabled() and residual.requires_grad
+        prior = torch.zeros_like(prior) if self.recipe.without_prior else prior
         self._seen_residual = (obs, residual, prior) if grad else None
 
     def __getstate__(self) -> dict:
@@ -249,6 +256,7 @@ class RecipeHooks:
         """The prior's contribution to the mean before :meth:`_bound_prior`, in the units the actor forms
         it in, with gain `K` (default K(ψ))."""
         action = self.prior(obs) if K is None else self.prior.apply(obs, K)
+        action = torch.zeros_like(action) if self.recipe.without_prior else action
         return action if self._MEAN_IN_ACTION_UNITS else action / self.act_limit
 
     def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:

@@ -62,7 +62,8 @@ _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
 VARIANT_LABELS = {"paper": "as printed", "no-residual-penalty": "recipe − δu penalty",
                   "no-prior-bound": "recipe − prior σ inside the box",
                   "no-linear-region": "recipe − prior σ inside the box − δu penalty × prior's slope",
-                  "frozen-psi": "recipe, ψ frozen", "frozen-true-psi": "recipe, ψ frozen at the true value"}
+                  "frozen-psi": "recipe, ψ frozen", "frozen-true-psi": "recipe, ψ frozen at the true value",
+                  "paper-no-prior": "as printed, without the prior"}
 """Display names of job variants; other variants are shown by their name."""
 _VERSIONED = ("torch", "numpy", "scipy", "gymnasium", "mujoco", "control", "pandas", "numba", "stable-baselines3")
 

@@ -106,9 +106,8 @@ class _SB3RecipeHooks(RecipeHooks):
 
     def _unbounded_prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         prior = self.controller_prior
-        if K is None:
-            return prior(obs)
-        return (prior.controller.apply(obs.float(), K) - prior.centre) / prior.half_width
+        mean = prior(obs) if K is None else (prior.controller.apply(obs.float(), K) - prior.centre) / prior.half_width
+        return torch.zeros_like(mean) if self.recipe.without_prior else mean
 
 
 def _zero_(layer: nn.Linear) -> None:
@@ -282,7 +281,8 @@ class PKActorCriticPolicy(_SB3RecipeHooks, ActorCriticPolicy):
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
 
     def _distribution(self, obs, latent_pi: torch.Tensor) -> DiagGaussianDistribution:
-        return self.action_dist.proba_distribution(self.action_net(latent_pi) + self.controller_prior(obs), self.log_std)
+        return self.action_dist.proba_distribution(self.action_net(latent_pi) + self._bound_prior(self.controller_prior(obs)),
+                                                  self.log_std)
 
     def forward(self, obs, deterministic: bool = False):
         latent_pi, latent_vf = self._latents(obs)

@@ -550,3 +550,34 @@ def test_td3s_target_actor_takes_the_calibrations_measurements():
     model.actor.calibrate_exploration = calibrated(model.actor)
     model._calibrate_exploration()
     assert float(model.actor_target.recipe_unit) == 0.1
+
+
+@pytest.mark.parametrize("pk_class, plain_class", [(PKDeterministicActor, DeterministicActor),
+                                                   (PKSquashedGaussianActor, SquashedGaussianActor),
+                                                   (PKGaussianActor, GaussianActor)])
+def test_without_prior_acts_as_the_plain_actor_with_the_same_weights(pk_class, plain_class):
+    """Recipe.without_prior: the PK actor's mean is its network's alone, that of a plain actor (no prior) holding
+    the same weights; with the prior the two differ. The δu penalty's prior slope is 1 (the prior's pre-tanh mean
+    counts as 0), so the penalty is β·s·mean((δu/f)²) with f = 1 (no calibration here)."""
+    torch.manual_seed(0)
+    controller = TASKS[CARTPOLE].controller()
+    sizes = {} if pk_class is PKGaussianActor else {"act_limit": 1.0}
+    actors = {flag: pk_class(controller, 4, 1, recipe=Recipe(without_prior=flag), **sizes) for flag in (False, True)}
+    plain = plain_class(4, 1, **sizes)
+    with torch.no_grad():
+        for p in plain.parameters():
+            p.normal_(0, 0.3)
+    for actor in actors.values():
+        actor.load_state_dict(plain.state_dict(), strict=False)
+
+    def mean(actor):
+        if isinstance(actor, GaussianActor):
+            return actor.mean(OBS)
+        return actor(OBS, deterministic=True)[0] if isinstance(actor, SquashedGaussianActor) else actor(OBS)
+    with torch.no_grad():
+        assert torch.allclose(mean(actors[True]), mean(plain), atol=0, rtol=0)
+        assert not torch.allclose(mean(actors[False]), mean(plain))
+    actor = actors[True]
+    penalty = actor.regularizer(OBS, torch.tensor(2.0)).detach()  # ψ is at ψ₀: its penalty is 0
+    expected = 2.0 * actor.recipe.residual_penalty * actor.residual(OBS).detach().pow(2).mean()
+    assert float(penalty) == pytest.approx(float(expected), rel=1e-5)

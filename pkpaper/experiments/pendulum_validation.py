@@ -14,7 +14,8 @@ off too: the recipe as rules 1–3 of :mod:`~pkpaper.experiments.recipe_selectio
 were designed after this task had shown that recipe's gap, and rule 5 of the selection reads these runs,
 so this task is a development task, not a held-out one. The PK agents also run with the recipe and ψ
 frozen (variant :data:`FROZEN_PSI`), which asks whether ψ's training makes the recipe's remaining gap, and
-with ψ frozen at the true value (variant :data:`FROZEN_TRUE_PSI`).
+with ψ frozen at the true value (variant :data:`FROZEN_TRUE_PSI`); and as printed without the prior's action
+(variant :data:`NO_PRIOR`).
 
 Trains each agent for 20 000 steps, 5 seeds, evaluated deterministically every 1 000 steps over 10
 episodes. Seeds 3 and 4 were added after the first three had run, and before their own runs: over three
@@ -23,7 +24,7 @@ level test and its reading are unchanged.
 
 Summary: ``pendulum_validation.csv``, one row per run: the algorithm, the variant (empty for the
 recipe or a baseline, ``paper`` as printed, :data:`NO_RESIDUAL_PENALTY`, :data:`NO_PRIOR_BOUND`,
-:data:`NO_LINEAR_REGION`, :data:`FROZEN_PSI`, :data:`FROZEN_TRUE_PSI`), the selection candidate whose recipe the run was trained with
+:data:`NO_LINEAR_REGION`, :data:`FROZEN_PSI`, :data:`FROZEN_TRUE_PSI`, :data:`NO_PRIOR`), the selection candidate whose recipe the run was trained with
 (:func:`~pkpaper.experiments.recipe_selection.candidate_of` of the run's recorded recipe; empty for none), seed,
 the evaluation return at step 0 and at each of :data:`REPORTED_STEPS`, for PK runs ψ at the last evaluation
 (``psi_<name>``), and the run's wall time.
@@ -40,6 +41,7 @@ import pandas as pd
 from pkpaper.experiments import recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.paths import runs_folder
+from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, load_log
 from pkpaper.tasks import TASKS
 
@@ -71,9 +73,17 @@ stabilises the upright ends level, and the recipe's gap with ψ trained lies in 
 or 5, with a mean difference nearer that of ψ trained than that of ψ frozen at ψ₀, ψ₀'s prior made the larger gap of
 :data:`FROZEN_PSI`, and the recipe's gap lies in the (stabilising) prior's action or the PK actor itself; on 4 or 5,
 nearer that of ψ frozen at ψ₀, freezing ψ makes that gap whatever its value; 3 of 5 tells neither."""
+NO_PRIOR = "paper-no-prior"
+"""The variant of the PK jobs as printed and without the prior's action (``Recipe.without_prior``): the residual
+network alone, its mean's last layer initialised at zero, with the stock settings. Added after
+:data:`FROZEN_TRUE_PSI`'s runs, and before its own, when ``tools/episode_gap.py`` had shown the PK agents' gaps,
+as printed too, made of a few starts with one more swing than their base's. Its question and reading, per agent,
+by the paired difference to the base (:func:`pkpaper.claims.level_with_base`): below the base on at most 2 of the
+5 seeds, the prior's action makes the as-printed agent's gap; on 4 or 5, the PK actor without it does (its
+zero-initialised last layer); 3 of 5 tells neither."""
 VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
             NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False},
-            FROZEN_PSI: {"freeze_psi": True}}
+            FROZEN_PSI: {"freeze_psi": True}, NO_PRIOR: {**PAPER_AS_PRINTED, "without_prior": True}}
 """The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}
