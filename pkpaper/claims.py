@@ -783,7 +783,8 @@ def prior_stability(table: pd.DataFrame) -> pd.DataFrame:
     """How the Pendulum-v1 PK agents' prior holds the true upright, per ψ: the spectral radius of the closed loop
     of the true linearisation under the prior's gain (:func:`~pkpaper.lqr.closed_loop_radius`; below 1 the prior
     stabilises the upright to first order), at ψ₀ (where every PK run starts), at the true ψ, and at the ψ each PK
-    agent and variant of ``pendulum_validation.csv`` ends with (the range over its seeds; columns ``psi_<name>``)."""
+    agent and variant of ``pendulum_validation.csv`` ends with (the range over its seeds; columns ``psi_<name>``), but
+    :data:`~pkpaper.experiments.pendulum_validation.NO_PRIOR`, which leaves the prior's action out."""
     task = TASKS[pendulum_validation.ENV]
     plant = task.controller(task.true_psi)
     names = list(task.initial_psi)
@@ -796,6 +797,7 @@ def prior_stability(table: pd.DataFrame) -> pd.DataFrame:
                 "stabilises the upright": f"{sum(r < 1 for r in radii)}/{len(radii)}"}
     rows = {"ψ₀ (every PK run's start)": row([task.initial_psi]), "true ψ": row([task.true_psi])}
     pk = table[table["algo"].str.startswith("pk-")].assign(variant=table["variant"].astype(object).fillna(""))
+    pk = pk[pk["variant"] != pendulum_validation.NO_PRIOR]  # its prior's action is left out
     for (algo, variant), runs in pk.groupby(["algo", "variant"], sort=False):
         label = Job(pendulum_validation.ENV, algo, 0, 1, variant=variant).label
         rows[f"{label}, at the end"] = row([{name: run[f"psi_{name}"] for name in names} for _, run in runs.iterrows()])
@@ -835,6 +837,33 @@ def frozen_true_psi_reading(table: pd.DataFrame) -> str:
     else:
         verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
     return "Reading (`FROZEN_TRUE_PSI`, stated before its runs): " + ". ".join(texts) + ". " + verdict
+
+
+def no_prior_reading(table: pd.DataFrame) -> str:
+    """The reading that :data:`~pkpaper.experiments.pendulum_validation.NO_PRIOR` states before its runs, applied to
+    ``pendulum_validation.csv``: per PK agent as printed without the prior's action, below the base on at most 2 of
+    the seeds in 5 says the prior's action makes the as-printed agent's gap, on 4 in 5 or more the PK actor without it
+    does, between neither (:func:`level_with_base`'s paired differences); beside it, the same agent as printed, and
+    the mean difference without the prior as a share of the one with it, which the rule does not read."""
+    texts, verdicts, sizes = [], [], []
+    for pk in ("pk-sac", "pk-td3"):
+        bare, printed = (level_with_base(table, pk, variant) for variant in (pendulum_validation.NO_PRIOR, PAPER_VARIANT))
+        share = bare["below"] / bare["seeds"]
+        sizes.append(f"{bare['paired'] / printed['paired']:.0%} of it for {pk.upper()}" if printed["paired"] < 0 else
+                     f"{bare['paired']:+.0f} for {pk.upper()}, whose as-printed runs end above their base")
+        verdicts.append("prior" if share <= 2 / 5 else "actor" if share >= 4 / 5 else "neither")
+        texts.append(f"{pk.upper()} as printed without the prior ends below {pk.removeprefix('pk-').upper()} on "
+                     f"{bare['below']}/{bare['seeds']} seeds, {bare['paired']:+.0f} on average (with it: below on "
+                     f"{printed['below']}/{printed['seeds']}, {printed['paired']:+.0f})")
+    readings = {"prior": "the prior's action makes the as-printed agents' gap",
+                "actor": "the PK actor without the prior's action makes the as-printed agents' gap"}
+    if verdicts[0] == verdicts[1] and verdicts[0] in readings:
+        verdict = f"So, for both agents: {readings[verdicts[0]]}."
+    else:
+        verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+    size = ("The rule counts the seeds below the base, not by how much: the mean difference without the prior is "
+            + " and ".join(sizes) + ".")
+    return "Reading (`NO_PRIOR`, stated before its runs): " + ". ".join(texts) + ". " + verdict + " " + size
 
 
 SB3_AGENTS = {"sb3-sac": "SB3 SAC", "pk-sb3-sac-paper": "SB3 SAC + PKSACPolicy (as printed)",
@@ -1304,7 +1333,8 @@ def render_results(data: Path = DATA) -> str:
         "rule 5 of the selection reads these runs, so this task is no longer held out ([recipe.md](recipe.md)). "
         "\"recipe, ψ frozen\" keeps ψ at its initial value: whether ψ's training makes the recipe's gap by seed "
         "(its question and reading in the module's `FROZEN_PSI`); \"ψ frozen at the true value\" asks the same with a "
-        "prior that holds the upright (`FROZEN_TRUE_PSI`):",
+        "prior that holds the upright (`FROZEN_TRUE_PSI`); \"as printed, without the prior\" leaves the prior's action "
+        "out, so that the PK actor is its residual network alone (`NO_PRIOR`):",
         markdown(t["pendulum"]),
         frozen_psi_reading(t["pendulum_runs"]),
         "The prior's gain at ψ₀, where every PK run starts and where `FROZEN_PSI` keeps it, at the true ψ, and at the ψ "
@@ -1313,6 +1343,7 @@ def render_results(data: Path = DATA) -> str:
         "order, at or above 1 it lets the pendulum fall from there, however well it holds its own model's):",
         markdown(prior_stability(t["pendulum_runs"])),
         frozen_true_psi_reading(t["pendulum_runs"]),
+        no_prior_reading(t["pendulum_runs"]),
         "Stable-Baselines3 with the recipe (`pkpaper/experiments/sb3_comparison.py`): SB3's SAC, SB3's SAC training "
         "`PKSACPolicy` as printed, and `pkpaper.sb3.PKSAC` with the recipe, beside our SAC and PK-SAC (their curve runs "
         "and, on the double pendulum, SB3's SAC's `sb3_baselines` runs, read to the same budget). CartPole from the "

@@ -278,6 +278,27 @@ def test_frozen_true_psi_reading_applies_its_stated_rule_by_hand():
     assert "no reading for both" in claims.frozen_true_psi_reading(table(three_of_five, three_of_five))
 
 
+def test_no_prior_reading_applies_its_stated_rule_by_hand():
+    """As printed without the prior, below the base on 1/5 seeds: the prior's action makes the gap; on 5/5: the PK
+    actor without it does; one agent each way, or 3/5: no reading."""
+    from pkpaper.experiments.pendulum_validation import NO_PRIOR
+
+    def table(sac_bare, td3_bare):
+        finals = {("sac", ""): [-100] * 5, ("td3", ""): [-100] * 5, ("pk-sac", "paper"): [-110] * 5,
+                  ("pk-td3", "paper"): [-400] * 5, ("pk-sac", NO_PRIOR): sac_bare, ("pk-td3", NO_PRIOR): td3_bare}
+        return pd.DataFrame([{"algo": algo, "variant": variant or np.nan, "seed": seed, "eval_20000": value}
+                             for (algo, variant), values in finals.items() for seed, value in enumerate(values)])
+    level, below = [-90, -95, -100, -80, -105], [-120] * 5
+    reading = claims.no_prior_reading(table(level, level))
+    assert "PK-SAC as printed without the prior ends below SAC on 1/5 seeds, +6 on average (with it: below on 5/5, -10)" in reading
+    assert "(with it: below on 5/5, -300)" in reading and "the prior's action makes the as-printed agents' gap" in reading
+    assert "the mean difference without the prior is +6 for PK-SAC" not in reading  # PK-SAC as printed ends below
+    assert "the mean difference without the prior is -60% of it for PK-SAC and -2% of it for PK-TD3." in reading
+    assert "the PK actor without the prior's action makes" in claims.no_prior_reading(table(below, below))
+    assert "no reading for both" in claims.no_prior_reading(table(level, below))
+    assert "no reading for both" in claims.no_prior_reading(table(*[[-120, -120, -120, -90, -90]] * 2))
+
+
 def test_prior_stability_names_each_psi_and_its_closed_loop_by_hand():
     """ψ₀'s and the true ψ's rows, and a PK agent's final ψ over its seeds as a range; the radius itself is
     tested against python-control in tests/test_envs_and_lqr.py."""

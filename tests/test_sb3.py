@@ -286,3 +286,14 @@ def test_sb3_configs_default_to_sb3s_own_defaults():
         theirs = inspect.signature(algorithm.__init__).parameters
         for field in dataclasses.fields(config):
             assert field.default == theirs[field.name].default, (config.__name__, field.name)
+
+
+@pytest.mark.parametrize("name", RECIPE_ALGORITHMS)
+def test_without_prior_leaves_the_sb3_policy_its_network_alone(name):
+    """Recipe.without_prior in SB3's modules: the untrained policy, whose mean's last layer is zero, acts 0 (the
+    centre of CartPole's box) instead of the prior."""
+    model, _ = make_recipe(name, recipe=Recipe(without_prior=True))
+    actions = model.predict(observations(CARTPOLE), deterministic=True)[0]
+    np.testing.assert_array_equal(actions, np.zeros_like(actions))
+    with_prior, _ = make_recipe(name)
+    assert np.abs(with_prior.predict(observations(CARTPOLE), deterministic=True)[0]).max() > 0.01

@@ -28,7 +28,8 @@ from pkpaper.runner import Job, load_agent
 from pkpaper.tasks import TASKS
 
 AGENTS = (("sac", ""), ("td3", ""), ("pk-sac", ""), ("pk-td3", ""), ("pk-sac", "paper"), ("pk-td3", "paper"),
-          ("pk-sac", pendulum_validation.FROZEN_TRUE_PSI), ("pk-td3", pendulum_validation.FROZEN_TRUE_PSI))
+          ("pk-sac", pendulum_validation.FROZEN_TRUE_PSI), ("pk-td3", pendulum_validation.FROZEN_TRUE_PSI),
+          ("pk-sac", pendulum_validation.NO_PRIOR), ("pk-td3", pendulum_validation.NO_PRIOR))
 UPRIGHT = 0.2
 """|θ| (rad) below which the pendulum counts as up."""
 SWING = 50.0
