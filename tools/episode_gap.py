@@ -1,7 +1,8 @@
 """Where the PK agents' gap to SAC and TD3 on Pendulum-v1 lies, episode by episode.
 
 For seeds 0–4 of the stored Pendulum-v1 runs (``data/runs/Pendulum-v1/``: SAC, TD3, and PK-SAC and PK-TD3 with
-the recipe, as printed and with ψ frozen at the true value), rolls out each run's final actor, deterministic, from
+the recipe, as printed, with ψ frozen at the true value, as printed without the prior, and with the recipe less
+``prior_within_exploration`` or less its δu penalty), rolls out each run's final actor, deterministic, from
 the run's own evaluation starts (:func:`pkpaper.seeding.episode_seeds`, the starts of its logged evaluations, so
 that each episode's mean over the ten is the run's last evaluation return) and records per episode the start
 (θ₀, θ̇₀), the return, the first step with |θ| < :data:`UPRIGHT` and how often the pendulum passes the bottom
@@ -27,9 +28,10 @@ from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import Job, load_agent
 from pkpaper.tasks import TASKS
 
-AGENTS = (("sac", ""), ("td3", ""), ("pk-sac", ""), ("pk-td3", ""), ("pk-sac", "paper"), ("pk-td3", "paper"),
-          ("pk-sac", pendulum_validation.FROZEN_TRUE_PSI), ("pk-td3", pendulum_validation.FROZEN_TRUE_PSI),
-          ("pk-sac", pendulum_validation.NO_PRIOR), ("pk-td3", pendulum_validation.NO_PRIOR))
+AGENTS = (("sac", ""), ("td3", ""),
+          *((pk, variant) for variant in ("", "paper", pendulum_validation.FROZEN_TRUE_PSI, pendulum_validation.NO_PRIOR,
+                                          pendulum_validation.NO_PRIOR_BOUND, pendulum_validation.NO_RESIDUAL_PENALTY)
+            for pk in ("pk-sac", "pk-td3")))
 UPRIGHT = 0.2
 """|θ| (rad) below which the pendulum counts as up."""
 SWING = 50.0
@@ -81,9 +83,11 @@ def main() -> None:
         large = runs["difference"].abs() > SWING
         base_passes = table.loc[(table["algo"] == runs["algo"].iloc[0].removeprefix("pk-")) & (table["variant"] == ""),
                                 "bottom_passes"].mean()
+        carried = (f"carrying {runs.loc[large, 'difference'].sum() / runs['difference'].sum():.0%} of it" if large.any()
+                   else "carrying none of it")
         print(f"{agent}: {runs['difference'].mean():+.1f} per episode; {int(large.sum())} of {len(runs)} episodes differ "
-              f"by more than {SWING:.0f}, carrying {runs.loc[large, 'difference'].sum() / runs['difference'].sum():.0%} "
-              f"of it; bottom passes {runs['bottom_passes'].mean():.2f}, the base's {base_passes:.2f}")
+              f"by more than {SWING:.0f}, {carried}; bottom passes {runs['bottom_passes'].mean():.2f}, the base's "
+              f"{base_passes:.2f}")
 
 
 if __name__ == "__main__":
