@@ -810,6 +810,14 @@ def span(values, spec: str) -> str:
     return lo if lo == hi else f"{lo}–{hi}"
 
 
+def reading_for_both(verdicts: list[str], readings: dict[str, str]) -> str:
+    """The sentence of a stated rule's reading: `readings` of the verdict PK-SAC's and PK-TD3's runs share, or, where
+    their `verdicts` differ or have no reading, that the rule reads neither for both."""
+    if verdicts[0] == verdicts[1] and verdicts[0] in readings:
+        return f"So, for both agents: {readings[verdicts[0]]}."
+    return f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+
+
 def frozen_true_psi_reading(table: pd.DataFrame) -> str:
     """The reading that :data:`~pkpaper.experiments.pendulum_validation.FROZEN_TRUE_PSI` states before its runs,
     applied to ``pendulum_validation.csv``: per PK agent, with ψ frozen at the true value, below the base on at most 2
@@ -832,10 +840,7 @@ def frozen_true_psi_reading(table: pd.DataFrame) -> str:
                 "start": "ψ₀'s prior, which does not stabilise the upright, made the larger gap of ψ frozen at ψ₀, and "
                          "the recipe's gap lies in the stabilising prior's action or the PK actor itself",
                 "freezing": "freezing ψ makes that larger gap whatever its value"}
-    if verdicts[0] == verdicts[1] and verdicts[0] in readings:
-        verdict = f"So, for both agents: {readings[verdicts[0]]}."
-    else:
-        verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+    verdict = reading_for_both(verdicts, readings)
     return "Reading (`FROZEN_TRUE_PSI`, stated before its runs): " + ". ".join(texts) + ". " + verdict
 
 
@@ -857,10 +862,7 @@ def no_prior_reading(table: pd.DataFrame) -> str:
                      f"{printed['below']}/{printed['seeds']}, {printed['paired']:+.0f})")
     readings = {"prior": "the prior's action makes the as-printed agents' gap",
                 "actor": "the PK actor without the prior's action makes the as-printed agents' gap"}
-    if verdicts[0] == verdicts[1] and verdicts[0] in readings:
-        verdict = f"So, for both agents: {readings[verdicts[0]]}."
-    else:
-        verdict = f"The rule reads PK-SAC's runs as \"{verdicts[0]}\" and PK-TD3's as \"{verdicts[1]}\": no reading for both."
+    verdict = reading_for_both(verdicts, readings)
     size = ("The rule counts the seeds below the base, not by how much: the mean difference without the prior is "
             + " and ".join(sizes) + ".")
     return "Reading (`NO_PRIOR`, stated before its runs): " + ". ".join(texts) + ". " + verdict + " " + size
