@@ -16,9 +16,12 @@ of neighbours split PK's extra time per step into:
 * ``residual_penalty``: ``pk-*`` − ``pk-*-no-residual-penalty``, the recipe's penalty on δu (on the
   actor loss's own residual, :meth:`~pkpaper.recipe.RecipeHooks.regularizer`).
 
-Then, for ``pk-*-paper``, INSIDE_PHASES more phases with timers around the certified DARE solve
-(the compiled kernel's ``solve``, or ``pkpaper.dlqr._solve_and_certify``) and its backward: their share of
-``gain`` in training (``dare_solve``, ``dare_backward``, ms per step).
+Then, for ``pk-*`` (the recipe, the targets' variant), INSIDE_PHASES more phases with timers around
+its parts (:func:`inside`), ms per step measured directly rather than as a difference of two noisy
+totals: K(ψ)'s forward and backward (``gain_forward``, ``gain_backward``; the target's measure), of
+them the certified DARE solve and its backward (``dare_solve``, ``dare_backward``: the compiled
+kernel's, or ``pkpaper.dlqr._solve_and_certify``), the prior's control law on every batch and action
+(``prior_apply_inside``), the recipe's ψ fit (``psi_fit``) and its regularizer (``regularizer``).
 
 The recipe's exploration calibration runs before training and is not part of the time per step,
 so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.1 × the
@@ -42,7 +45,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper import dlqr
+from pkpaper import dlqr, pk, recipe
 from pkpaper.agents import seed_everything
 from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
@@ -53,6 +56,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
 WARMUP_PHASES = 3
 INSIDE_PHASES = 6
+INSIDE_PARTS = ("gain_forward", "gain_backward", "dare_solve", "dare_backward", "prior_apply_inside", "psi_fit",
+                "regularizer")
 NO_RESIDUAL_PENALTY = {"residual_penalty": 0.0, "calibrate_exploration": False}
 RECIPE = {"calibrate_exploration": False}
 
@@ -127,19 +132,23 @@ def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
     return table
 
 
-def dare_share(env_id: str, base: str) -> dict[str, float]:
-    """ms per step spent in the certified DARE solve and in its backward, for ``pk-<base>-paper``."""
-    runner = Runner(env_id, *variants(base)[f"pk-{base}-paper"])
+def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
+    """ms per step spent, in INSIDE_PHASES phases of `variant` with timers around them, in K(ψ)'s forward
+    (``PKController._solve``) and backward, of them in the certified DARE solve and its backward (whichever
+    kernel runs), in the prior's control law (``PKController.apply``), the recipe's ψ fit and its regularizer."""
+    runner = Runner(env_id, *variants(base)[variant])
     for _ in range(WARMUP_PHASES):
         runner.phase()
-    spent = {"dare_solve": 0.0, "dare_backward": 0.0}
-    # the NumPy core's solve and backward, and the compiled kernel's: whichever runs is timed
-    targets = [(dlqr, "_solve_and_certify", "dare_solve")]
+    spent = dict.fromkeys(INSIDE_PARTS, 0.0)
+    targets = [(dlqr, "_solve_and_certify", "dare_solve"), (pk.PKController, "_solve", "gain_forward"),
+               (pk.PKController, "apply", "prior_apply_inside"), (recipe.RecipeHooks, "_fit_step", "psi_fit"),
+               (recipe.RecipeHooks, "regularizer", "regularizer")]
     if dlqr.kernel() == "numba":
         from pkpaper import _dlqr_numba
-        targets += [(_dlqr_numba, "solve", "dare_solve"), (_dlqr_numba, "backward", "dare_backward")]
-    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in targets]
-    backward = dlqr._DareFunction.backward
+        targets += [(_dlqr_numba, "solve", "dare_solve"), (_dlqr_numba, "solve_complex_step", "dare_solve"),
+                    (_dlqr_numba, "backward", "dare_backward"), (_dlqr_numba, "backward_complex_step", "dare_backward")]
+    originals = [(owner, name, owner.__dict__[name]) for owner, name, _ in targets]
+    backwards = [(function, function.backward) for function in (dlqr._DareFunction, pk._GainFromPsi)]
 
     def timed(name, function):
         def call(*args):
@@ -150,14 +159,16 @@ def dare_share(env_id: str, base: str) -> dict[str, float]:
         return call
     for (owner, name, part), (_, _, function) in zip(targets, originals):
         setattr(owner, name, timed(part, function))
-    dlqr._DareFunction.backward = staticmethod(timed("dare_backward", backward))
+    dlqr._DareFunction.backward = staticmethod(timed("dare_backward", dlqr._DareFunction.backward))
+    pk._GainFromPsi.backward = staticmethod(timed("gain_backward", pk._GainFromPsi.backward))
     try:
         for _ in range(INSIDE_PHASES):
             runner.phase()
     finally:
         for owner, name, function in originals:
             setattr(owner, name, function)
-        dlqr._DareFunction.backward = staticmethod(backward)
+        for function, backward in backwards:
+            function.backward = staticmethod(backward)
     steps = INSIDE_PHASES * runner.every
     return {name: 1e3 * seconds / steps for name, seconds in spent.items()}
 
@@ -182,7 +193,7 @@ def main() -> None:
         for base in ("sac", "td3"):
             table = profile(env_id, base, args.phases)
             tables.append(table)
-            split.append({"env": env_id, "base": base, **parts(table, base), **dare_share(env_id, base)})
+            split.append({"env": env_id, "base": base, **parts(table, base), **inside(env_id, base, f"pk-{base}")})
             print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"), flush=True)
     info = {**numerics(), "torch_threads": torch.get_num_threads()}
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -192,6 +192,22 @@ def _stein(A, G):
 
 
 @njit(cache=True)
+def _backward_one(a, b, r, p, k, grad_k, grad_p):
+    """∂L/∂(A, B, Q, R) of one element (the docstring of :func:`backward`)."""
+    at, bt, kt = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T), np.ascontiguousarray(k.T)
+    pb = _mm(p, b)
+    Y, _ = _gesv(r + _mm(bt, pb), np.ascontiguousarray(grad_k))
+    Z = _mm(Y, kt)
+    g_p = grad_p + _mm(_mm(b, Y), at) - _mm(_mm(b, Z), bt)
+    a_cl = a - _mm(b, k)
+    S = _stein(a_cl, _symmetric(g_p))
+    pacls = _mm(_mm(p, a_cl), S)
+    gA = _mm(pb, Y) + 2.0 * pacls
+    gB = _mm(_mm(p, a), np.ascontiguousarray(Y.T)) - _mm(pb, Z + Z.T) - 2.0 * _mm(pacls, kt)
+    return gA, gB, S, -Z + _mm(_mm(k, S), kt)
+
+
+@njit(cache=True)
 def backward(A, B, R, P, K, grad_K, grad_P):
     """∂L/∂(A, B, Q, R) from ∂L/∂K and ∂L/∂P for a flat batch.
 
@@ -205,17 +221,41 @@ def backward(A, B, R, P, K, grad_K, grad_P):
     gQ = np.empty((N, n, n))
     gR = np.empty((N, m, m))
     for i in range(N):
-        a, b, r, p, k = A[i], B[i], R[i], P[i], K[i]
-        at, bt, kt = np.ascontiguousarray(a.T), np.ascontiguousarray(b.T), np.ascontiguousarray(k.T)
-        pb = _mm(p, b)
-        Y, _ = _gesv(r + _mm(bt, pb), np.ascontiguousarray(grad_K[i]))
-        Z = _mm(Y, kt)
-        g_p = grad_P[i] + _mm(_mm(b, Y), at) - _mm(_mm(b, Z), bt)
-        a_cl = a - _mm(b, k)
-        S = _stein(a_cl, _symmetric(g_p))
-        pacls = _mm(_mm(p, a_cl), S)
-        gA[i] = _mm(pb, Y) + 2.0 * pacls
-        gB[i] = _mm(_mm(p, a), np.ascontiguousarray(Y.T)) - _mm(pb, Z + Z.T) - 2.0 * _mm(pacls, kt)
-        gQ[i] = S
-        gR[i] = -Z + _mm(_mm(k, S), kt)
+        gA[i], gB[i], gQ[i], gR[i] = _backward_one(A[i], B[i], R[i], P[i], K[i], grad_K[i], grad_P[i])
     return gA, gB, gQ, gR
+
+
+@njit(cache=True)
+def solve_complex_step(A_steps, B_steps, step, discrete, tau, Q, R):
+    """The certified solve of one DARE whose (A, B) and their derivatives come from complex-step
+    evaluations: ``A_steps[0]`` is A at the point, ``A_steps[1 + k]`` A with an imaginary `step` added
+    to the k-th parameter (likewise B). Unless `discrete`, the system is Euler-discretised with step
+    `tau`, (I + τA, τB). Returns the system's real (A, B), their derivatives
+    (p, n, n) and (p, n, m), P, K and whether the solution was certified (as :func:`solve`)."""
+    p = A_steps.shape[0] - 1
+    n, m = B_steps.shape[1:]
+    scale = 1.0 if discrete else tau
+    A = A_steps[0].real * scale
+    B = np.ascontiguousarray(B_steps[0].real) * scale
+    if not discrete:
+        A = A + np.eye(n)
+    dA = np.empty((p, n, n))
+    dB = np.empty((p, n, m))
+    for k in range(p):
+        dA[k] = A_steps[1 + k].imag * (scale / step)
+        dB[k] = B_steps[1 + k].imag * (scale / step)
+    A = np.ascontiguousarray(A)
+    P, K, ok = _solve_one(A, B, Q, R, False)
+    return A, B, dA, dB, P, K, ok
+
+
+@njit(cache=True)
+def backward_complex_step(A, B, R, P, K, grad_K, dA, dB):
+    """∂L/∂ψ from ∂L/∂K for a solution of :func:`solve_complex_step`: the adjoint of :func:`backward`
+    contracted with the derivatives dA, dB, Σ_ij dA[k]_ij ∂L/∂A_ij + Σ_ij dB[k]_ij ∂L/∂B_ij per k."""
+    gA, gB, _, _ = _backward_one(A, B, R, P, K, grad_K, np.zeros_like(P))
+    p = dA.shape[0]
+    grad = np.empty(p)
+    for k in range(p):
+        grad[k] = (dA[k] * gA).sum() + (dB[k] * gB).sum()
+    return grad

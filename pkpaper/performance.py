@@ -26,10 +26,15 @@ TARGETS = {"PK-SAC / SAC per training step": ("≤", 1.1), "PK-TD3 / TD3 per tra
            "exploration calibration, % of a 5 000-step run": ("≤", 5.0)}
 """The performance targets (issue #23 of this project) per measure: comparison and bound."""
 
-STEP_PARTS = {"base": "baseline step", "prior_apply": "prior û applied (constant K)", "gain": "K(ψ)",
-              "dare_solve": "of it: DARE solve", "dare_backward": "of it: DARE backward",
-              "psi_penalty": "ψ penalty and ψ fit", "residual_penalty": "δu penalty"}
-"""Columns of ``step_parts.csv`` (ms per environment step) and what they measure (``benchmarks/step_profile.py``)."""
+STEP_PARTS = {"prior_apply": "prior û applied (constant K)", "gain": "K(ψ)", "psi_penalty": "ψ penalty and ψ fit",
+              "residual_penalty": "δu penalty"}
+"""Columns of ``step_parts.csv`` that are differences of two of ``benchmarks/step_profile.py``'s variants (ms per
+environment step), and what they measure."""
+
+INSIDE_PARTS = {"gain_forward": "K(ψ) forward", "gain_backward": "K(ψ) backward", "dare_solve": "of them: DARE solve",
+                "dare_backward": "of them: DARE backward", "prior_apply_inside": "prior's control law",
+                "psi_fit": "ψ fit", "regularizer": "recipe's regularizer"}
+"""Columns of ``step_parts.csv`` timed directly inside the recipe's training (ms per environment step)."""
 
 TASKS = {"pkpaper/CartPoleContinuous-v0": "CartPole", "pkpaper/InvertedDoublePendulumQuadratic-v0": "double pendulum",
          "pkpaper/MecanumTrack-v0": "Mecanum", "Pendulum-v1": "Pendulum-v1"}
@@ -55,7 +60,8 @@ def targets_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     measured = {
         "PK-SAC / SAC per training step": [profile[(env, "pk-sac")] for env in envs],
         "PK-TD3 / TD3 per training step": [profile[(env, "pk-td3")] for env in envs],
-        "K(ψ) forward + backward in training, ms per step": list(parts.sort_values(["base", "env"])["gain"]),
+        "K(ψ) forward + backward in training, ms per step": list(parts.sort_values(["base", "env"])
+                                                                 .eval("gain_forward + gain_backward")),
         "PK actor / MLP actor, forward + backward": [actor["pk"] / actor["mlp"]],
         "our SAC / SB3 SAC, steps per second": list(agents["our_sac_vs_sb3_sac"].dropna()),
         "make reproduce on 2 workers, replayed (h)": [totals.loc["make reproduce", "replayed_wall_s_2_workers"] / 3600],
@@ -72,10 +78,24 @@ def targets_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
 
 
 def step_parts_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
-    """PK's time per training step split into its parts, ms per step."""
+    """PK's time per training step split into its parts by differences of variants, ms per step."""
     parts = _read(results, "step_parts.csv")
     table = parts.assign(task=parts["env"].map(TASKS), agent=parts["base"].str.upper())
-    return table.set_index(["task", "agent"])[[c for c in STEP_PARTS if c != "base"]].rename(columns=STEP_PARTS)
+    return table.set_index(["task", "agent"])[list(STEP_PARTS)].rename(columns=STEP_PARTS)
+
+
+def inside_parts_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """The recipe's parts timed inside training, ms per step, beside PK's whole extra time per step (the recipe's
+    step minus its base algorithm's) and what the timed parts leave of it."""
+    parts = _read(results, "step_parts.csv")
+    step = _read(results, "step_profile.csv").set_index(["env", "variant"])["step_ms"]
+    extra = [step[(env, f"pk-{base}")] - step[(env, base)] for env, base in zip(parts["env"], parts["base"])]
+    timed = parts[["gain_forward", "gain_backward", "prior_apply_inside", "psi_fit", "regularizer"]].sum(axis=1)
+    table = parts.assign(task=parts["env"].map(TASKS), agent=parts["base"].str.upper())
+    table = table.set_index(["task", "agent"])[list(INSIDE_PARTS)].rename(columns=INSIDE_PARTS)
+    table["PK's extra time per step"] = extra
+    table["not in the timed parts"] = np.array(extra) - timed.to_numpy()
+    return table
 
 
 def calibration_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
@@ -165,8 +185,13 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "call). Our SAC against SB3's: `benchmarks/agent_bench.py`. `make reproduce`: `benchmarks/reproduce_budget.py` "
         "replays the 2-worker pool from the stored runs' wall times. Calibration: `benchmarks/calibration_bench.py`.",
         "## Where PK's time per step goes",
-        "Milliseconds per environment step, each part the difference between two of `step_profile.py`'s variants "
-        "(the DARE's share timed inside training):",
+        "Milliseconds per environment step, timed inside the recipe's training (`step_profile.py`'s `pk-sac` and "
+        "`pk-td3`; the prior's control law is timed apart from K, the regularizer with any evaluation inside it). "
+        "\"Not in the timed parts\" is what remains of PK's extra time per step: autograd through the prior in the "
+        "actor's loss, ψ's Adam step, the larger acting call, and the noise of two medians:",
+        markdown(inside_parts_table(results).map(lambda x: f"{x:.2f}")),
+        "The same extra time split by differences between two of `step_profile.py`'s variants (each a difference of "
+        "two noisy medians, so a part of a few tenths, or a negative one, is within their noise):",
         markdown(step_parts_table(results).map(lambda x: f"{x:.2f}")),
         "K(ψ) outside training, per call (ms; the Mecanum task's gain table is 64 DAREs in one batch):",
         markdown(gain_table(results)),

@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from pkpaper.dlqr import kernel, lqr_arrays, lqr_arrays_adjoint, lqr_gain
-from pkpaper.models.base import PartialModel
+from pkpaper.models.base import COMPLEX_STEP, PartialModel
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 from pkpaper.recipe import Recipe, RecipeHooks
 
@@ -78,7 +78,9 @@ class PKController(nn.Module):
         self._cache: tuple[tuple, torch.Tensor] | None = None
         self._graph: tuple[tuple, torch.Tensor] | None = None
         self._costs: tuple[tuple, tuple[np.ndarray, np.ndarray]] | None = None
+        self._kernel_inputs: tuple | None = None
         self._gain_path: str | None = None
+        self._tau = float(tau or 0.0)  # the compiled solve's argument (unused for a discrete model)
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(A_dis(ψ), B_dis(ψ)) at the set point (paper eq. 12–14); batched over leading dimensions of x_d."""
@@ -114,16 +116,25 @@ class PKController(nn.Module):
 
     @property
     def gain_path(self) -> str:
-        """How :meth:`gain` computes K(ψ) and its gradient: ``"complex-step"`` where the model has a closed
-        form at the set point (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), ψ is its only
-        parameter and the compiled DARE kernel is installed: one graph node whose backward is the DARE's
-        adjoint contracted with ∂(A, B)/∂ log ψ; else ``"autograd"``: the linearisation in the graph
-        (:meth:`linear_model`) and :func:`~pkpaper.dlqr.lqr_gain`. Both give K and its gradient to rounding
-        (tested)."""
+        """How :meth:`gain` computes K(ψ) and its gradient, fixed at the first call:
+
+        * ``"compiled"``: where the model has a closed form at the set point and a compiled twin of it
+          (:attr:`~pkpaper.models.PartialModel.jacobians_kernel`), ψ is its only parameter and numba is
+          installed, one graph node whose forward is two compiled calls (the closed form at ψ and at the
+          complex steps, then the Euler step and the certified DARE solve) and whose backward is one (the
+          DARE's adjoint contracted with ∂(A, B)/∂ log ψ);
+        * ``"complex-step"``: the same node with the closed form in NumPy
+          (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), where the model has no compiled twin;
+        * ``"autograd"``: else, the linearisation in the graph (:meth:`linear_model`) and
+          :func:`~pkpaper.dlqr.lqr_gain`.
+
+        All three give K and its gradient to rounding (tested); a ψ whose DARE the compiled solve does
+        not certify goes to the NumPy core, with its fallback and its errors."""
         if self._gain_path is None:
             closed = (kernel() == "numba" and list(self.model.parameters()) == [self.model.log_psi]
                       and self.model.psi_jacobians(self.x_d, self.u_d) is not None)
-            self._gain_path = "complex-step" if closed else "autograd"
+            compiled = closed and self.model.jacobians_kernel is not None and self.x_d.dim() == 1
+            self._gain_path = "compiled" if compiled else "complex-step" if closed else "autograd"
         return self._gain_path
 
     def flat_costs(self, batch: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -137,8 +148,26 @@ class PKController(nn.Module):
             self._costs = (key, costs)
         return self._costs[1]
 
+    def compiled_lqr(self) -> tuple[np.ndarray, ...] | None:
+        """(A, B, ∂A/∂log ψ, ∂B/∂log ψ, P, K) at the current ψ on the ``"compiled"`` gain path, the system
+        Euler-discretised unless the model is discrete; ``None`` where the compiled solve does not certify
+        the DARE."""
+        from pkpaper import _dlqr_numba
+
+        key = tuple((b.data_ptr(), b._version) for b in (self.x_d, self.u_d, *self.model.buffers()))
+        if self._kernel_inputs is None or self._kernel_inputs[0] != key:
+            p = len(self.model.unknown_names)
+            steps = np.concatenate([np.zeros((1, p)), COMPLEX_STEP * np.eye(p)]) * 1j  # ψ, then each complex step
+            self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), steps, self.x_d.numpy(),
+                                   self.u_d.numpy(), self.model.jacobians_kernel_constants())
+        _, jacobians, steps, x_d, u_d, constants = self._kernel_inputs
+        A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + steps), x_d, u_d, constants)
+        q, r = self.flat_costs(())
+        *arrays, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q[0], r[0])
+        return tuple(arrays) if certified else None
+
     def _solve(self) -> torch.Tensor:
-        if self.gain_path == "complex-step":
+        if self.gain_path in ("compiled", "complex-step"):
             return _GainFromPsi.apply(self.model.log_psi, self)
         A, B = self.linear_model()
         K, _ = lqr_gain(A, B, self.Q, self.R)
@@ -175,7 +204,7 @@ class PKController(nn.Module):
     def __getstate__(self) -> dict:
         # a recorded graph cannot be copied or pickled (deepcopy for target networks, Ray, SB3);
         # the copy recomputes K when first asked
-        return {**super().__getstate__(), "_cache": None, "_graph": None, "_costs": None}
+        return {**super().__getstate__(), "_cache": None, "_graph": None, "_costs": None, "_kernel_inputs": None}
 
     def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
         """The control law with a given gain K (e.g. a classical LQR's), in environment action units."""
@@ -188,15 +217,22 @@ class PKController(nn.Module):
 
 
 class _GainFromPsi(torch.autograd.Function):
-    """K(log ψ) of a :class:`PKController` as one node of the graph (its ``"complex-step"`` gain path):
-    forward, the model's closed-form (A, B) and their derivatives in log ψ
-    (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), Euler-discretised (paper eq. 13) unless the
-    model is discrete, and the certified DARE solve (:func:`~pkpaper.dlqr.lqr_arrays`, batched over a
-    reference's set points); backward, the DARE's adjoint (:func:`~pkpaper.dlqr.lqr_arrays_adjoint`)
-    contracted with those derivatives. Returns float64 K of shape (..., m, n)."""
+    """K(log ψ) of a :class:`PKController` as one node of the graph (its ``"compiled"`` and ``"complex-step"``
+    gain paths): forward, the model's closed-form (A, B) and their derivatives in log ψ, Euler-discretised
+    (paper eq. 13) unless the model is discrete, and the certified DARE solve, either compiled
+    (:meth:`PKController.compiled_lqr`) or in NumPy (:meth:`~pkpaper.models.PartialModel.psi_jacobians`
+    and :func:`~pkpaper.dlqr.lqr_arrays`, batched over a reference's set points); backward, the DARE's
+    adjoint contracted with those derivatives (compiled, or :func:`~pkpaper.dlqr.lqr_arrays_adjoint`).
+    Returns float64 K of shape (..., m, n)."""
 
     @staticmethod
     def forward(ctx, log_psi, controller):
+        solved = controller.compiled_lqr() if controller.gain_path == "compiled" else None
+        ctx.compiled = solved is not None
+        if ctx.compiled:
+            A, B, dA, dB, P, K = solved
+            ctx.arrays = (A, B, controller.flat_costs(())[1][0], P, K, dA, dB)
+            return torch.from_numpy(K)
         A, B, dA, dB = controller.model.psi_jacobians(controller.x_d, controller.u_d)
         if not controller.model.discrete:
             tau = controller.tau
@@ -211,12 +247,29 @@ class _GainFromPsi(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_K):
         a, b, r, P, K, dA, dB = ctx.arrays
+        if ctx.compiled:
+            from pkpaper import _dlqr_numba
+
+            grad = _dlqr_numba.backward_complex_step(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy()), dA, dB)
+            return torch.from_numpy(grad), None
         grad_A, grad_B, _, _ = lqr_arrays_adjoint(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy().reshape(K.shape)),
                                                   np.zeros_like(P))
         batch = dA.shape[1:-2]
         grad_A, grad_B = grad_A.reshape(*batch, *grad_A.shape[-2:]), grad_B.reshape(*batch, *grad_B.shape[-2:])
         grad = _contract(dA, grad_A) + _contract(dB, grad_B)
         return torch.from_numpy(grad), None
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(function: Callable) -> Callable:
+    """`function` compiled by numba in nopython mode, once per process (and cached on disk, beside its source)."""
+    if function not in _COMPILED:
+        from numba import njit
+
+        _COMPILED[function] = njit(cache=True)(function)
+    return _COMPILED[function]
 
 
 def _flat(M: np.ndarray, batch: tuple) -> np.ndarray:

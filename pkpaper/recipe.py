@@ -163,6 +163,23 @@ CALIBRATION_EPISODES = 10
 """Episodes per candidate σ (and for the noiseless and uniform-random references)."""
 
 
+def _residuals_and_jacobian(function: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(function(x), ∂function/∂x) for a vector x of p entries and an output of N, by the double-backward trick:
+    g(v) = Jᵀv is one backward pass, linear in v, so its own backward at the p unit vectors (one batched pass)
+    gives the rows of Jᵀ. Exact like forward mode (``torch.func.jacfwd``), without its per-operation batching;
+    an output that does not depend on x gives J = 0. Shapes: (p,) → ((N,), (N, p))."""
+    with torch.enable_grad():
+        x = x.detach().requires_grad_()
+        y = function(x)
+        v = torch.zeros_like(y, requires_grad=True)
+        g = torch.autograd.grad(y, x, v, create_graph=True, allow_unused=True)[0] if y.requires_grad else None
+        jacobian_t = (None if g is None or not g.requires_grad else torch.autograd.grad(
+            g, v, torch.eye(len(x), dtype=g.dtype), is_grads_batched=True, allow_unused=True)[0])
+    if jacobian_t is None:
+        return y.detach(), torch.zeros(len(y), len(x), dtype=y.dtype)
+    return y.detach(), jacobian_t.mT
+
+
 class RecipeHooks:
     """The recipe's side of the actor contract, mixed into the PK actors of :mod:`pkpaper.pk`
     before their network base class. The actor provides ``prior`` (a
@@ -311,15 +328,14 @@ class RecipeHooks:
     def _fit_step(self, obs: torch.Tensor, act: torch.Tensor, next_obs: torch.Tensor) -> float:
         """log ψ ← log ψ + η·δ with δ = −(JᵀJ + μI)⁻¹(Jᵀr + μ(log ψ − log ψ₀)), the damped Gauss–Newton
         (Levenberg–Marquardt) step of the maximum a posteriori fit: r the prediction residuals, J their
-        Jacobian in log ψ (forward-mode), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`; no step
-        where J = 0 (transitions whose prediction does not depend on ψ)."""
+        Jacobian in log ψ (:func:`_residuals_and_jacobian`), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`;
+        no step where J = 0 (transitions whose prediction does not depend on ψ)."""
         log_psi = self.prior.model.log_psi
 
         def residuals(value: torch.Tensor) -> torch.Tensor:
             return self.prior.prediction_residuals(obs, act, next_obs, value).reshape(-1)
         current = log_psi.detach().clone()
-        r = residuals(current)
-        J = torch.func.jacfwd(residuals)(current)
+        r, J = _residuals_and_jacobian(residuals, current)
         curvature = J.mT @ J
         if not bool(torch.trace(curvature) > 0):  # these transitions say nothing about ψ
             return float(r.pow(2).mean())

@@ -59,13 +59,13 @@ def test_a_pk_sac_update_solves_the_dare_once(monkeypatch):
     batch = {"obs": torch.randn(32, 4) * 0.05, "act": torch.rand(32, 1) * 2 - 1, "rew": torch.ones(32),
              "next_obs": torch.randn(32, 4) * 0.05, "done": torch.zeros(32)}
     solves = []
-    if dlqr.kernel() == "numba":  # the compiled kernel's solve, or the NumPy core's
+    if dlqr.kernel() == "numba":  # the compiled kernel's solves (the compiled gain path's, or a batch's), or the NumPy core's
         import pkpaper._dlqr_numba as owner
-        name = "solve"
+        names = ["solve", "solve_complex_step"]
     else:
-        owner, name = dlqr, "_solve_and_certify"
-    solve = getattr(owner, name)
-    monkeypatch.setattr(owner, name, lambda *args: solves.append(1) or solve(*args))
+        owner, names = dlqr, ["_solve_and_certify"]
+    for name in names:
+        monkeypatch.setattr(owner, name, lambda *args, solve=getattr(owner, name): solves.append(1) or solve(*args))
     for k in range(3):
         psi = agent.actor.prior.model.psi()
         agent.update(batch)

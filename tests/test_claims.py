@@ -29,6 +29,21 @@ def test_performance_page_is_what_the_benchmarks_give():
         "docs/performance.md is stale: run `python -m pkpaper docs` (make figures)"
 
 
+def test_inside_parts_leave_pk_s_extra_time_less_its_timed_parts_by_hand(tmp_path):
+    """The recipe's parts timed inside training against PK's extra time per step: 11.5 − 10 = 1.5 ms, less the
+    timed parts 0.3 + 0.1 + 0.2 + 0.4 + 0.1 = 1.1 (the DARE's parts lie inside K's and are not counted twice)."""
+    env = "pkpaper/CartPoleContinuous-v0"
+    pd.DataFrame({"env": [env], "base": ["sac"], "gain_forward": [0.3], "gain_backward": [0.1], "dare_solve": [0.05],
+                  "dare_backward": [0.02], "prior_apply_inside": [0.2], "psi_fit": [0.4], "regularizer": [0.1]}
+                 ).to_csv(tmp_path / "step_parts.csv", index=False)
+    pd.DataFrame({"env": [env, env], "variant": ["sac", "pk-sac"], "step_ms": [10.0, 11.5]}
+                 ).to_csv(tmp_path / "step_profile.csv", index=False)
+    row = performance.inside_parts_table(tmp_path).loc[("CartPole", "SAC")]
+    assert row["PK's extra time per step"] == pytest.approx(1.5)
+    assert row["not in the timed parts"] == pytest.approx(0.4)
+    assert row["of them: DARE solve"] == pytest.approx(0.05)
+
+
 def logs(name, label, returns_by_seed, steps=(0, 500, 1000)):
     rows = [{"algo": name, "label": label, "seed": seed, "kind": "eval", "step": step, "return": value}
             for seed, returns in enumerate(returns_by_seed) for step, value in zip(steps, returns)]

@@ -83,6 +83,34 @@ def test_complex_step_psi_jacobians_equal_autograds_jacobian_of_the_closed_form(
         np.testing.assert_allclose(ours, np.moveaxis(jacobian.numpy(), -1, 0), rtol=1e-12, atol=1e-12)
 
 
+KERNEL_CASES = [CartPoleModel(0.7, 0.3, 0.8), DoublePendulumModel(8.0, 3.0, 5.0, 0.5, 0.7),
+                LumpedMassDoublePendulumModel(1.0, mass_cart=8.0, mass_pole1=3.0),
+                LumpedMassDoublePendulumModel(0.5, length_pole2=0.4)]
+
+
+@pytest.mark.parametrize("model", KERNEL_CASES, ids=["cartpole", "double_pendulum", "tip_mass", "centre_mass"])
+@pytest.mark.parametrize("compiled", [False, True], ids=["python", "numba"])
+def test_the_jacobians_kernel_equals_autodiff_at_several_psi(model, compiled):
+    """The model's kernel (as plain Python and compiled by numba) at three rows of ψ against autodiff of the
+    dynamics at the upright rest, each row ψ written into the model; rows with an imaginary step give the same
+    real part to rounding."""
+    from pkpaper.pk import _compiled
+
+    kernel = _compiled(model.jacobians_kernel) if compiled else model.jacobians_kernel
+    x, u = torch.zeros(model.state_dim, dtype=F64), torch.zeros(model.input_dim, dtype=F64)
+    rows = np.exp(model.log_psi.detach().numpy() + np.random.default_rng(0).normal(0, 0.3, (3, len(model.log_psi))))
+    args = (x.numpy(), u.numpy(), model.jacobians_kernel_constants())
+    A, B = kernel(rows, *args)
+    A_complex, B_complex = kernel(rows + 1e-30j, *args)
+    np.testing.assert_allclose(A_complex.real, A, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(B_complex.real, B, rtol=1e-14, atol=1e-14)
+    for row, A_row, B_row in zip(rows, A, B):
+        with torch.nn.utils.stateless._reparametrize_module(model, {"log_psi": torch.from_numpy(np.log(row))}):
+            A_oracle, B_oracle = model.autodiff_jacobians(x, u)
+        np.testing.assert_allclose(A_row, A_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(B_row, B_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
+
+
 def test_models_without_a_closed_form_have_no_complex_step_jacobians():
     assert PendulumModel().psi_jacobians(torch.zeros(2, dtype=F64), torch.zeros(1, dtype=F64)) is None
     assert CartPoleModel().psi_jacobians(torch.tensor([0.0, 0.0, 0.1, 0.0], dtype=F64), torch.zeros(1, dtype=F64)) is None
@@ -91,17 +119,40 @@ def test_models_without_a_closed_form_have_no_complex_step_jacobians():
 @pytest.mark.parametrize("task", list(TASKS))
 def test_the_complex_step_gain_equals_the_autograd_gain_in_value_and_psi_gradient(task):
     """Each task's controller: K and ∂(w·K)/∂ log ψ on its gain path against the autograd path (linearisation in
-    the graph and lqr_gain); the path is complex-step wherever the model has a closed form at the set point."""
+    the graph and lqr_gain); the path is compiled where the model also has a compiled twin of its closed form, else
+    complex-step wherever the model has a closed form at the set point."""
     controller = TASKS[task].controller()
-    assert controller.gain_path == ("autograd" if task == "Pendulum-v1" else "complex-step")
+    expected = {"Pendulum-v1": "autograd", "pkpaper/MecanumTrack-v0": "complex-step"}.get(task, "compiled")
+    assert controller.gain_path == expected
     weight = torch.randn(*controller.gain().shape, dtype=F64, generator=torch.Generator().manual_seed(0))
     results = []
-    for path in (controller.gain_path, "autograd"):
+    paths = {"compiled": ["compiled", "complex-step"], "complex-step": ["complex-step"]}.get(expected, [])
+    for path in paths + ["autograd"]:
         controller._gain_path = path
         K = controller._solve()
         results.append((K.detach(), *torch.autograd.grad((weight * K).sum(), controller.model.log_psi)))
-    for ours, oracle in zip(*results):
-        torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+    for result in results[:-1]:
+        for ours, oracle in zip(result, results[-1]):
+            torch.testing.assert_close(ours, oracle, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the NaN ψ's closed form in NumPy
+def test_a_psi_the_compiled_solve_does_not_certify_raises_the_numpy_cores_error():
+    """A NaN ψ (a diverged update) is not certified by the compiled solve: the controller then gives the NumPy
+    core's DareError, word for word as on the complex-step path."""
+    from pkpaper.dlqr import DareError
+
+    controllers = [TASKS["pkpaper/CartPoleContinuous-v0"].controller() for _ in range(2)]
+    with torch.no_grad():
+        for controller in controllers:
+            controller.model.log_psi.fill_(float("nan"))
+    messages = []
+    for controller, path in zip(controllers, ("compiled", "complex-step")):
+        controller._gain_path = path
+        with pytest.raises(DareError) as error:
+            controller.gain()
+        messages.append(str(error.value))
+    assert messages[0] == messages[1] and "NaN" in messages[0]
 
 
 def test_a_model_with_a_parameter_besides_psi_keeps_the_autograd_path():

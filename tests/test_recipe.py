@@ -455,6 +455,30 @@ def test_the_psi_fit_converges_to_scipys_maximum_a_posteriori_least_squares():
     np.testing.assert_allclose(fitted.numpy(), reference, atol=1e-4)
 
 
+@pytest.mark.parametrize("task", [CARTPOLE, "pkpaper/InvertedDoublePendulumQuadratic-v0"])
+def test_the_fits_jacobian_equals_forward_mode_autodiff_and_is_zero_where_nothing_depends_on_psi(task):
+    """The fit's residuals and Jacobian by the double-backward trick against torch.func's forward mode on
+    1 000 random transitions near the set point, and J = 0 for an output without ψ."""
+    from pkpaper.recipe import _residuals_and_jacobian
+    controller = TASKS[task].controller()
+    n_obs = {CARTPOLE: 4}.get(task, 9)
+    generator = torch.Generator().manual_seed(0)
+    obs, next_obs = (0.1 * torch.randn(1000, n_obs, generator=generator) for _ in range(2))
+    if task != CARTPOLE:  # the double pendulum's observation carries cos φ beside sin φ
+        for observation in (obs, next_obs):
+            observation[:, 3:5] = (1 - observation[:, 1:3] ** 2).sqrt()
+    act = torch.rand(1000, 1, generator=generator) * 2 - 1
+
+    def residuals(log_psi):
+        return controller.prediction_residuals(obs, act, next_obs, log_psi).reshape(-1)
+    log_psi = controller.model.log_psi.detach().clone()
+    r, J = _residuals_and_jacobian(residuals, log_psi)
+    torch.testing.assert_close(r, residuals(log_psi), rtol=0, atol=0)
+    torch.testing.assert_close(J, torch.func.jacfwd(residuals)(log_psi), rtol=1e-12, atol=1e-12)
+    r, J = _residuals_and_jacobian(lambda x: torch.ones(5, dtype=x.dtype), log_psi)
+    assert J.shape == (5, len(log_psi)) and not J.any()
+
+
 def test_without_psi_fit_or_with_psi_frozen_nothing_is_fitted():
     batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
     for recipe in (Recipe(psi_fit=False), Recipe(psi_fit=True, freeze_psi=True)):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from pkpaper.models.base import PartialModel
@@ -67,6 +68,29 @@ class CartPoleModel(PartialModel):
         ], -2)
         B = ops.stack([zero, 1 / total + m_p * l / (total**2 * denominator), zero, -1 / (total * denominator)], -1)
         return A, B[..., None]
+
+    @staticmethod
+    def jacobians_kernel(psi, x_d, u_d, constants):
+        """:meth:`jacobians_at` at the upright rest for rows of ψ (see
+        :attr:`~pkpaper.models.PartialModel.jacobians_kernel`); `constants` = (g,)."""
+        g = constants[0]
+        D = psi.shape[0]
+        A = np.zeros((D, 4, 4), psi.dtype)
+        B = np.zeros((D, 4, 1), psi.dtype)
+        for d in range(D):
+            m_c, m_p, l = psi[d, 0], psi[d, 1], psi[d, 2]
+            total = m_c + m_p
+            denominator = l * (4.0 / 3.0 - m_p / total)
+            A[d, 0, 1] = 1.0
+            A[d, 2, 3] = 1.0
+            A[d, 1, 2] = -m_p * l * g / (total * denominator)
+            A[d, 3, 2] = g / denominator
+            B[d, 1, 0] = 1 / total + m_p * l / (total**2 * denominator)
+            B[d, 3, 0] = -1 / (total * denominator)
+        return A, B
+
+    def jacobians_kernel_constants(self) -> np.ndarray:
+        return np.array([float(self.parameter("gravity"))])
 
 
 class ReactionlessCartPoleModel(PartialModel):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from pkpaper.models.base import PartialModel
@@ -55,10 +56,17 @@ class DoublePendulumModel(PartialModel):
                      "length_pole1": length_pole1, "length_pole2": length_pole2},
         )
 
+    centre_of_mass = 0.5
+    """Where each pole's centre of mass lies, as a fraction c of its length from its lower joint."""
+    gyration = 1 / 3
+    """Each pole's moment of inertia about its lower joint as a multiple k of m L² (1/3: a uniform rod)."""
+
     def mass_distribution(self, m1, m2, L1, L2) -> tuple:
-        """The coefficients of M(q) that depend on how the poles' mass is distributed: a, b and the
-        diagonal entries (m₁/3 + m₂) L₁² and m₂ L₂²/3 (uniform rods)."""
-        return (0.5 * m1 + m2) * L1, 0.5 * m2 * L2, (m1 / 3 + m2) * L1**2, m2 * L2**2 / 3
+        """The coefficients of M(q) that depend on how the poles' mass is distributed:
+        a = (c m₁ + m₂) L₁, b = c m₂ L₂ and the diagonal entries (k m₁ + m₂) L₁² and k m₂ L₂², with c
+        :attr:`centre_of_mass` and k :attr:`gyration` (uniform rods: c = 1/2, k = 1/3)."""
+        c, k = self.centre_of_mass, self.gyration
+        return (c * m1 + m2) * L1, c * m2 * L2, (k * m1 + m2) * L1**2, k * m2 * L2**2
 
     def dynamics(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         g = self.parameter("gravity")
@@ -113,12 +121,38 @@ class DoublePendulumModel(PartialModel):
         B = ops.concatenate([ops.zeros_like(response[..., 3:]), response[..., 3:]], -2)
         return A, B
 
+    @staticmethod
+    def jacobians_kernel(psi, x_d, u_d, constants):
+        """:meth:`jacobians_at` at the upright rest for rows of ψ (see
+        :attr:`~pkpaper.models.PartialModel.jacobians_kernel`); `constants` = (g, c, k)."""
+        g, c, k = constants[0], constants[1], constants[2]
+        D = psi.shape[0]
+        A = np.zeros((D, 6, 6), psi.dtype)
+        B = np.zeros((D, 6, 1), psi.dtype)
+        for d in range(D):
+            m0, m1, m2, L1, L2 = psi[d, 0], psi[d, 1], psi[d, 2], psi[d, 3], psi[d, 4]
+            a, b = (c * m1 + m2) * L1, c * m2 * L2
+            mass_matrix = np.array([[m0 + m1 + m2, a, b], [a, (k * m1 + m2) * L1**2, b * L1],
+                                    [b, b * L1, k * m2 * L2**2]])
+            zero = 0 * a
+            stiffness_and_input = np.array([[zero, zero, zero, 1 + zero], [zero, g * a, zero, zero],
+                                            [zero, zero, g * b, zero]])
+            response = np.linalg.solve(mass_matrix, stiffness_and_input)
+            for i in range(3):
+                A[d, i, 3 + i] = 1.0
+                A[d, 3 + i, :3] = response[i, :3]
+                B[d, 3 + i, 0] = response[i, 3]
+        return A, B
+
+    def jacobians_kernel_constants(self) -> np.ndarray:
+        return np.array([float(self.parameter("gravity")), self.centre_of_mass, self.gyration])
+
 
 class LumpedMassDoublePendulumModel(DoublePendulumModel):
     """A structurally wrong model of the same system: each pole's mass lumped into a point at
     `mass_position` × its length from its lower joint, on a massless rod (0.5: at the centre, so
     each rod's own inertia m L²/12 is missing; 1.0: at the tip, the textbook double pendulum, which
-    also misplaces the centres of mass). Replaces :meth:`DoublePendulumModel.mass_distribution`:
+    also misplaces the centres of mass). Sets :meth:`DoublePendulumModel.mass_distribution`'s c and k:
 
         a = (c m₁ + m₂) L₁,  b = c m₂ L₂,  M₁₁ = (c² m₁ + m₂) L₁²,  M₂₂ = c² m₂ L₂²   (c = mass_position).
 
@@ -130,10 +164,7 @@ class LumpedMassDoublePendulumModel(DoublePendulumModel):
             raise ValueError(f"mass_position is a fraction of the pole's length in (0, 1], got {mass_position!r}")
         super().__init__(**psi)
         self.mass_position = float(mass_position)
-
-    def mass_distribution(self, m1, m2, L1, L2) -> tuple:
-        c = self.mass_position
-        return (c * m1 + m2) * L1, c * m2 * L2, (c**2 * m1 + m2) * L1**2, c**2 * m2 * L2**2
+        self.centre_of_mass, self.gyration = self.mass_position, self.mass_position**2
 
     def extra_repr(self) -> str:
         return f"mass_position={self.mass_position}, " + super().extra_repr()
@@ -146,6 +177,6 @@ def observation_to_state(obs: torch.Tensor) -> torch.Tensor:
     measured relative to the first pole, so θ₁ = φ₁ and θ₂ = φ₁ + φ₂. Velocities in the
     observation are clipped to ±10 by gymnasium.
     """
-    phi1 = torch.atan2(obs[..., 1], obs[..., 3])
-    phi2 = torch.atan2(obs[..., 2], obs[..., 4])
-    return torch.stack([obs[..., 0], phi1, phi1 + phi2, obs[..., 5], obs[..., 6], obs[..., 6] + obs[..., 7]], -1)
+    angles = torch.atan2(obs[..., 1:3], obs[..., 3:5]).cumsum(-1)  # (θ₁, θ₂) = (φ₁, φ₁ + φ₂)
+    rates = obs[..., 6:8].cumsum(-1)
+    return torch.cat([obs[..., :1], angles, obs[..., 5:6], rates], -1)
