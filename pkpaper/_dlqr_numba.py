@@ -227,35 +227,45 @@ def backward(A, B, R, P, K, grad_K, grad_P):
 
 @njit(cache=True)
 def solve_complex_step(A_steps, B_steps, step, discrete, tau, Q, R):
-    """The certified solve of one DARE whose (A, B) and their derivatives come from complex-step
-    evaluations: ``A_steps[0]`` is A at the point, ``A_steps[1 + k]`` A with an imaginary `step` added
-    to the k-th parameter (likewise B). Unless `discrete`, the system is Euler-discretised with step
-    `tau`, (I + τA, τB). Returns the system's real (A, B), their derivatives
-    (p, n, n) and (p, n, m), P, K and whether the solution was certified (as :func:`solve`)."""
+    """The certified solves of a batch of G DAREs whose (A, B) and their derivatives come from complex-step
+    evaluations: ``A_steps[0]`` (G, n, n) is A at the point, ``A_steps[1 + k]`` A with an imaginary `step` added
+    to the k-th parameter (likewise B, (1 + p, G, n, m)). Unless `discrete`, the systems are Euler-discretised
+    with step `tau`, (I + τA, τB). Q (G, n, n), R (G, m, m). Returns the systems' real A (G, n, n) and B
+    (G, n, m), their derivatives (p, G, n, n) and (p, G, n, m), P, K (G, m, n) and whether every solution was
+    certified (as :func:`solve`)."""
     p = A_steps.shape[0] - 1
-    n, m = B_steps.shape[1:]
+    G, n, m = B_steps.shape[1:]
     scale = 1.0 if discrete else tau
-    A = A_steps[0].real * scale
+    A = np.ascontiguousarray(A_steps[0].real) * scale
     B = np.ascontiguousarray(B_steps[0].real) * scale
     if not discrete:
-        A = A + np.eye(n)
-    dA = np.empty((p, n, n))
-    dB = np.empty((p, n, m))
+        for g in range(G):
+            A[g] += np.eye(n)
+    dA = np.empty((p, G, n, n))
+    dB = np.empty((p, G, n, m))
     for k in range(p):
         dA[k] = A_steps[1 + k].imag * (scale / step)
         dB[k] = B_steps[1 + k].imag * (scale / step)
-    A = np.ascontiguousarray(A)
-    P, K, ok = _solve_one(A, B, Q, R, False)
-    return A, B, dA, dB, P, K, ok
+    P = np.empty((G, n, n))
+    K = np.empty((G, m, n))
+    certified = True
+    for g in range(G):
+        same = g > 0 and (Q[g] == Q[g - 1]).all() and (R[g] == R[g - 1]).all()
+        P[g], K[g], ok = _solve_one(A[g], B[g], Q[g], R[g], same)
+        certified = certified and ok
+        if not certified:
+            break
+    return A, B, dA, dB, P, K, certified
 
 
 @njit(cache=True)
 def backward_complex_step(A, B, R, P, K, grad_K, dA, dB):
-    """∂L/∂ψ from ∂L/∂K for a solution of :func:`solve_complex_step`: the adjoint of :func:`backward`
-    contracted with the derivatives dA, dB, Σ_ij dA[k]_ij ∂L/∂A_ij + Σ_ij dB[k]_ij ∂L/∂B_ij per k."""
-    gA, gB, _, _ = _backward_one(A, B, R, P, K, grad_K, np.zeros_like(P))
-    p = dA.shape[0]
-    grad = np.empty(p)
-    for k in range(p):
-        grad[k] = (dA[k] * gA).sum() + (dB[k] * gB).sum()
+    """∂L/∂ψ from ∂L/∂K (G, m, n) for the solutions of :func:`solve_complex_step`: the adjoint of
+    :func:`backward` contracted with the derivatives dA, dB, Σ_gij dA[k, g]_ij ∂L/∂A[g]_ij + the same for B, per k."""
+    p, G = dA.shape[:2]
+    grad = np.zeros(p)
+    for g in range(G):
+        gA, gB, _, _ = _backward_one(A[g], B[g], R[g], P[g], K[g], grad_K[g], np.zeros_like(P[g]))
+        for k in range(p):
+            grad[k] += (dA[k, g] * gA).sum() + (dB[k, g] * gB).sum()
     return grad

@@ -133,7 +133,7 @@ class PKController(nn.Module):
         if self._gain_path is None:
             closed = (kernel() == "numba" and list(self.model.parameters()) == [self.model.log_psi]
                       and self.model.psi_jacobians(self.x_d, self.u_d) is not None)
-            compiled = closed and self.model.jacobians_kernel is not None and self.x_d.dim() == 1
+            compiled = closed and self.model.jacobians_kernel is not None
             self._gain_path = "compiled" if compiled else "complex-step" if closed else "autograd"
         return self._gain_path
 
@@ -149,21 +149,24 @@ class PKController(nn.Module):
         return self._costs[1]
 
     def compiled_lqr(self) -> tuple[np.ndarray, ...] | None:
-        """(A, B, ∂A/∂log ψ, ∂B/∂log ψ, P, K) at the current ψ on the ``"compiled"`` gain path, the system
-        Euler-discretised unless the model is discrete; ``None`` where the compiled solve does not certify
-        the DARE."""
+        """(A, B, ∂A/∂log ψ, ∂B/∂log ψ, P, K) at the current ψ on the ``"compiled"`` gain path, flat over the set
+        points (A (G, n, n), ∂A/∂log ψ (p, G, n, n), K (G, m, n), …), the systems Euler-discretised unless the model
+        is discrete; ``None`` where the compiled solve does not certify every DARE."""
         from pkpaper import _dlqr_numba
 
         key = tuple((b.data_ptr(), b._version) for b in (self.x_d, self.u_d, *self.model.buffers()))
         if self._kernel_inputs is None or self._kernel_inputs[0] != key:
-            p = len(self.model.unknown_names)
+            p, batch = len(self.model.unknown_names), tuple(self.x_d.shape[:-1])
             steps = np.concatenate([np.zeros((1, p)), COMPLEX_STEP * np.eye(p)]) * 1j  # ψ, then each complex step
-            self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), steps, self.x_d.numpy(),
-                                   self.u_d.numpy(), self.model.jacobians_kernel_constants())
-        _, jacobians, steps, x_d, u_d, constants = self._kernel_inputs
+            x_d = np.ascontiguousarray(self.x_d.numpy().reshape(-1, self.model.state_dim))
+            u_d = np.ascontiguousarray(np.broadcast_to(self.u_d.numpy(), (*batch, self.model.input_dim))
+                                       .reshape(-1, self.model.input_dim))
+            self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), steps, x_d, u_d,
+                                   self.model.jacobians_kernel_constants(), batch)
+        _, jacobians, steps, x_d, u_d, constants, batch = self._kernel_inputs
         A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + steps), x_d, u_d, constants)
-        q, r = self.flat_costs(())
-        *arrays, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q[0], r[0])
+        q, r = self.flat_costs(batch)
+        *arrays, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q, r)
         return tuple(arrays) if certified else None
 
     def _solve(self) -> torch.Tensor:
@@ -231,8 +234,9 @@ class _GainFromPsi(torch.autograd.Function):
         ctx.compiled = solved is not None
         if ctx.compiled:
             A, B, dA, dB, P, K = solved
-            ctx.arrays = (A, B, controller.flat_costs(())[1][0], P, K, dA, dB)
-            return torch.from_numpy(K)
+            batch = controller.x_d.shape[:-1]
+            ctx.arrays = (A, B, controller.flat_costs(tuple(batch))[1], P, K, dA, dB)
+            return torch.from_numpy(K.reshape(*batch, *K.shape[-2:]))
         A, B, dA, dB = controller.model.psi_jacobians(controller.x_d, controller.u_d)
         if not controller.model.discrete:
             tau = controller.tau
@@ -250,7 +254,8 @@ class _GainFromPsi(torch.autograd.Function):
         if ctx.compiled:
             from pkpaper import _dlqr_numba
 
-            grad = _dlqr_numba.backward_complex_step(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy()), dA, dB)
+            grad = _dlqr_numba.backward_complex_step(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy().reshape(K.shape)),
+                                                     dA, dB)
             return torch.from_numpy(grad), None
         grad_A, grad_B, _, _ = lqr_arrays_adjoint(a, b, r, P, K, np.ascontiguousarray(grad_K.numpy().reshape(K.shape)),
                                                   np.zeros_like(P))

@@ -255,3 +255,38 @@ def test_an_uncertified_element_goes_to_the_oracle_and_its_scipy_fallback():
 def test_an_unknown_kernel_is_refused():
     with pytest.raises(ValueError, match="kernel must be one of numba, numpy"):
         lqr_gain(*random_system(2, 1, seed=0), kernel="cuda")
+
+
+@pytest.mark.skipif(dlqr.kernel() != "numba", reason="the compiled kernel needs numba")
+def test_the_compiled_complex_step_solve_and_its_adjoint_equal_the_numpy_core_with_autograd():
+    """_dlqr_numba.solve_complex_step on three systems A(ψ) = A₀ + ψ₀A₁ + ψ₁²A₂, B(ψ) = B₀ + ψ₁B₁ (Euler-discretised,
+    evaluated at ψ and at its complex steps) against the NumPy core's lqr_gain of the same systems in torch, and
+    backward_complex_step's ∂(w·K)/∂ψ against autograd through it."""
+    from pkpaper import _dlqr_numba
+    rng, tau, step = np.random.default_rng(3), 0.05, 1e-30
+    G, n, m = 3, 4, 1
+    A0, A1, A2 = (rng.normal(0, 1, (G, n, n)) for _ in range(3))
+    B0, B1 = rng.normal(0, 1, (G, n, m)), rng.normal(0, 0.3, (G, n, m))
+    Q, R = np.broadcast_to(np.eye(n), (G, n, n)).copy(), np.broadcast_to(np.eye(m), (G, m, m)).copy()
+    psi = np.array([0.7, 1.3])
+
+    def system(p):
+        return A0 + p[0] * A1 + p[1] ** 2 * A2, B0 + p[1] * B1
+    points = psi + 1j * step * np.vstack([np.zeros(2), np.eye(2)])
+    A_steps, B_steps = (np.stack(M) for M in zip(*(system(p) for p in points)))
+    A, B, dA, dB, P, K, certified = _dlqr_numba.solve_complex_step(A_steps, B_steps, step, False, tau, Q, R)
+    assert certified
+
+    psi_t = torch.tensor(psi, requires_grad=True)
+    A0_t, A1_t, A2_t, B0_t, B1_t = (torch.as_tensor(M) for M in (A0, A1, A2, B0, B1))
+    A_t = torch.eye(n, dtype=F64) + tau * (A0_t + psi_t[0] * A1_t + psi_t[1] ** 2 * A2_t)
+    B_t = tau * (B0_t + psi_t[1] * B1_t)
+    K_t, _ = lqr_gain(A_t, B_t, torch.as_tensor(Q), torch.as_tensor(R), kernel="numpy")
+    np.testing.assert_allclose(A, A_t.detach().numpy(), rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(K, K_t.detach().numpy(), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(dA[0], tau * A1, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(dB[1], tau * B1, rtol=1e-14, atol=1e-15)
+    weight = rng.normal(0, 1, K.shape)
+    (oracle,) = torch.autograd.grad((torch.as_tensor(weight) * K_t).sum(), psi_t)
+    ours = _dlqr_numba.backward_complex_step(A, B, R, P, K, weight, dA, dB)
+    np.testing.assert_allclose(ours, oracle.numpy(), rtol=1e-8, atol=1e-10)

@@ -83,32 +83,38 @@ def test_complex_step_psi_jacobians_equal_autograds_jacobian_of_the_closed_form(
         np.testing.assert_allclose(ours, np.moveaxis(jacobian.numpy(), -1, 0), rtol=1e-12, atol=1e-12)
 
 
-KERNEL_CASES = [CartPoleModel(0.7, 0.3, 0.8), DoublePendulumModel(8.0, 3.0, 5.0, 0.5, 0.7),
-                LumpedMassDoublePendulumModel(1.0, mass_cart=8.0, mass_pole1=3.0),
-                LumpedMassDoublePendulumModel(0.5, length_pole2=0.4)]
+KERNEL_CASES = [(CartPoleModel(0.7, 0.3, 0.8), [[0.4, -0.3, 0.0, 0.0]], [[0.0]]),
+                (DoublePendulumModel(8.0, 3.0, 5.0, 0.5, 0.7), [[0.3, 0, 0, 0, 0, 0]], [[0.0]]),
+                (LumpedMassDoublePendulumModel(1.0, mass_cart=8.0, mass_pole1=3.0), [[0.0] * 6, [0.2] + [0.0] * 5],
+                 [[0.0], [0.0]]),
+                (LumpedMassDoublePendulumModel(0.5, length_pole2=0.4), [[0.0] * 6], [[0.0]])]
 
 
-@pytest.mark.parametrize("model", KERNEL_CASES, ids=["cartpole", "double_pendulum", "tip_mass", "centre_mass"])
+@pytest.mark.parametrize("model, x, u", KERNEL_CASES,
+                         ids=["cartpole", "double_pendulum", "tip_mass_two_set_points", "centre_mass"])
 @pytest.mark.parametrize("compiled", [False, True], ids=["python", "numba"])
-def test_the_jacobians_kernel_equals_autodiff_at_several_psi(model, compiled):
-    """The model's kernel (as plain Python and compiled by numba) at three rows of ψ against autodiff of the
-    dynamics at the upright rest, each row ψ written into the model; rows with an imaginary step give the same
+def test_the_jacobians_kernel_equals_autodiff_at_several_psi(model, x, u, compiled):
+    """The model's kernel (as plain Python and compiled by numba) at three rows of ψ and each set point against
+    autodiff of the dynamics there, each row ψ written into the model; rows with an imaginary step give the same
     real part to rounding."""
     from pkpaper.pk import _compiled
 
     kernel = _compiled(model.jacobians_kernel) if compiled else model.jacobians_kernel
-    x, u = torch.zeros(model.state_dim, dtype=F64), torch.zeros(model.input_dim, dtype=F64)
+    x, u = torch.tensor(x, dtype=F64), torch.tensor(u, dtype=F64)
     rows = np.exp(model.log_psi.detach().numpy() + np.random.default_rng(0).normal(0, 0.3, (3, len(model.log_psi))))
     args = (x.numpy(), u.numpy(), model.jacobians_kernel_constants())
     A, B = kernel(rows, *args)
+    assert A.shape == (3, len(x), model.state_dim, model.state_dim) and B.shape == (3, len(x), model.state_dim,
+                                                                                     model.input_dim)
     A_complex, B_complex = kernel(rows + 1e-30j, *args)
     np.testing.assert_allclose(A_complex.real, A, rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(B_complex.real, B, rtol=1e-14, atol=1e-14)
     for row, A_row, B_row in zip(rows, A, B):
         with torch.nn.utils.stateless._reparametrize_module(model, {"log_psi": torch.from_numpy(np.log(row))}):
-            A_oracle, B_oracle = model.autodiff_jacobians(x, u)
-        np.testing.assert_allclose(A_row, A_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(B_row, B_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
+            for x_g, u_g, A_g, B_g in zip(x, u, A_row, B_row):
+                A_oracle, B_oracle = model.autodiff_jacobians(x_g, u_g)
+                np.testing.assert_allclose(A_g, A_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(B_g, B_oracle.detach().numpy(), rtol=1e-12, atol=1e-12)
 
 
 def test_models_without_a_closed_form_have_no_complex_step_jacobians():

@@ -141,11 +141,11 @@ class PartialModel(nn.Module):
     """Optional, for speed: :meth:`jacobians_at` at the set points where it returns a value, once more as a
     plain function ``(psi, x_d, u_d, constants) → (A, B)`` in the part of NumPy that numba compiles (loops, indexing,
     scalar arithmetic, ``np.zeros``, ``np.array``, ``np.linalg.solve``), so that
-    :class:`~pkpaper.pk.PKController` runs it compiled, with the DARE, in one call. `psi` holds rows of
-    ψ values (D, p) in :attr:`unknown_names` order, real or complex (the complex step), x_d (n,) and u_d (m,)
-    are a set point at which :meth:`jacobians_at` returns a value, `constants` is
-    :meth:`jacobians_kernel_constants`; A is (D, n, n) and B (D, n, m), of `psi`'s dtype. A model
-    that sets it is tested against :meth:`jacobians_at` and :meth:`autodiff_jacobians`."""
+    :class:`~pkpaper.pk.PKController` runs it compiled, with the DARE, in two calls. `psi` holds rows of
+    ψ values (D, p) in :attr:`unknown_names` order, real or complex (the complex step), x_d (G, n) and u_d (G, m)
+    are G set points at which :meth:`jacobians_at` returns a value, `constants` is
+    :meth:`jacobians_kernel_constants`; A is (D, G, n, n) and B (D, G, n, m), of `psi`'s dtype. A model
+    that sets it is tested against :meth:`autodiff_jacobians`."""
 
     def jacobians_kernel_constants(self) -> np.ndarray:
         """The float64 array of known quantities that :attr:`jacobians_kernel` reads."""

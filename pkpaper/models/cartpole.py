@@ -74,19 +74,19 @@ class CartPoleModel(PartialModel):
         """:meth:`jacobians_at` at the upright rest for rows of ψ (see
         :attr:`~pkpaper.models.PartialModel.jacobians_kernel`); `constants` = (g,)."""
         g = constants[0]
-        D = psi.shape[0]
-        A = np.zeros((D, 4, 4), psi.dtype)
-        B = np.zeros((D, 4, 1), psi.dtype)
+        D, G = psi.shape[0], x_d.shape[0]
+        A = np.zeros((D, G, 4, 4), psi.dtype)
+        B = np.zeros((D, G, 4, 1), psi.dtype)
         for d in range(D):
             m_c, m_p, l = psi[d, 0], psi[d, 1], psi[d, 2]
             total = m_c + m_p
             denominator = l * (4.0 / 3.0 - m_p / total)
-            A[d, 0, 1] = 1.0
-            A[d, 2, 3] = 1.0
-            A[d, 1, 2] = -m_p * l * g / (total * denominator)
-            A[d, 3, 2] = g / denominator
-            B[d, 1, 0] = 1 / total + m_p * l / (total**2 * denominator)
-            B[d, 3, 0] = -1 / (total * denominator)
+            A[d, :, 0, 1] = 1.0
+            A[d, :, 2, 3] = 1.0
+            A[d, :, 1, 2] = -m_p * l * g / (total * denominator)
+            A[d, :, 3, 2] = g / denominator
+            B[d, :, 1, 0] = 1 / total + m_p * l / (total**2 * denominator)
+            B[d, :, 3, 0] = -1 / (total * denominator)
         return A, B
 
     def jacobians_kernel_constants(self) -> np.ndarray:

@@ -126,9 +126,9 @@ class DoublePendulumModel(PartialModel):
         """:meth:`jacobians_at` at the upright rest for rows of ψ (see
         :attr:`~pkpaper.models.PartialModel.jacobians_kernel`); `constants` = (g, c, k)."""
         g, c, k = constants[0], constants[1], constants[2]
-        D = psi.shape[0]
-        A = np.zeros((D, 6, 6), psi.dtype)
-        B = np.zeros((D, 6, 1), psi.dtype)
+        D, G = psi.shape[0], x_d.shape[0]
+        A = np.zeros((D, G, 6, 6), psi.dtype)
+        B = np.zeros((D, G, 6, 1), psi.dtype)
         for d in range(D):
             m0, m1, m2, L1, L2 = psi[d, 0], psi[d, 1], psi[d, 2], psi[d, 3], psi[d, 4]
             a, b = (c * m1 + m2) * L1, c * m2 * L2
@@ -137,11 +137,12 @@ class DoublePendulumModel(PartialModel):
             zero = 0 * a
             stiffness_and_input = np.array([[zero, zero, zero, 1 + zero], [zero, g * a, zero, zero],
                                             [zero, zero, g * b, zero]])
-            response = np.linalg.solve(mass_matrix, stiffness_and_input)
+            response = np.linalg.solve(mass_matrix, stiffness_and_input)  # [∂q̈/∂q | ∂q̈/∂u]
             for i in range(3):
-                A[d, i, 3 + i] = 1.0
-                A[d, 3 + i, :3] = response[i, :3]
-                B[d, 3 + i, 0] = response[i, 3]
+                A[d, :, i, 3 + i] = 1.0
+                for j in range(3):
+                    A[d, :, 3 + i, j] = response[i, j]
+                B[d, :, 3 + i, 0] = response[i, 3]
         return A, B
 
     def jacobians_kernel_constants(self) -> np.ndarray:
