@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 
 from pkpaper import dlqr
+from pkpaper.pk import GAIN_PATHS
 from pkpaper.runner import ALGORITHMS, BACKENDS, Job, run, sweep
 
 
@@ -121,8 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "train":
         torch.set_num_threads(args.threads)
         if jobs[0].is_pk and not args.quiet:
+            path = jobs[0].task.controller().gain_path
             print(f"K(ψ): the DARE, the gain and their gradient run on the {dlqr.kernel()} kernel "
-                  f"({'compiled by numba' if dlqr.kernel() == 'numba' else 'NumPy, numba not installed'})")
+                  f"({'compiled by numba' if dlqr.kernel() == 'numba' else 'NumPy, numba not installed'}); "
+                  f"gain path {path!r}: {GAIN_PATHS[path]}")
         print(run(jobs[0], args.out, progress=not args.quiet))
     else:
         try:

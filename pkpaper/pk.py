@@ -35,6 +35,12 @@ def identity(obs: torch.Tensor) -> torch.Tensor:
     return obs
 
 
+GAIN_PATHS = {"compiled": "the model's closed form and the DARE compiled by numba, two calls",
+              "complex-step": "the model's closed form in NumPy by the complex step, the DARE compiled",
+              "autograd": "the linearisation in torch's graph, then the DARE layer"}
+"""Each :attr:`PKController.gain_path` in plain words, for the command line."""
+
+
 class PKController(nn.Module):
     """û(ψ) = −K(ψ)(x − x_d) + u_d in the environment's action units (paper eq. 16–17).
 

@@ -258,10 +258,11 @@ def test_an_unknown_kernel_is_refused():
 
 
 @pytest.mark.skipif(dlqr.kernel() != "numba", reason="the compiled kernel needs numba")
-def test_the_compiled_complex_step_solve_and_its_adjoint_equal_the_numpy_core_with_autograd():
-    """_dlqr_numba.solve_complex_step on three systems A(ψ) = A₀ + ψ₀A₁ + ψ₁²A₂, B(ψ) = B₀ + ψ₁B₁ (Euler-discretised,
-    evaluated at ψ and at its complex steps) against the NumPy core's lqr_gain of the same systems in torch, and
-    backward_complex_step's ∂(w·K)/∂ψ against autograd through it."""
+@pytest.mark.parametrize("discrete", [False, True], ids=["euler", "discrete"])
+def test_the_compiled_complex_step_solve_and_its_adjoint_equal_the_numpy_core_with_autograd(discrete):
+    """_dlqr_numba.solve_complex_step on three systems A(ψ) = A₀ + ψ₀A₁ + ψ₁²A₂, B(ψ) = B₀ + ψ₁B₁ (evaluated at ψ and
+    at its complex steps; Euler-discretised, or taken as discrete) against the NumPy core's lqr_gain of the same
+    systems in torch, and backward_complex_step's ∂(w·K)/∂ψ against autograd through it."""
     from pkpaper import _dlqr_numba
     rng, tau, step = np.random.default_rng(3), 0.05, 1e-30
     G, n, m = 3, 4, 1
@@ -274,18 +275,20 @@ def test_the_compiled_complex_step_solve_and_its_adjoint_equal_the_numpy_core_wi
         return A0 + p[0] * A1 + p[1] ** 2 * A2, B0 + p[1] * B1
     points = psi + 1j * step * np.vstack([np.zeros(2), np.eye(2)])
     A_steps, B_steps = (np.stack(M) for M in zip(*(system(p) for p in points)))
-    A, B, dA, dB, P, K, certified = _dlqr_numba.solve_complex_step(A_steps, B_steps, step, False, tau, Q, R)
+    A, B, dA, dB, P, K, certified = _dlqr_numba.solve_complex_step(A_steps, B_steps, step, discrete, tau, Q, R)
     assert certified
 
     psi_t = torch.tensor(psi, requires_grad=True)
     A0_t, A1_t, A2_t, B0_t, B1_t = (torch.as_tensor(M) for M in (A0, A1, A2, B0, B1))
-    A_t = torch.eye(n, dtype=F64) + tau * (A0_t + psi_t[0] * A1_t + psi_t[1] ** 2 * A2_t)
-    B_t = tau * (B0_t + psi_t[1] * B1_t)
+    A_t, B_t = A0_t + psi_t[0] * A1_t + psi_t[1] ** 2 * A2_t, B0_t + psi_t[1] * B1_t
+    scale = 1.0 if discrete else tau
+    if not discrete:
+        A_t, B_t = torch.eye(n, dtype=F64) + tau * A_t, tau * B_t
     K_t, _ = lqr_gain(A_t, B_t, torch.as_tensor(Q), torch.as_tensor(R), kernel="numpy")
     np.testing.assert_allclose(A, A_t.detach().numpy(), rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(K, K_t.detach().numpy(), rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(dA[0], tau * A1, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(dB[1], tau * B1, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(dA[0], scale * A1, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(dB[1], scale * B1, rtol=1e-14, atol=1e-15)
     weight = rng.normal(0, 1, K.shape)
     (oracle,) = torch.autograd.grad((torch.as_tensor(weight) * K_t).sum(), psi_t)
     ours = _dlqr_numba.backward_complex_step(A, B, R, P, K, weight, dA, dB)

@@ -108,6 +108,14 @@ def test_every_algorithm_trains_from_the_cli(tmp_path, capsys):
     assert len(list(tmp_path.rglob("seed0.csv"))) == len(ALGORITHMS)
 
 
+def test_the_cli_says_in_words_how_k_is_computed(tmp_path, capsys):
+    from pkpaper import dlqr
+    assert main(["train", "--env", CARTPOLE, "--algo", "pk-td3", "--steps", "10", "--eval-every", "10",
+                 "--eval-episodes", "1", "--out", str(tmp_path)]) == 0
+    path = "compiled" if dlqr.kernel() == "numba" else "autograd"
+    assert f"gain path '{path}': " in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv,message", [
     (["train", "--env", "Nope-v0", "--algo", "sac", "--steps", "10", "--out", "x"], "unknown environment 'Nope-v0'"),
     (["train", "--env", "MountainCarContinuous-v0", "--algo", "pk-sac", "--steps", "10", "--out", "x"], "needs a partial model"),
