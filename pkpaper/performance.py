@@ -187,8 +187,8 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "## Where PK's time per step goes",
         "Milliseconds per environment step, timed inside the recipe's training (`step_profile.py`'s `pk-sac` and "
         "`pk-td3`; the prior's control law is timed apart from K, the regularizer with any evaluation inside it). "
-        "\"Not in the timed parts\" is what remains of PK's extra time per step: autograd through the prior in the "
-        "actor's loss, ψ's Adam step, the larger acting call, and the noise of two medians:",
+        "\"Not in the timed parts\" is PK's extra time per step less the timed parts: the work no timer covers (among "
+        "it autograd through the prior in the actor's loss and ψ's Adam step) and the noise of two medians:",
         markdown(inside_parts_table(results).map(lambda x: f"{x:.2f}")),
         "The same extra time split by differences between two of `step_profile.py`'s variants (each a difference of "
         "two noisy medians, so a part of a few tenths, or a negative one, is within their noise):",

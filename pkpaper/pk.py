@@ -155,9 +155,9 @@ class PKController(nn.Module):
         return self._costs[1]
 
     def compiled_lqr(self) -> tuple[np.ndarray, ...] | None:
-        """(A, B, ∂A/∂log ψ, ∂B/∂log ψ, P, K) at the current ψ on the ``"compiled"`` gain path, flat over the set
-        points (A (G, n, n), ∂A/∂log ψ (p, G, n, n), K (G, m, n), …), the systems Euler-discretised unless the model
-        is discrete; ``None`` where the compiled solve does not certify every DARE."""
+        """(A, B, R, P, K, ∂A/∂log ψ, ∂B/∂log ψ) at the current ψ on the ``"compiled"`` gain path, flat over the set
+        points (A (G, n, n), K (G, m, n), ∂A/∂log ψ (p, G, n, n), …), the systems Euler-discretised unless the model
+        is discrete, R the cost the DARE saw; ``None`` where the compiled solve does not certify every DARE."""
         from pkpaper import _dlqr_numba
 
         key = tuple((b.data_ptr(), b._version) for b in (self.x_d, self.u_d, *self.model.buffers()))
@@ -172,8 +172,9 @@ class PKController(nn.Module):
         _, jacobians, steps, x_d, u_d, constants, batch = self._kernel_inputs
         A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + steps), x_d, u_d, constants)
         q, r = self.flat_costs(batch)
-        *arrays, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q, r)
-        return tuple(arrays) if certified else None
+        A, B, dA, dB, P, K, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete,
+                                                                       self._tau, q, r)
+        return (A, B, r, P, K, dA, dB) if certified else None
 
     def _solve(self) -> torch.Tensor:
         if self.gain_path in ("compiled", "complex-step"):
@@ -239,10 +240,9 @@ class _GainFromPsi(torch.autograd.Function):
         solved = controller.compiled_lqr() if controller.gain_path == "compiled" else None
         ctx.compiled = solved is not None
         if ctx.compiled:
-            A, B, dA, dB, P, K = solved
-            batch = controller.x_d.shape[:-1]
-            ctx.arrays = (A, B, controller.flat_costs(tuple(batch))[1], P, K, dA, dB)
-            return torch.from_numpy(K.reshape(*batch, *K.shape[-2:]))
+            ctx.arrays = solved
+            K = solved[4]
+            return torch.from_numpy(K.reshape(*controller.x_d.shape[:-1], *K.shape[-2:]))
         A, B, dA, dB = controller.model.psi_jacobians(controller.x_d, controller.u_d)
         if not controller.model.discrete:
             tau = controller.tau

@@ -173,10 +173,9 @@ def _residuals_and_jacobian(function: Callable[[torch.Tensor], torch.Tensor], x:
         y = function(x)
         v = torch.zeros_like(y, requires_grad=True)
         g = torch.autograd.grad(y, x, v, create_graph=True, allow_unused=True)[0] if y.requires_grad else None
-        jacobian_t = (None if g is None or not g.requires_grad else torch.autograd.grad(
-            g, v, torch.eye(len(x), dtype=g.dtype), is_grads_batched=True, allow_unused=True)[0])
-    if jacobian_t is None:
-        return y.detach(), torch.zeros(len(y), len(x), dtype=y.dtype)
+        if g is None or not g.requires_grad:
+            return y.detach(), torch.zeros(len(y), len(x), dtype=y.dtype)
+        (jacobian_t,) = torch.autograd.grad(g, v, torch.eye(len(x), dtype=g.dtype), is_grads_batched=True)
     return y.detach(), jacobian_t.mT
 
 
