@@ -86,6 +86,7 @@ class PKController(nn.Module):
         self._costs: tuple[tuple, tuple[np.ndarray, np.ndarray]] | None = None
         self._kernel_inputs: tuple | None = None
         self._gain_path: str | None = None
+        self._affine: tuple | None = None
         self._tau = float(tau or 0.0)  # the compiled solve's argument (unused for a discrete model)
 
     def linear_model(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -158,22 +159,20 @@ class PKController(nn.Module):
         """(A, B, R, P, K, ∂A/∂log ψ, ∂B/∂log ψ) at the current ψ on the ``"compiled"`` gain path, flat over the set
         points (A (G, n, n), K (G, m, n), ∂A/∂log ψ (p, G, n, n), …), the systems Euler-discretised unless the model
         is discrete, R the cost the DARE saw; ``None`` where the compiled solve does not certify every DARE."""
-        from pkpaper import _dlqr_numba
-
-        key = tuple((b.data_ptr(), b._version) for b in (self.x_d, self.u_d, *self.model.buffers()))
+        key = tuple((b.data_ptr(), b._version) for b in self.buffers())  # the set points, Q, R, the known parameters
         if self._kernel_inputs is None or self._kernel_inputs[0] != key:
+            from pkpaper import _dlqr_numba
+
             p, batch = len(self.model.unknown_names), tuple(self.x_d.shape[:-1])
             steps = np.concatenate([np.zeros((1, p)), COMPLEX_STEP * np.eye(p)]) * 1j  # ψ, then each complex step
             x_d = np.ascontiguousarray(self.x_d.numpy().reshape(-1, self.model.state_dim))
             u_d = np.ascontiguousarray(np.broadcast_to(self.u_d.numpy(), (*batch, self.model.input_dim))
                                        .reshape(-1, self.model.input_dim))
-            self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), steps, x_d, u_d,
-                                   self.model.jacobians_kernel_constants(), batch)
-        _, jacobians, steps, x_d, u_d, constants, batch = self._kernel_inputs
+            self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), _dlqr_numba, steps,
+                                   x_d, u_d, self.model.jacobians_kernel_constants(), *self.flat_costs(batch))
+        _, jacobians, compiled, steps, x_d, u_d, constants, q, r = self._kernel_inputs
         A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + steps), x_d, u_d, constants)
-        q, r = self.flat_costs(batch)
-        A, B, dA, dB, P, K, certified = _dlqr_numba.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete,
-                                                                       self._tau, q, r)
+        A, B, dA, dB, P, K, certified = compiled.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q, r)
         return (A, B, r, P, K, dA, dB) if certified else None
 
     def _solve(self) -> torch.Tensor:
@@ -214,13 +213,26 @@ class PKController(nn.Module):
     def __getstate__(self) -> dict:
         # a recorded graph cannot be copied or pickled (deepcopy for target networks, Ray, SB3);
         # the copy recomputes K when first asked
-        return {**super().__getstate__(), "_cache": None, "_graph": None, "_costs": None, "_kernel_inputs": None}
+        return {**super().__getstate__(), "_cache": None, "_graph": None, "_costs": None, "_kernel_inputs": None,
+                "_affine": None}
 
     def apply(self, obs: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-        """The control law with a given gain K (e.g. a classical LQR's), in environment action units."""
-        state = self.obs_to_state(obs).to(torch.float64)
-        u = -(state - self.x_d) @ K.mT + self.u_d
-        return (u / self.action_scale).to(obs.dtype)
+        """The control law with a given gain K (e.g. a classical LQR's), in environment action units, as the one
+        affine map of the state −x Kᵀ/s + (x_d Kᵀ + u_d)/s (s the action scale) in the observation's dtype
+        (:meth:`affine_law`)."""
+        weight, bias = self.affine_law(K, obs.dtype)
+        state = self.obs_to_state(obs)
+        return torch.addmm(bias, state, weight) if state.dim() == 2 else state @ weight + bias
+
+    def affine_law(self, K: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """(−Kᵀ/s, (x_d Kᵀ + u_d)/s) in `dtype`, shapes (n, m) and (m,), differentiable in K; kept for a K without
+        autograd (the kept gain of acting and of the critic's targets), so that applying it is one matrix product."""
+        if not K.requires_grad and self._affine is not None and self._affine[0] is K and self._affine[1] == dtype:
+            return self._affine[2]
+        law = ((K.mT / -self.action_scale).to(dtype), ((self.x_d @ K.mT + self.u_d) / self.action_scale).to(dtype))
+        if not K.requires_grad:
+            self._affine = (K, dtype, law)
+        return law
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.apply(obs, self.gain())

@@ -247,23 +247,25 @@ class RecipeHooks:
         residual = raw = None
         if beta or radius:
             residual, raw = seen[1:] if seen is not None and seen[0] is obs else (self.residual(obs), None)
-        prior = None if raw is None else self._bound_prior(raw)  # the prior's part of the mean, as applied
-        forces = torch.zeros((), dtype=torch.float64)
+        # the prior's part of the mean as applied, for the forces that compare actions
+        prior = self._bound_prior(raw) if raw is not None and (self.recipe.q_filter or radius) else None
+        forces = []
         if beta:
-            unit = (self.recipe_unit / self.recipe.exploration_reference if self.recipe.residual_in_exploration_units
-                    else 1.0)
-            squares = (residual / unit).pow(2)
+            unit = (float(self.recipe_unit) / self.recipe.exploration_reference
+                    if self.recipe.residual_in_exploration_units else 1.0)
+            squares = residual.pow(2)
             if self.recipe.q_filter and critic is not None:
                 squares = squares * self._prior_preferred(obs, residual, prior, critic)[:, None]
             if self.recipe.linear_region and not self._MEAN_IN_ACTION_UNITS:
-                if raw is None:
-                    with torch.no_grad():
-                        raw = self._unbounded_prior_mean(obs)
-                squares = squares * (1 - torch.tanh(raw.detach()).pow(2))
-            forces = forces + beta * squares.mean()
+                with torch.no_grad():
+                    slope = 1 - torch.tanh(self._unbounded_prior_mean(obs) if raw is None else raw).pow(2)
+                squares = squares * slope
+            forces.append(squares.mean() * (beta / unit**2))
         if weight:
-            forces = forces + weight * (self.prior.model.log_psi - self.recipe_log_psi0).pow(2).sum()
-        penalty = (self.recipe_trust if self.recipe.trust_scaled else 1.0) * forces
+            forces.append((self.prior.model.log_psi - self.recipe_log_psi0).pow(2).sum() * weight)
+        penalty = sum(forces[1:], forces[0]) if forces else torch.zeros((), dtype=torch.float64)
+        if self.recipe.trust_scaled:
+            penalty = self.recipe_trust * penalty
         if radius:
             penalty = penalty + self._trust_region(obs, residual, prior)
         return (scale.detach() * penalty).to(torch.float32)

@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from pkpaper.agents import SAC, TD3, SACConfig, TD3Config, seed_everything, train_off_policy
 from pkpaper.envs import CARTPOLE
@@ -46,6 +47,20 @@ def test_pk_agents_log_psi_and_train_it():
     psi = log.filter(like="psi_")
     assert list(psi.columns) == ["psi_masscart", "psi_masspole", "psi_length"]
     assert not np.allclose(psi.iloc[0], psi.iloc[-1])
+
+
+def test_every_agent_steps_adam_in_its_fused_form():
+    """One fused kernel per dtype and step, the PK actor's float64 ψ beside its float32 networks included."""
+    from pkpaper.agents import VPG, VPGConfig
+    from pkpaper.pk import PKGaussianActor
+
+    controller = TASKS[CARTPOLE].controller
+    agents = [SAC(4, 1, 1.0, SACConfig(autotune_alpha=True), actor=PKSquashedGaussianActor(controller(), 4, 1, 1.0)),
+              TD3(4, 1, 1.0, TD3Config(), actor=PKDeterministicActor(controller(), 4, 1, 1.0)),
+              VPG(4, 1, -1, 1, VPGConfig(), actor=PKGaussianActor(controller(), 4, 1))]
+    optimisers = [value for agent in agents for value in vars(agent).values() if isinstance(value, torch.optim.Optimizer)]
+    assert len(optimisers) == 7
+    assert all(optimiser.defaults["fused"] for optimiser in optimisers)
 
 
 def test_a_pk_sac_update_solves_the_dare_once(monkeypatch):

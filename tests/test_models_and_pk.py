@@ -325,6 +325,30 @@ def test_actor_mean_equals_python_control_lqr(head):
     np.testing.assert_allclose(action.detach().numpy(), expected, rtol=1e-8, atol=1e-10)
 
 
+def test_the_control_law_is_minus_k_times_the_state_error_plus_u_d_with_or_without_autograd():
+    """û = (−K(x − x_d) + u_d)/action_scale with python-control's K, in the observation's dtype, for a batch and for
+    one observation; the law kept for a K without autograd equals the one formed in the graph, and follows ψ."""
+    model = CartPoleModel(0.5, 0.3, 0.9)
+    x_d, u_d = np.array([0.3, 0.0, 0.0, 0.0]), np.array([0.5])
+    controller = PKController(model, Q=np.diag([1.0, 1.0, 10.0, 1.0]), R=np.eye(1) * 0.1, x_d=x_d, u_d=u_d,
+                              tau=0.02, action_scale=10.0)
+    obs = torch.randn(8, 4, dtype=F64) * 0.1
+    for _ in range(2):
+        A, B = (M.detach().numpy() for M in controller.linear_model())
+        K_ref, _, _ = control.dlqr(A, B, controller.Q.numpy(), controller.R.numpy())
+        expected = (-(obs.numpy() - x_d) @ K_ref.T + u_d) / 10.0
+        for dtype, rtol in ((F64, 1e-9), (torch.float32, 1e-5)):
+            with torch.no_grad():
+                kept = [controller(obs.to(dtype)) for _ in range(2)] + [controller(obs[0].to(dtype))]
+            fresh = controller(obs.to(dtype))
+            assert fresh.requires_grad and all(action.dtype == dtype for action in (*kept, fresh))
+            for action in (*kept[:2], fresh):
+                np.testing.assert_allclose(action.detach().numpy(), expected, rtol=rtol, atol=1e-6)
+            np.testing.assert_allclose(kept[2].numpy(), expected[0], rtol=rtol, atol=1e-6)
+        with torch.no_grad():
+            model.log_psi.add_(0.05)
+
+
 @pytest.mark.parametrize("head", ["deterministic", "squashed", "gaussian"])
 def test_diagnostics_measure_the_residual_against_the_actions_taken(head):
     """δu recovered from the actions themselves (atanh of the squashed mean minus the LQR term)."""

@@ -20,6 +20,12 @@ def seed_everything(seed: int) -> None:
     np.random.seed(seed)
 
 
+def adam(params, lr: float = 1e-3) -> torch.optim.Adam:
+    """Adam over `params` (tensors or parameter groups) in torch's fused form: one kernel per dtype and step,
+    where the default (foreach) form launches a dozen per dtype; the same update rule."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
 Rule = tuple[Callable[[object], bool], str]
 """A config field's test and the allowed range it states, for :func:`validate`."""
 

@@ -24,7 +24,7 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, UNIT, RunLog, initial_exploration, validate
+from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, UNIT, RunLog, adam, initial_exploration, validate
 from pkpaper.networks import GaussianActor, VCritic
 
 
@@ -122,8 +122,8 @@ class OnPolicyAgent:
         self.config = config
         self.actor = actor if actor is not None else GaussianActor(obs_dim, act_dim, config.hidden)
         self.critic = VCritic(obs_dim, config.hidden)
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.pi_lr))
-        self.vf_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.vf_lr)
+        self.pi_optimizer = adam(self.actor.parameter_groups(config.pi_lr))
+        self.vf_optimizer = adam(self.critic.parameters(), config.vf_lr)
         self.act_low = np.asarray(act_low, dtype=np.float32)
         self.act_high = np.asarray(act_high, dtype=np.float32)
 

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pkpaper.agents.common import POSITIVE, validate
+from pkpaper.agents.common import POSITIVE, adam, validate
 from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, critic_step, frozen
 from pkpaper.networks import QCritic, SquashedGaussianActor
 
@@ -52,10 +52,10 @@ class SAC:
         for p in itertools.chain(self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.lr))
-        self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.pi_optimizer = adam(self.actor.parameter_groups(config.lr))
+        self.q_optimizer = adam(self.q_params, config.lr)
         self.log_alpha = torch.tensor(float(np.log(config.alpha)), requires_grad=config.autotune_alpha)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr) if config.autotune_alpha else None
+        self.alpha_optimizer = adam([self.log_alpha], config.lr) if config.autotune_alpha else None
         self.target_entropy = -float(act_dim)
         self.updates = 0
 

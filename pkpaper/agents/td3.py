@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pkpaper.agents.common import COUNT, NON_NEGATIVE, OPEN_UNIT, validate
+from pkpaper.agents.common import COUNT, NON_NEGATIVE, OPEN_UNIT, adam, validate
 from pkpaper.agents.off_policy import OffPolicyConfig, actor_step, critic_step, frozen
 from pkpaper.networks import DeterministicActor, QCritic
 
@@ -49,8 +49,8 @@ class TD3:
         for p in itertools.chain(self.actor_targ.parameters(), self.q1_targ.parameters(), self.q2_targ.parameters()):
             p.requires_grad_(False)
         self.q_params = list(itertools.chain(self.q1.parameters(), self.q2.parameters()))
-        self.pi_optimizer = torch.optim.Adam(self.actor.parameter_groups(config.lr))
-        self.q_optimizer = torch.optim.Adam(self.q_params, lr=config.lr)
+        self.pi_optimizer = adam(self.actor.parameter_groups(config.lr))
+        self.q_optimizer = adam(self.q_params, config.lr)
         self.noise_rng = np.random.default_rng(seed)
         self.act_noise = config.act_noise
         self.updates = 0
