@@ -97,8 +97,8 @@ class PKController(nn.Module):
     def gain(self) -> torch.Tensor:
         """K(ψ), shape (..., m, n), float64, differentiable in ψ.
 
-        K is computed once per ψ (the key: every parameter's storage and version counter, which an
-        optimiser step advances). Without autograd (acting, evaluation, the critic's target actions)
+        K is computed once per ψ (the key: every parameter's values, which no optimiser step can leave
+        unchanged unseen; fused Adam, for one, does not advance a tensor's version counter). Without autograd (acting, evaluation, the critic's target actions)
         the kept K is returned. An off-policy update asks for K twice at one ψ, first without
         autograd (SAC's target actions), then with it (the actor loss): so a K computed without
         autograd still records its graph to ψ, and the next call with autograd at the same ψ takes
@@ -106,7 +106,7 @@ class PKController(nn.Module):
         is handed out once; a later call with autograd computes K afresh. The values are the same
         either way: the same operations run in the same order.
         """
-        key = tuple((p.data_ptr(), p._version) for p in self.model.parameters())
+        key = tuple(p.detach().numpy().tobytes() for p in self.model.parameters())
         if torch.is_grad_enabled():
             graph, self._graph = self._graph, None
             if graph is not None and graph[0] == key:

@@ -63,6 +63,29 @@ def test_every_agent_steps_adam_in_its_fused_form():
     assert all(optimiser.defaults["fused"] for optimiser in optimisers)
 
 
+@pytest.mark.parametrize("agent_class", [SAC, TD3])
+def test_the_gain_follows_psi_through_the_agents_optimiser_steps(agent_class):
+    """After updates that step ψ (fused Adam, then the ψ fit), the kept K is python-control's LQR gain at the new ψ."""
+    import control
+
+    controller = TASKS[CARTPOLE].controller()
+    actor = (PKSquashedGaussianActor if agent_class is SAC else PKDeterministicActor)(controller, 4, 1, 1.0)
+    agent = agent_class(4, 1, 1.0, actor=actor)
+    rng = np.random.default_rng(0)
+    obs = torch.as_tensor(rng.normal(0, 0.05, (100, 4)), dtype=torch.float32)
+    batch = {"obs": obs, "act": torch.as_tensor(rng.uniform(-1, 1, (100, 1)), dtype=torch.float32),
+             "rew": torch.ones(100), "next_obs": obs + 0.01, "done": torch.zeros(100)}
+    psi0 = controller.model.log_psi.detach().clone()
+    for _ in range(2):
+        agent.update(batch)
+    assert not torch.equal(controller.model.log_psi.detach(), psi0)
+    with torch.no_grad():
+        K = controller.gain()
+    A, B = (M.detach().numpy() for M in controller.linear_model())
+    expected, _, _ = control.dlqr(A, B, controller.Q.numpy(), controller.R.numpy())
+    np.testing.assert_allclose(K.numpy(), expected, rtol=1e-8)
+
+
 def test_a_pk_sac_update_solves_the_dare_once(monkeypatch):
     """K depends on ψ alone and ψ changes only at the actor step: the critic's target actions and
     the actor loss share one certified solve (the PK module's cost, ``benchmarks/step_profile.py``)."""
