@@ -21,7 +21,13 @@ its parts (:func:`inside`), ms per step measured directly rather than as a diffe
 totals: K(ψ)'s forward and backward (``gain_forward``, ``gain_backward``; the target's measure), of
 them the certified DARE solve and its backward (``dare_solve``, ``dare_backward``: the compiled
 kernel's, or ``pkpaper.dlqr._solve_and_certify``), the prior's control law on every batch and action
-(``prior_apply_inside``), the recipe's ψ fit (``psi_fit``) and its regularizer (``regularizer``).
+(``prior_apply_inside``), the recipe's ψ fit (``psi_fit``) and its regularizer (``regularizer``). In the
+same phases the base algorithm's agent runs beside it, phase for phase, and both agents' steps are timed in
+disjoint segments, so that PK's extra time per step is split into directly timed differences
+(``segment_*``, PK − base, ms per step; they sum to PK's extra time in these phases): acting (the actor
+on one observation, the environment, the replay buffer), the critic's step (``critic_step``, with the
+ψ fit), the actor's update (``_update_actor``: the actor loss's forward and backward, the regularizer, the
+Adam step, K's backward) and the rest of the update (the critic's targets, the target networks).
 
 The recipe's exploration calibration runs before training and is not part of the time per step,
 so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.1 × the
@@ -37,6 +43,7 @@ benchmarks/results/step_parts.csv (the split above, ms per step).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -55,9 +62,10 @@ from pkpaper.runner import Job, numerics, build_agent
 RESULTS = Path(__file__).resolve().parent / "results"
 LOOP = {"start_steps": 0, "update_after": 100, "update_every": 50}
 WARMUP_PHASES = 3
-INSIDE_PHASES = 6
+INSIDE_PHASES = 10
 INSIDE_PARTS = ("gain_forward", "gain_backward", "dare_solve", "dare_backward", "prior_apply_inside", "psi_fit",
                 "regularizer")
+SEGMENTS = ("acting", "critic_step", "actor_update", "rest_of_update")
 NO_RESIDUAL_PENALTY = {"residual_penalty": 0.0, "calibrate_exploration": False}
 RECIPE = {"calibrate_exploration": False}
 
@@ -135,11 +143,15 @@ def profile(env_id: str, base: str, phases: int) -> pd.DataFrame:
 def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
     """ms per step spent, in INSIDE_PHASES phases of `variant` with timers around them, in K(ψ)'s forward
     (``PKController._solve``) and backward, of them in the certified DARE solve and its backward (whichever
-    kernel runs), in the prior's control law (``PKController.apply``), the recipe's ψ fit and its regularizer."""
-    runner = Runner(env_id, *variants(base)[variant])
+    kernel runs), in the prior's control law (``PKController.apply``), the recipe's ψ fit and its regularizer;
+    and ``segment_*``, each of :data:`SEGMENTS` in `variant` less the same segment of `base`, whose agent runs
+    the same phases, interleaved."""
+    runners = {"pk": Runner(env_id, *variants(base)[variant]), "base": Runner(env_id, *variants(base)[base])}
     for _ in range(WARMUP_PHASES):
-        runner.phase()
+        for runner in runners.values():
+            runner.phase()
     spent = dict.fromkeys(INSIDE_PARTS, 0.0)
+    segments = {id(runner.agent): dict.fromkeys(SEGMENTS, 0.0) for runner in runners.values()}
     targets = [(dlqr, "_solve_and_certify", "dare_solve"), (pk.PKController, "_solve", "gain_forward"),
                (pk.PKController, "apply", "prior_apply_inside"), (recipe.RecipeHooks, "_fit_step", "psi_fit"),
                (recipe.RecipeHooks, "regularizer", "regularizer")]
@@ -147,7 +159,13 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
         from pkpaper import _dlqr_numba
         targets += [(_dlqr_numba, "solve", "dare_solve"), (_dlqr_numba, "solve_complex_step", "dare_solve"),
                     (_dlqr_numba, "backward", "dare_backward"), (_dlqr_numba, "backward_complex_step", "dare_backward")]
-    originals = [(owner, name, owner.__dict__[name]) for owner, name, _ in targets]
+    agent_class = type(runners["pk"].agent)
+    agent_module = sys.modules[agent_class.__module__]
+    # each agent's segments: its update, and within it its critic's step and actor's update (the agent is the
+    # first argument of all three)
+    segment_targets = [(agent_class, "update", "update"), (agent_module, "critic_step", "critic_step"),
+                       (agent_class, "_update_actor", "actor_update")]
+    originals = [(owner, name, owner.__dict__[name]) for owner, name, _ in targets + segment_targets]
     backwards = [(function, function.backward) for function in (dlqr._DareFunction, pk._GainFromPsi)]
 
     def timed(name, function):
@@ -157,20 +175,37 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
             spent[name] += time.perf_counter() - start
             return result
         return call
+
+    def segment(name, function):
+        def call(agent, *args):
+            start = time.perf_counter()
+            result = function(agent, *args)
+            segments[id(agent)][name] = segments[id(agent)].get(name, 0.0) + time.perf_counter() - start
+            return result
+        return call
     for (owner, name, part), (_, _, function) in zip(targets, originals):
         setattr(owner, name, timed(part, function))
+    for owner, name, part in segment_targets:
+        setattr(owner, name, segment(part, owner.__dict__[name]))
     dlqr._DareFunction.backward = staticmethod(timed("dare_backward", dlqr._DareFunction.backward))
     pk._GainFromPsi.backward = staticmethod(timed("gain_backward", pk._GainFromPsi.backward))
     try:
-        for _ in range(INSIDE_PHASES):
-            runner.phase()
+        for k in range(INSIDE_PHASES):
+            for name in ("pk", "base") if k % 2 == 0 else ("base", "pk"):
+                acting, _ = runners[name].phase()
+                segments[id(runners[name].agent)]["acting"] += acting * runners[name].every / 1e3
     finally:
         for owner, name, function in originals:
             setattr(owner, name, function)
         for function, backward in backwards:
             function.backward = staticmethod(backward)
-    steps = INSIDE_PHASES * runner.every
-    return {name: 1e3 * seconds / steps for name, seconds in spent.items()}
+    steps = INSIDE_PHASES * runners["pk"].every
+    row = {name: 1e3 * seconds / steps for name, seconds in spent.items()}
+    pk_segments, base_segments = (segments[id(runners[name].agent)] for name in ("pk", "base"))
+    for times in (pk_segments, base_segments):
+        times["rest_of_update"] = times.pop("update") - times["critic_step"] - times["actor_update"]
+    row.update({f"segment_{name}": 1e3 * (pk_segments[name] - base_segments[name]) / steps for name in SEGMENTS})
+    return row
 
 
 def parts(table: pd.DataFrame, base: str) -> dict[str, float]:

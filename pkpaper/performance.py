@@ -36,6 +36,11 @@ INSIDE_PARTS = {"gain_forward": "K(ψ) forward", "gain_backward": "K(ψ) backwar
                 "psi_fit": "ψ fit", "regularizer": "recipe's regularizer"}
 """Columns of ``step_parts.csv`` timed directly inside the recipe's training (ms per environment step)."""
 
+SEGMENTS = {"segment_acting": "acting", "segment_critic_step": "critic's step (with the ψ fit)",
+            "segment_actor_update": "actor's update", "segment_rest_of_update": "rest of the update"}
+"""Columns of ``step_parts.csv`` that split PK's extra time per step into segments of the training step, each the
+segment's time in the PK agent less its base algorithm's, both timed in the same phases (ms per environment step)."""
+
 TASKS = {"pkpaper/CartPoleContinuous-v0": "CartPole", "pkpaper/InvertedDoublePendulumQuadratic-v0": "double pendulum",
          "pkpaper/MecanumTrack-v0": "Mecanum", "Pendulum-v1": "Pendulum-v1"}
 
@@ -95,6 +100,15 @@ def inside_parts_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     table = table.set_index(["task", "agent"])[list(INSIDE_PARTS)].rename(columns=INSIDE_PARTS)
     table["PK's extra time per step"] = extra
     table["not in the timed parts"] = np.array(extra) - timed.to_numpy()
+    return table
+
+
+def segments_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """PK's extra time per step by segment of the training step (:data:`SEGMENTS`, ms per step) and their sum."""
+    parts = _read(results, "step_parts.csv")
+    table = parts.assign(task=parts["env"].map(TASKS), agent=parts["base"].str.upper())
+    table = table.set_index(["task", "agent"])[list(SEGMENTS)].rename(columns=SEGMENTS)
+    table["sum: PK's extra time per step"] = table.sum(axis=1)
     return table
 
 
@@ -190,6 +204,12 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "\"Not in the timed parts\" is PK's extra time per step less the timed parts: the work no timer covers (among "
         "it autograd through the prior in the actor's loss and ψ's Adam step) and the noise of two medians:",
         markdown(inside_parts_table(results).map(lambda x: f"{x:.2f}")),
+        "The same phases split into segments of the training step, each timed in the PK agent and in its base "
+        "algorithm's, which runs beside it phase for phase (PK − base, ms per step). PK's own work lies in every "
+        "segment but the critic's step, where only the ψ fit is; what a segment holds beyond the parts above "
+        "(autograd through the prior and the regularizer, ψ's Adam step, and the base's own work run slower beside "
+        "PK's) is the difference of the two tables:",
+        markdown(segments_table(results).map(lambda x: f"{x:.2f}")),
         "The same extra time split by differences between two of `step_profile.py`'s variants (each a difference of "
         "two noisy medians, so a part of a few tenths, or a negative one, is within their noise):",
         markdown(step_parts_table(results).map(lambda x: f"{x:.2f}")),
