@@ -26,8 +26,9 @@ same phases the base algorithm's agent runs beside it, phase for phase, and both
 disjoint segments, so that PK's extra time per step is split into directly timed differences
 (``segment_*``, PK − base, ms per step; they sum to PK's extra time in these phases): acting (the actor
 on one observation, the environment, the replay buffer), the critic's step (``critic_step``, with the
-ψ fit), the actor's update (``_update_actor``: the actor loss's forward and backward, the regularizer, the
-Adam step, K's backward) and the rest of the update (the critic's targets, the target networks).
+ψ fit), the actor's update in three (``_update_actor``: the actor loss's forward; its regularizer and
+backward, K's backward among it; the actor's Adam step) and the rest of the update (the critic's targets,
+the target networks).
 
 The recipe's exploration calibration runs before training and is not part of the time per step,
 so no variant calibrates. ``allowance_ms`` is what the target (PK time per step ≤ 1.1 × the
@@ -65,7 +66,7 @@ WARMUP_PHASES = 3
 INSIDE_PHASES = 10
 INSIDE_PARTS = ("gain_forward", "gain_backward", "dare_solve", "dare_backward", "prior_apply_inside", "psi_fit",
                 "regularizer")
-SEGMENTS = ("acting", "critic_step", "actor_update", "rest_of_update")
+SEGMENTS = ("acting", "critic_step", "actor_forward", "actor_backward", "actor_adam", "rest_of_update")
 NO_RESIDUAL_PENALTY = {"residual_penalty": 0.0, "calibrate_exploration": False}
 RECIPE = {"calibrate_exploration": False}
 
@@ -162,9 +163,10 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
     agent_class = type(runners["pk"].agent)
     agent_module = sys.modules[agent_class.__module__]
     # each agent's segments: its update, and within it its critic's step and actor's update (the agent is the
-    # first argument of all three)
+    # first argument of all three), within that the actor's step (regularizer, backward, Adam: the actor first)
     segment_targets = [(agent_class, "update", "update"), (agent_module, "critic_step", "critic_step"),
-                       (agent_class, "_update_actor", "actor_update")]
+                       (agent_class, "_update_actor", "actor_update"), (agent_module, "actor_step", "actor_step")]
+    owner_of = {id(runner.agent.actor): runner.agent for runner in runners.values()}
     originals = [(owner, name, owner.__dict__[name]) for owner, name, _ in targets + segment_targets]
     backwards = [(function, function.backward) for function in (dlqr._DareFunction, pk._GainFromPsi)]
 
@@ -177,16 +179,27 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
         return call
 
     def segment(name, function):
-        def call(agent, *args):
+        def call(first, *args):
             start = time.perf_counter()
-            result = function(agent, *args)
-            segments[id(agent)][name] = segments[id(agent)].get(name, 0.0) + time.perf_counter() - start
+            result = function(first, *args)
+            times = segments[id(owner_of.get(id(first), first))]
+            times[name] = times.get(name, 0.0) + time.perf_counter() - start
             return result
         return call
     for (owner, name, part), (_, _, function) in zip(targets, originals):
         setattr(owner, name, timed(part, function))
     for owner, name, part in segment_targets:
         setattr(owner, name, segment(part, owner.__dict__[name]))
+
+    def adam_step(agent, step):
+        def call(*args, **kwargs):
+            start = time.perf_counter()
+            result = step(*args, **kwargs)
+            segments[id(agent)]["actor_adam"] += time.perf_counter() - start
+            return result
+        return call
+    for runner in runners.values():  # the actor's Adam step, per agent (an attribute of the instance, undone below)
+        runner.agent.pi_optimizer.step = adam_step(runner.agent, runner.agent.pi_optimizer.step)
     dlqr._DareFunction.backward = staticmethod(timed("dare_backward", dlqr._DareFunction.backward))
     pk._GainFromPsi.backward = staticmethod(timed("gain_backward", pk._GainFromPsi.backward))
     try:
@@ -199,11 +212,15 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
             setattr(owner, name, function)
         for function, backward in backwards:
             function.backward = staticmethod(backward)
+        for runner in runners.values():
+            del runner.agent.pi_optimizer.step
     steps = INSIDE_PHASES * runners["pk"].every
     row = {name: 1e3 * seconds / steps for name, seconds in spent.items()}
     pk_segments, base_segments = (segments[id(runners[name].agent)] for name in ("pk", "base"))
     for times in (pk_segments, base_segments):
         times["rest_of_update"] = times.pop("update") - times["critic_step"] - times["actor_update"]
+        times["actor_forward"] = times.pop("actor_update") - times["actor_step"]
+        times["actor_backward"] = times.pop("actor_step") - times["actor_adam"]
     row.update({f"segment_{name}": 1e3 * (pk_segments[name] - base_segments[name]) / steps for name in SEGMENTS})
     return row
 

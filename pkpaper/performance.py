@@ -37,7 +37,9 @@ INSIDE_PARTS = {"gain_forward": "K(ψ) forward", "gain_backward": "K(ψ) backwar
 """Columns of ``step_parts.csv`` timed directly inside the recipe's training (ms per environment step)."""
 
 SEGMENTS = {"segment_acting": "acting", "segment_critic_step": "critic's step (with the ψ fit)",
-            "segment_actor_update": "actor's update", "segment_rest_of_update": "rest of the update"}
+            "segment_actor_forward": "actor loss's forward",
+            "segment_actor_backward": "actor loss's regularizer and backward (with K's backward)",
+            "segment_actor_adam": "actor's Adam step", "segment_rest_of_update": "rest of the update"}
 """Columns of ``step_parts.csv`` that split PK's extra time per step into segments of the training step, each the
 segment's time in the PK agent less its base algorithm's, both timed in the same phases (ms per environment step)."""
 
@@ -205,10 +207,11 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "it autograd through the prior in the actor's loss and ψ's Adam step) and the noise of two medians:",
         markdown(inside_parts_table(results).map(lambda x: f"{x:.2f}")),
         "The same phases split into segments of the training step, each timed in the PK agent and in its base "
-        "algorithm's, which runs beside it phase for phase (PK − base, ms per step). PK's own work lies in every "
-        "segment but the critic's step, where only the ψ fit is; what a segment holds beyond the parts above "
-        "(autograd through the prior and the regularizer, ψ's Adam step, and the base's own work run slower beside "
-        "PK's) is the difference of the two tables:",
+        "algorithm's, which runs beside it phase for phase (PK − base, ms per step; \"rest of the update\": the "
+        "critic's targets, with SAC's K forward and that of TD3's target actor, and the target networks). The critic's step holds no PK work but "
+        "the ψ fit, and the Adam step none but ψ's; what a segment holds beyond the parts above (autograd through the "
+        "prior and the regularizer, and the base's own work run slower beside PK's) is the difference of the two "
+        "tables:",
         markdown(segments_table(results).map(lambda x: f"{x:.2f}")),
         "The same extra time split by differences between two of `step_profile.py`'s variants (each a difference of "
         "two noisy medians, so a part of a few tenths, or a negative one, is within their noise):",

@@ -45,12 +45,13 @@ def test_inside_parts_leave_pk_s_extra_time_less_its_timed_parts_by_hand(tmp_pat
 
 
 def test_segments_sum_to_pk_s_extra_time_by_hand(tmp_path):
-    """PK − base per segment, 0.1 + 0.3 + 0.8 + 0.4 = 1.6 ms per step."""
+    """PK − base per segment, 0.1 + 0.3 + 0.2 + 0.5 + 0.1 + 0.4 = 1.6 ms per step."""
     pd.DataFrame({"env": ["pkpaper/InvertedDoublePendulumQuadratic-v0"], "base": ["td3"], "segment_acting": [0.1],
-                  "segment_critic_step": [0.3], "segment_actor_update": [0.8], "segment_rest_of_update": [0.4]}
+                  "segment_critic_step": [0.3], "segment_actor_forward": [0.2], "segment_actor_backward": [0.5],
+                  "segment_actor_adam": [0.1], "segment_rest_of_update": [0.4]}
                  ).to_csv(tmp_path / "step_parts.csv", index=False)
     row = performance.segments_table(tmp_path).loc[("double pendulum", "TD3")]
-    assert row["actor's update"] == pytest.approx(0.8)
+    assert row["actor's Adam step"] == pytest.approx(0.1)
     assert row["sum: PK's extra time per step"] == pytest.approx(1.6)
 
 
