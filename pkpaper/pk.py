@@ -129,7 +129,8 @@ class PKController(nn.Module):
           (:attr:`~pkpaper.models.PartialModel.jacobians_kernel`), ψ is its only parameter and numba is
           installed, one graph node whose forward is two compiled calls (the closed form at ψ and at the
           complex steps, then the Euler step and the certified DARE solve) and whose backward is one (the
-          DARE's adjoint contracted with ∂(A, B)/∂ log ψ);
+          DARE's adjoint contracted with ∂(A, B)/∂ log ψ); where ψ does not require a gradient (a target
+          network's copy), the same two calls at ψ alone, and no node;
         * ``"complex-step"``: the same node with the closed form in NumPy
           (:meth:`~pkpaper.models.PartialModel.psi_jacobians`), where the model has no compiled twin;
         * ``"autograd"``: else, the linearisation in the graph (:meth:`linear_model`) and
@@ -155,10 +156,11 @@ class PKController(nn.Module):
             self._costs = (key, costs)
         return self._costs[1]
 
-    def compiled_lqr(self) -> tuple[np.ndarray, ...] | None:
+    def compiled_lqr(self, derivatives: bool = True) -> tuple[np.ndarray, ...] | None:
         """(A, B, R, P, K, ∂A/∂log ψ, ∂B/∂log ψ) at the current ψ on the ``"compiled"`` gain path, flat over the set
         points (A (G, n, n), K (G, m, n), ∂A/∂log ψ (p, G, n, n), …), the systems Euler-discretised unless the model
-        is discrete, R the cost the DARE saw; ``None`` where the compiled solve does not certify every DARE."""
+        is discrete, R the cost the DARE saw; ``None`` where the compiled solve does not certify every DARE. Without
+        `derivatives` the model's kernel runs at ψ alone and the derivatives have no rows (p = 0)."""
         key = tuple((b.data_ptr(), b._version) for b in self.buffers())  # the set points, Q, R, the known parameters
         if self._kernel_inputs is None or self._kernel_inputs[0] != key:
             from pkpaper import _dlqr_numba
@@ -171,16 +173,26 @@ class PKController(nn.Module):
             self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), _dlqr_numba, steps,
                                    x_d, u_d, self.model.jacobians_kernel_constants(), *self.flat_costs(batch))
         _, jacobians, compiled, steps, x_d, u_d, constants, q, r = self._kernel_inputs
-        A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + steps), x_d, u_d, constants)
+        A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + (steps if derivatives else steps[:1])), x_d, u_d,
+                         constants)
         A, B, dA, dB, P, K, certified = compiled.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q, r)
         return (A, B, r, P, K, dA, dB) if certified else None
 
     def _solve(self) -> torch.Tensor:
+        if self.gain_path == "compiled" and not self.model.log_psi.requires_grad:
+            # a copy whose ψ trains no gradient (TD3's target actor): no complex steps, no graph node
+            solved = self.compiled_lqr(derivatives=False)
+            if solved is not None:
+                return self._gain_tensor(solved[4])
         if self.gain_path in ("compiled", "complex-step"):
             return _GainFromPsi.apply(self.model.log_psi, self)
         A, B = self.linear_model()
         K, _ = lqr_gain(A, B, self.Q, self.R)
         return K
+
+    def _gain_tensor(self, K: np.ndarray) -> torch.Tensor:
+        """The kernel's flat K (G, m, n) as the tensor of shape (..., m, n) over the set points' batch."""
+        return torch.from_numpy(K.reshape(*self.x_d.shape[:-1], *K.shape[-2:]))
 
     def prediction_residuals(self, obs: torch.Tensor, action: torch.Tensor, next_obs: torch.Tensor,
                              log_psi: torch.Tensor | None = None) -> torch.Tensor:
@@ -253,18 +265,17 @@ class _GainFromPsi(torch.autograd.Function):
         ctx.compiled = solved is not None
         if ctx.compiled:
             ctx.arrays = solved
-            K = solved[4]
-            return torch.from_numpy(K.reshape(*controller.x_d.shape[:-1], *K.shape[-2:]))
+            return controller._gain_tensor(solved[4])
         A, B, dA, dB = controller.model.psi_jacobians(controller.x_d, controller.u_d)
         if not controller.model.discrete:
             tau = controller.tau
             A, B, dA, dB = np.eye(A.shape[-1]) + tau * A, tau * B, tau * dA, tau * dB
-        batch, (n, m) = A.shape[:-2], B.shape[-2:]
+        batch = A.shape[:-2]
         a, b = _flat(A, batch), _flat(B, batch)
         q, r = controller.flat_costs(batch)
         P, K = lqr_arrays(a, b, q, r, batch)
         ctx.arrays = (a, b, r, P, K, dA, dB)
-        return torch.from_numpy(K.reshape(*batch, m, n))
+        return controller._gain_tensor(K)
 
     @staticmethod
     def backward(ctx, grad_K):

@@ -466,6 +466,23 @@ def test_gain_is_cached_outside_autograd_and_refreshed_after_a_step():
     assert not torch.equal(K1, K2)
 
 
+@pytest.mark.parametrize("task", ["pkpaper/CartPoleContinuous-v0", "pkpaper/InvertedDoublePendulumQuadratic-v0"])
+def test_a_copy_whose_psi_trains_no_gradient_solves_the_same_k_without_a_graph(task):
+    """A target network's controller (ψ without requires_grad) solves K without the complex steps: python-control's
+    gain at its ψ, the same as the trained controller's, and no graph node."""
+    import copy
+
+    controller = TASKS[task].controller()
+    target = copy.deepcopy(controller).requires_grad_(False)
+    K, K_target = controller.gain(), target.gain()
+    assert controller.gain_path == target.gain_path == "compiled"
+    assert K.grad_fn is not None and K_target.grad_fn is None
+    A, B = (M.detach().numpy() for M in target.linear_model())
+    expected, _, _ = control.dlqr(A, B, target.Q.numpy(), target.R.numpy())
+    np.testing.assert_allclose(K_target.numpy(), expected, rtol=1e-8)
+    np.testing.assert_allclose(K_target.numpy(), K.detach().numpy(), rtol=1e-12)
+
+
 def test_the_gain_follows_a_change_of_its_costs():
     """The kernel's flat copies of Q and R are kept between calls: after an in-place change of Q (or R), K is
     python-control's LQR gain for the new costs, not the old."""
