@@ -233,7 +233,7 @@ class PKController(nn.Module):
         affine map of the state −x Kᵀ/s + (x_d Kᵀ + u_d)/s (s the action scale) in the observation's dtype
         (:meth:`affine_law`)."""
         weight, bias = self.affine_law(K, obs.dtype)
-        state = self.obs_to_state(obs)
+        state = self.obs_to_state(obs).to(obs.dtype)  # the law is formed in the observation's dtype, whatever the map returns
         return torch.addmm(bias, state, weight) if state.dim() == 2 else state @ weight + bias
 
     def affine_law(self, K: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:

@@ -349,6 +349,17 @@ def test_the_control_law_is_minus_k_times_the_state_error_plus_u_d_with_or_witho
             model.log_psi.add_(0.05)
 
 
+def test_an_observation_map_of_another_dtype_still_gives_the_observations_dtype():
+    plain = cartpole_controller(CartPoleModel(**CARTPOLE_TRUE))
+    widening = PKController(plain.model, plain.Q, plain.R, plain.x_d, plain.u_d, tau=0.02, action_scale=10.0,
+                            obs_to_state=lambda obs: obs.to(F64))
+    obs = torch.randn(5, 4) * 0.1
+    with torch.no_grad():
+        action = widening(obs)
+        assert action.dtype == torch.float32
+        np.testing.assert_allclose(action.numpy(), plain(obs).numpy(), rtol=1e-6)
+
+
 @pytest.mark.parametrize("head", ["deterministic", "squashed", "gaussian"])
 def test_diagnostics_measure_the_residual_against_the_actions_taken(head):
     """δu recovered from the actions themselves (atanh of the squashed mean minus the LQR term)."""
