@@ -97,9 +97,9 @@ class PKController(nn.Module):
     def gain(self) -> torch.Tensor:
         """K(ψ), shape (..., m, n), float64, differentiable in ψ.
 
-        K is computed once per ψ (the key: every parameter's values, which no optimiser step can leave
-        unchanged unseen; fused Adam, for one, does not advance a tensor's version counter). Without autograd (acting, evaluation, the critic's target actions)
-        the kept K is returned. An off-policy update asks for K twice at one ψ, first without
+        K is computed once per ψ (the key: every parameter's values; a tensor's version counter would miss the
+        steps of fused Adam, which does not advance it). Without autograd (acting, evaluation, the critic's target
+        actions) the kept K is returned. An off-policy update asks for K twice at one ψ, first without
         autograd (SAC's target actions), then with it (the actor loss): so a K computed without
         autograd still records its graph to ψ, and the next call with autograd at the same ψ takes
         that graph instead of linearising and solving again. A graph serves one backward pass, so it
@@ -173,9 +173,10 @@ class PKController(nn.Module):
             self._kernel_inputs = (key, _compiled(self.model.jacobians_kernel), _dlqr_numba, steps,
                                    x_d, u_d, self.model.jacobians_kernel_constants(), *self.flat_costs(batch))
         _, jacobians, compiled, steps, x_d, u_d, constants, q, r = self._kernel_inputs
-        A, B = jacobians(np.exp(self.model.log_psi.detach().numpy() + (steps if derivatives else steps[:1])), x_d, u_d,
-                         constants)
-        A, B, dA, dB, P, K, certified = compiled.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau, q, r)
+        psi = np.exp(self.model.log_psi.detach().numpy() + (steps if derivatives else steps[:1]))
+        A, B = jacobians(psi, x_d, u_d, constants)
+        A, B, dA, dB, P, K, certified = compiled.solve_complex_step(A, B, COMPLEX_STEP, self.model.discrete, self._tau,
+                                                                    q, r)
         return (A, B, r, P, K, dA, dB) if certified else None
 
     def _solve(self) -> torch.Tensor:
@@ -233,7 +234,8 @@ class PKController(nn.Module):
         affine map of the state −x Kᵀ/s + (x_d Kᵀ + u_d)/s (s the action scale) in the observation's dtype
         (:meth:`affine_law`)."""
         weight, bias = self.affine_law(K, obs.dtype)
-        state = self.obs_to_state(obs).to(obs.dtype)  # the law is formed in the observation's dtype, whatever the map returns
+        # the law is formed in the observation's dtype, whatever dtype the map returns
+        state = self.obs_to_state(obs).to(obs.dtype)
         return torch.addmm(bias, state, weight) if state.dim() == 2 else state @ weight + bias
 
     def affine_law(self, K: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
