@@ -152,7 +152,8 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
         for runner in runners.values():
             runner.phase()
     spent = dict.fromkeys(INSIDE_PARTS, 0.0)
-    segments = {id(runner.agent): dict.fromkeys(SEGMENTS, 0.0) for runner in runners.values()}
+    segments = {id(runner.agent): dict.fromkeys((*SEGMENTS, "update", "actor_update", "actor_step"), 0.0)
+                for runner in runners.values()}
     targets = [(dlqr, "_solve_and_certify", "dare_solve"), (pk.PKController, "_solve", "gain_forward"),
                (pk.PKController, "apply", "prior_apply_inside"), (recipe.RecipeHooks, "_fit_step", "psi_fit"),
                (recipe.RecipeHooks, "regularizer", "regularizer")]
@@ -183,7 +184,7 @@ def inside(env_id: str, base: str, variant: str) -> dict[str, float]:
             start = time.perf_counter()
             result = function(first, *args)
             times = segments[id(owner_of.get(id(first), first))]
-            times[name] = times.get(name, 0.0) + time.perf_counter() - start
+            times[name] += time.perf_counter() - start
             return result
         return call
     for (owner, name, part), (_, _, function) in zip(targets, originals):

@@ -210,7 +210,7 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "algorithm's, which runs beside it phase for phase (PK − base, ms per step; \"rest of the update\": the "
         "critic's targets, with SAC's K forward and that of TD3's target actor, and the target networks). The critic's step holds no PK work but "
         "the ψ fit, and the Adam step none but ψ's; what a segment holds beyond the parts above (autograd through the "
-        "prior and the regularizer, and the base's own work run slower beside PK's) is the difference of the two "
+        "prior and the regularizer, and any slowing of the base's own work beside PK's) is the difference of the two "
         "tables:",
         markdown(segments_table(results).map(lambda x: f"{x:.2f}")),
         "The same extra time split by differences between two of `step_profile.py`'s variants (each a difference of "

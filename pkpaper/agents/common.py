@@ -21,8 +21,8 @@ def seed_everything(seed: int) -> None:
 
 
 def adam(params, lr: float = 1e-3) -> torch.optim.Adam:
-    """Adam over `params` (tensors or parameter groups) in torch's fused form: one kernel per dtype and step,
-    where the default (foreach) form launches a dozen per dtype; the same update rule."""
+    """Adam over `params` (tensors or parameter groups) in torch's fused form (one kernel per dtype and step, where
+    the default foreach form launches one per operation of the update rule); the same update rule."""
     return torch.optim.Adam(params, lr=lr, fused=True)
 
 
