@@ -152,20 +152,25 @@ def jobs(quick: bool) -> list[Job]:
 
 
 def summarise(out: Path, quick: bool) -> None:
+    evaluations(jobs(quick), out, PREFIX).to_csv(Path(out) / "recipe_selection.csv", index=False, float_format="%.6g")
+
+
+def evaluations(runs: list[Job], out: Path, prefix: str) -> pd.DataFrame:
+    """Every evaluation of the finished `runs` under `out`, one row each: candidate (the job's variant less
+    `prefix`), env, algo, seed, step, return, balance rate ``completed``."""
     frames = []
-    for job in jobs(quick):
+    for job in runs:
         evals = load_log(job, runs_folder(out)).query("kind == 'eval'")
         frames.append(evals[["step", "return", "completed"]].assign(
-            candidate=job.variant.removeprefix(PREFIX), env=job.env_id, algo=job.algo, seed=job.seed))
-    table = pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed"]]
-    table.to_csv(Path(out) / "recipe_selection.csv", index=False, float_format="%.6g")
+            candidate=job.variant.removeprefix(prefix), env=job.env_id, algo=job.algo, seed=job.seed))
+    return pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed"]]
 
 
-def assess(table: pd.DataFrame) -> pd.DataFrame:
+def assess(table: pd.DataFrame, candidates: Mapping = CANDIDATES) -> pd.DataFrame:
     """Per candidate (rows of ``recipe_selection.csv``): the conditions of rule 1, how many fail,
-    and the score of rule 2, in :data:`CANDIDATES` order (candidates absent from `table` left out)."""
+    and the score of rule 2, in the order of `candidates` (those absent from `table` left out)."""
     rows = []
-    for name in [c for c in CANDIDATES if c in set(table["candidate"])]:
+    for name in [c for c in candidates if c in set(table["candidate"])]:
         runs = table[table["candidate"] == name]
         row = {"candidate": name}
         gains = []

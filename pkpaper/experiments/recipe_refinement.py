@@ -1,0 +1,78 @@
+"""A second round of the recipe's selection, on the current code: can a change to the selected recipe let the double
+pendulum's PK agents improve on their prior, not only keep it?
+
+The selection (:mod:`~pkpaper.experiments.recipe_selection`) chose ``fit-fastpsi-linear-bounded``. On its development
+seeds that recipe's double-pendulum runs gain one or two evaluation episodes (of five) in four of the five seeds by
+step 1 500 and hardly move after it; on the artifacts' seeds the ablation's ``recipe`` runs end level with their
+prior. Along the ablation's penalty strengths (:data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS`), only
+PK-TD3 at a tenth of the δu penalty rises above its prior's interval by 5 000 steps, and it falls below the prior
+− 0.1 on the way: in two of its five seeds the balance rate drops to 0 at step 1 500, after its first 500 updates.
+The question, stated before these runs: with the δu penalty at a tenth and 1 000 critic-only updates before the actor's
+first step (``critic_warmup``, so that the actor follows a critic fitted to the prior's data, not one of 500 updates),
+do both agents keep the prior and improve on it?
+
+Candidates (:data:`CANDIDATES`), each trained as the selection's on the same development tasks, seeds, budgets and
+evaluation (:data:`~pkpaper.experiments.recipe_selection.SEEDS` 100–104, CartPole 5 000 steps, the double pendulum
+8 000), on this code:
+
+* ``selected``: the selection's choice unchanged, rerun here as the reference: the selection's own runs predate the
+  evaluation starts of :mod:`pkpaper.seeding`, so their step-0 evaluations are of other starts;
+* ``warmup-weaker``: the δu penalty at a tenth (``residual_penalty`` 0.1) with 1 000 critic-only updates;
+* ``warmup-weaker-slowpsi``: the same with the RL gradient's step on ψ at a tenth of the actor's learning rate
+  (``psi_lr_scale`` 0.1), the ψ fit unchanged, since ψ's drift under Adam, which moves log ψ by about its learning
+  rate per update whatever the gradient's size, is what felled the prior in the selection's ``trust`` runs.
+
+The rule (:func:`choose`), stated before the runs: rule 1 (admissibility) and rule 2 (the score) of the selection,
+computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs alone; the admissible candidate with
+the highest score replaces the selected recipe, ties and a field with none admissible keeping ``selected``.
+
+Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from pkpaper.experiments import recipe_selection
+from pkpaper.runner import Job
+
+SELECTED = recipe_selection.CANDIDATES["fit-fastpsi-linear-bounded"]
+"""The selection's choice, every field it sets spelt out."""
+
+CANDIDATES = {
+    "selected": SELECTED,
+    "warmup-weaker": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000},
+    "warmup-weaker-slowpsi": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "psi_lr_scale": 0.1},
+}
+"""Candidate name → its whole recipe; ``selected`` first, so that it wins ties."""
+
+PREFIX = "refine-"
+"""Job variants are ``refine-<candidate>``."""
+
+
+def jobs(quick: bool) -> list[Job]:
+    if quick:
+        return []
+    return [Job(job.env_id, job.algo, job.seed, job.steps, config=config, eval_every=job.eval_every,
+                eval_episodes=job.eval_episodes, variant=PREFIX + name)
+            for name, config in CANDIDATES.items()
+            for job in recipe_selection.jobs(quick=False) if job.variant == recipe_selection.PREFIX + "stored"]
+
+
+def summarise(out: Path, quick: bool) -> None:
+    if quick:
+        return
+    recipe_selection.evaluations(jobs(quick), out, PREFIX).to_csv(Path(out) / "recipe_refinement.csv", index=False,
+                                                                  float_format="%.6g")
+
+
+def choose(table: pd.DataFrame) -> str:
+    """The candidate the rule picks (module docstring) from the rows of ``recipe_refinement.csv``."""
+    assessed = recipe_selection.assess(table, CANDIDATES)
+    admissible = assessed[assessed["failed"] == 0]
+    if admissible.empty:
+        return "selected"
+    score = admissible["score"].round(9)  # ties up to rounding go to the earlier candidate
+    return str(score.idxmax())
