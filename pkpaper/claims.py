@@ -20,8 +20,8 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
-                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_selection,
-                                 sb3_baselines, stored_runs)
+                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_refinement,
+                                 recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS
@@ -553,6 +553,20 @@ def action_variation(steps: pd.DataFrame, start: str = "lower") -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 # the studies beyond the paper
 
+def _rule_cells(row: pd.Series) -> dict:
+    """One candidate's cells of the selection's rule from a row of
+    :func:`~pkpaper.experiments.recipe_selection.assess`: per agent CartPole's seeds reaching 475 and the double
+    pendulum's prior → lowest IQM balance rate (gain)."""
+    cells = {}
+    for algo in recipe_selection.ALGORITHMS:
+        label = algo.upper()
+        cells[f"{label} CartPole ≥ 475"] = row[f"{algo} CartPole 475"]
+        cells[f"{label} double pendulum: prior → lowest (gain)"] = (
+            f"{share(row[f'{algo} prior balance'])} → {share(row[f'{algo} lowest balance'])} "
+            f"({row[f'{algo} gain']:+.2f})" if pd.notna(row[f"{algo} prior balance"]) else "not run")
+    return cells
+
+
 def selection_table(table: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame:
     """The recipe selection's rule per candidate (``recipe_selection.csv``): CartPole's seeds reaching
     475, the double pendulum's prior, lowest and scored IQM balance rates, failed conditions, score,
@@ -563,16 +577,38 @@ def selection_table(table: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame
     gaps = recipe_selection.weak_prior_gaps(pendulum)
     rows = {}
     for name, row in assessed.iterrows():
-        cells = {}
-        for algo in recipe_selection.ALGORITHMS:
-            label = algo.upper()
-            cells[f"{label} CartPole ≥ 475"] = row[f"{algo} CartPole 475"]
-            cells[f"{label} double pendulum: prior → lowest (gain)"] = (
-                f"{share(row[f'{algo} prior balance'])} → {share(row[f'{algo} lowest balance'])} "
-                f"({row[f'{algo} gain']:+.2f})" if pd.notna(row[f"{algo} prior balance"]) else "not run")
+        cells = _rule_cells(row)
         cells["failed conditions"] = int(row["failed"])
         cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
         cells["Pendulum-v1: PK − base (rule 5)"] = f"{gaps[name]:+.0f}" if name in gaps.index else ""
+        cells["chosen"] = "**yes**" if name == chosen else ""
+        rows[name] = cells
+    return pd.DataFrame(rows).T
+
+
+def refinement_table(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """The selection's second round per candidate (``recipe_refinement.csv``): the cells of the selection's rule, and
+    per agent the claims table's test of improving on the prior (the double pendulum's IQM balance rate and return at
+    step `by` above the upper ends of the prior's 95 % intervals, :func:`idp_improvement`); failed conditions, score,
+    and which candidate the refinement's rule chose."""
+    assessed = recipe_selection.assess(table, recipe_refinement.CANDIDATES)
+    chosen = recipe_refinement.choose(table)
+    pendulum = table[table["env"] == DOUBLE_PENDULUM]
+    logs = pendulum.assign(kind="eval", algo=pendulum["candidate"] + " " + pendulum["algo"], label="")
+    tests = idp_improvement(logs, by, names=sorted(set(logs["algo"])))
+    rows = {}
+    for name, row in assessed.iterrows():
+        cells = _rule_cells(row)
+        for algo in recipe_selection.ALGORITHMS:
+            test = tests.loc[f"{name} {algo}"] if f"{name} {algo}" in tests.index else None
+            above = test is not None and (test["at return"] > test["prior return high"]
+                                          and test["at balance"] > test["prior balance high"])
+            cells[f"{algo.upper()} at {thousands(by)}: balance, return"] = (
+                "not run" if test is None else
+                f"{share(test['at balance'])}, {test['at return']:.0f} ({'above' if above else 'not above'} the prior's "
+                f"{share(test['prior balance high'])}, {test['prior return high']:.0f})")
+        cells["failed conditions"] = int(row["failed"])
+        cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
         cells["chosen"] = "**yes**" if name == chosen else ""
         rows[name] = cells
     return pd.DataFrame(rows).T
@@ -584,6 +620,24 @@ def selection_verdict(table: pd.DataFrame) -> str:
     chosen = table.index[table["chosen"] != ""][0]
     return (f"Candidates meeting every condition: {', '.join(admissible) if admissible else 'none'}; the rule chose "
             f"`{chosen}`" + ("." if admissible else f", with {table.loc[chosen, 'failed conditions']} failed conditions."))
+
+
+def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``recipe_refinement`` from :func:`load_all`'s `tables`; one sentence saying
+    the summary is not stored where it is not."""
+    head = ("The selection's second round on the current code (`pkpaper/experiments/recipe_refinement.py`, which states "
+            "its question, candidates and rule before its runs): the selected recipe rerun as the reference beside "
+            "changes to it, on the same development tasks, seeds, budgets and evaluation; a candidate replaces the "
+            "selected recipe only if it meets rule 1 and scores higher. Beside the rule's cells, each agent's test of the "
+            f"claims table at {thousands(IMPROVEMENT_STEP)} steps (IQM balance rate and return above the upper ends of "
+            "the prior's 95 % intervals):")
+    if "refinement" not in tables:
+        return [head.removesuffix(":") + ". Its summary `recipe_refinement.csv` is not stored yet (`make studies` "
+                "trains its runs and writes it)."]
+    table = tables["refinement"]
+    chosen = table.index[table["chosen"] != ""][0]
+    return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + (
+        ": the selected recipe stays the defaults." if chosen == "selected" else ", which is now the recipe's defaults.")]
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
@@ -1173,6 +1227,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["pendulum_runs"] = load_table("pendulum_validation.csv", data)
     tables["pendulum"] = pendulum_table(tables["pendulum_runs"])
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
+    if (Path(data) / "recipe_refinement.csv").exists():  # a study whose runs may be still to come: its section says so
+        tables["refinement"] = refinement_table(load_table("recipe_refinement.csv", data))
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so
@@ -1292,6 +1348,7 @@ def render_results(data: Path = DATA) -> str:
         "the recipe's defaults.",
         markdown(t["selection"]),
         selection_verdict(t["selection"]),
+        *refinement_section(t),
         "## Ablation of the recipe",
         "`notebooks/05_pk_ablation.ipynb`, `figures/pk_ablation.png` (curves) and `figures/pk_ablation_summary.png` "
         "(every variant); settings in `pkpaper/experiments/pk_ablation.py`. Per variant, IQMs over "

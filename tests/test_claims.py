@@ -170,6 +170,27 @@ def test_idp_improvement_reads_the_prior_the_target_step_and_the_lowest_evaluati
     assert row["lowest balance"] == pytest.approx(stats.trim_mean(balance[10_000], 0.25))
 
 
+def test_refinement_table_tests_each_candidate_against_its_own_prior_by_hand():
+    """Rows of recipe_refinement.csv, five seeds alike (so every interval is a point): ``selected`` keeps the prior
+    (⅗ of the episodes, return −6 000, at every step), ``warmup-weaker`` balances every episode from step 500 on
+    (return −4 000); CartPole solved in every seed by both."""
+    from pkpaper.experiments import recipe_selection
+    rows = []
+    for candidate, later in (("selected", 0.6), ("warmup-weaker", 1.0)):
+        for algo in recipe_selection.ALGORITHMS:
+            for seed in recipe_selection.SEEDS:
+                rows += [{"candidate": candidate, "env": CARTPOLE, "algo": algo, "seed": seed, "step": 250,
+                          "return": 500.0, "completed": np.nan}]
+                rows += [{"candidate": candidate, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
+                          "return": -6000.0 if step == 0 else -6000.0 + 5000 * (later - 0.6),
+                          "completed": 0.6 if step == 0 else later} for step in (0, 500, 5000)]
+    table = claims.refinement_table(pd.DataFrame(rows))
+    assert table.loc["selected", "PK-SAC at 5 000: balance, return"] == "60 %, -6000 (not above the prior's 60 %, -6000)"
+    assert table.loc["warmup-weaker", "PK-TD3 at 5 000: balance, return"]== "100 %, -4000 (above the prior's 60 %, -6000)"
+    assert table.loc["warmup-weaker", "score"] == "+0.40" and table.loc["warmup-weaker", "chosen"] == "**yes**"
+    assert table.loc["selected", "chosen"] == "" and (table["failed conditions"] == 0).all()
+
+
 def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_hand():
     """Four starts: the prior balances 0.75 of them; the exact LQR falls from one, against the rail."""
     priors = pd.DataFrame([{"env": DOUBLE_PENDULUM, "condition": "task", "squashed_balanced": 0.75},

@@ -1,4 +1,5 @@
-"""The recipe selection rule (pkpaper.experiments.recipe_selection) on hand-made evaluation tables."""
+"""The recipe selection rule (pkpaper.experiments.recipe_selection) and its second round's
+(pkpaper.experiments.recipe_refinement) on hand-made evaluation tables."""
 
 import dataclasses
 
@@ -7,6 +8,7 @@ import pytest
 from scipy.stats import trim_mean
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import recipe_refinement as refinement
 from pkpaper.experiments import recipe_selection as selection
 from pkpaper.paths import DATA
 from pkpaper.recipe import Recipe
@@ -97,8 +99,44 @@ def test_a_run_is_matched_to_the_candidate_of_its_recorded_recipe():
     assert selection.candidate_of(None) == ""
 
 
-def test_the_recipes_defaults_are_the_candidate_the_rule_chooses_on_the_stored_runs():
+def test_the_refinement_replaces_the_selected_recipe_only_with_an_admissible_candidate_that_scores_higher():
+    keeps = {0: 0.6, 500: 0.6, 5000: 0.8, 8000: 0.8}                                   # gain 0.2
+    improves = {0: 0.6, 500: 0.6, 5000: 1.0, 8000: 1.0}                                # gain 0.4
+    falls = {0: 0.6, 1500: 0.4, 5000: 1.0, 8000: 1.0}                                  # 0.2 below the prior
+    assert refinement.choose(pd.DataFrame(runs("selected", SOLVED, keeps) + runs("warmup-weaker", SOLVED, improves)
+                                          + runs("warmup-weaker-slowpsi", SOLVED, keeps))) == "warmup-weaker"
+    assert refinement.choose(pd.DataFrame(runs("selected", SOLVED, keeps) + runs("warmup-weaker", SOLVED, falls)
+                                          + runs("warmup-weaker-slowpsi", ONE_SHORT, improves))) == "selected"
+    assert refinement.choose(pd.DataFrame(runs("selected", SOLVED, improves)
+                                          + runs("warmup-weaker", SOLVED, improves))) == "selected"  # a tie
+    assert refinement.choose(pd.DataFrame(runs("selected", ONE_SHORT, keeps)
+                                          + runs("warmup-weaker", SOLVED, falls))) == "selected"  # none admissible
+
+
+def test_the_refinement_changes_the_selected_recipe_in_the_fields_it_names_only():
+    assert refinement.CANDIDATES["selected"] == selection.CANDIDATES["fit-fastpsi-linear-bounded"]
+    for name, config in refinement.CANDIDATES.items():
+        changed = {field for field, value in config.items() if value != refinement.SELECTED[field]}
+        assert changed == {"selected": set(), "warmup-weaker": {"residual_penalty", "critic_warmup"},
+                           "warmup-weaker-slowpsi": {"residual_penalty", "critic_warmup", "psi_lr_scale"}}[name]
+    jobs = refinement.jobs(quick=False)
+    assert len(jobs) == len(refinement.CANDIDATES) * len(selection.SEEDS) * len(selection.ALGORITHMS) * len(selection.STEPS)
+    assert {(job.env_id, job.steps, job.eval_every, job.eval_episodes) for job in jobs} == {
+        (env, steps, selection.EVAL_EVERY[env], selection.EVAL_EPISODES) for env, steps in selection.STEPS.items()}
+
+
+def chosen_recipe() -> dict:
+    """The recipe the stored runs choose: the refinement's choice once all its runs are summarised, else the
+    selection's."""
     table, pendulum = (pd.read_csv(DATA / name) for name in ("recipe_selection.csv", "pendulum_validation.csv"))
-    chosen = selection.CANDIDATES[selection.choose(table, pendulum)]
-    defaults = dataclasses.asdict(Recipe())
+    refined = DATA / "recipe_refinement.csv"
+    if refined.exists():
+        rows = pd.read_csv(refined)
+        if len(rows.groupby(["candidate", "env", "algo", "seed"])) == len(refinement.jobs(quick=False)):
+            return refinement.CANDIDATES[refinement.choose(rows)]
+    return selection.CANDIDATES[selection.choose(table, pendulum)]
+
+
+def test_the_recipes_defaults_are_the_candidate_the_rules_choose_on_the_stored_runs():
+    chosen, defaults = chosen_recipe(), dataclasses.asdict(Recipe())
     assert {field: defaults[field] for field in chosen} == chosen
