@@ -636,8 +636,11 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
                 "trains its runs and writes it)."]
     table = tables["refinement"]
     chosen = table.index[table["chosen"] != ""][0]
+    selected = tables["selection"].index[tables["selection"]["chosen"] != ""][0]
     return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + (
-        ": the selected recipe stays the defaults." if chosen == "selected" else ", which is now the recipe's defaults.")]
+        ": the selected recipe stays the defaults." if chosen == "selected" else ", which is now the recipe's defaults.")
+        + f" Rerun on this code and its evaluation starts, the selected recipe (`{selected}`) scores "
+        f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}."]
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
