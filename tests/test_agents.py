@@ -1,5 +1,7 @@
 """Off-policy agents: determinism, bootstrapping on truncation, PK and MLP actors through one loop."""
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
@@ -135,3 +137,16 @@ def test_truncation_is_bootstrapped_termination_is_not(env_id, max_steps, expect
                      eval_episodes=1, progress=False)
     flags = np.concatenate(agent.done_flags)
     assert flags.any() == expect_terminal
+
+
+def test_cut_at_horizon_truncates_training_episodes_at_the_discounts_horizon_and_bootstraps_through_the_cut():
+    """Pendulum-v1 never terminates and its own limit is 200 steps: with γ = 0.9 every training episode lasts
+    1/(1 − 0.9) = 10 steps, no replayed transition is terminal, and the evaluation episodes keep their 200."""
+    env = gym.make("Pendulum-v1")
+    agent = RecordingAgent(env.action_space)
+    agent.config = SACConfig(**{**dataclasses.asdict(agent.config), "gamma": 0.9, "cut_at_horizon": True})
+    log = train_off_policy(agent, env, gym.make("Pendulum-v1"), 200, seed=0, eval_every=100, eval_episodes=1,
+                           progress=False)
+    assert (log.loc[log["kind"] == "train", "length"] == 10).all() and (log["kind"] == "train").sum() == 20
+    assert (log.loc[log["kind"] == "eval", "length"] == 200).all()
+    assert not np.concatenate(agent.done_flags).any()

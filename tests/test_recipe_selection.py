@@ -116,9 +116,10 @@ def test_the_refinement_replaces_the_selected_recipe_only_with_an_admissible_can
 def test_the_refinement_changes_the_selected_recipe_in_the_fields_it_names_only():
     assert refinement.CANDIDATES["selected"] == selection.CANDIDATES["fit-fastpsi-linear-bounded"]
     for name, config in refinement.CANDIDATES.items():
-        changed = {field for field, value in config.items() if value != refinement.SELECTED[field]}
-        assert changed == {"selected": set(), "warmup-weaker": {"residual_penalty", "critic_warmup"},
-                           "warmup-weaker-slowpsi": {"residual_penalty", "critic_warmup", "psi_lr_scale"}}[name]
+        changed = {field for field, value in config.items() if value != refinement.SELECTED.get(field)}
+        weaker = {"residual_penalty", "critic_warmup"}
+        assert changed == {"selected": set(), "warmup-weaker": weaker, "warmup-weaker-slowpsi": weaker | {"psi_lr_scale"},
+                           "horizon": {"cut_at_horizon"}, "horizon-warmup-weaker": weaker | {"cut_at_horizon"}}[name]
     jobs = refinement.jobs(quick=False)
     assert len(jobs) == len(refinement.CANDIDATES) * len(selection.SEEDS) * len(selection.ALGORITHMS) * len(selection.STEPS)
     assert {(job.env_id, job.steps, job.eval_every, job.eval_episodes) for job in jobs} == {

@@ -45,6 +45,11 @@ class OffPolicyConfig:
     """Steps between update phases; each phase makes this many updates (ratio 1)."""
     hidden: tuple[int, ...] = (256, 256)
     """Hidden layer sizes of the critics (and of the default MLP actor)."""
+    cut_at_horizon: bool = False
+    """Cut training episodes at the discount's horizon, 1/(1 − gamma) steps rounded (a truncation: the critics
+    bootstrap through the cut, so the values they learn are those of the uncut task), so that a policy that rarely
+    fails still starts many episodes, and the replay data hold many initial states; evaluation episodes are never
+    cut."""
 
     def __post_init__(self):
         validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
@@ -117,6 +122,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
+    cut = round(1 / (1 - config.gamma)) if config.cut_at_horizon else None
     for step in tqdm(range(1, total_steps + 1), disable=not progress, desc=type(agent).__name__, mininterval=1.0):
         action = env.action_space.sample() if step <= config.start_steps else agent.act(obs, deterministic=False)
         next_obs, reward, terminated, truncated, _ = env.step(action)
@@ -124,7 +130,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
         episode_return += float(reward)
         episode_length += 1
         obs = next_obs
-        if terminated or truncated:
+        if terminated or truncated or episode_length == cut:
             log.episode(step, episode_return, episode_length)
             obs, _ = env.reset()
             episode_return, episode_length = 0.0, 0

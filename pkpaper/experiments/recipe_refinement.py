@@ -22,9 +22,21 @@ evaluation (:data:`~pkpaper.experiments.recipe_selection.SEEDS` 100–104, CartP
   (``psi_lr_scale`` 0.1), the ψ fit unchanged, since ψ's drift under Adam, which moves log ψ by about its learning
   rate per update whatever the gradient's size, is what felled the prior in the selection's ``trust`` runs.
 
-The rule (:func:`choose`), stated before the runs: rule 1 (admissibility) and rule 2 (the score) of the selection,
-computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs alone; the admissible candidate with
-the highest score replaces the selected recipe, ties and a field with none admissible keeping ``selected``.
+A second set of candidates, added after the first three's runs had kept ``selected``. The exact-parameter LQR's falls
+from the double pendulum's training starts come within 15–26 steps, every one against the rail
+(``lqr_baselines.csv``), so what decides a fall is the first second or so of an episode; yet an agent that balances
+starts a new episode only every 1 000 steps, and the PK agents of Fig. 3b finish about 8 training episodes by step
+5 000 (results.md, "What each agent had to learn from"). The question, stated before their runs: with training
+episodes cut at the discount's horizon (``cut_at_horizon``: 100 steps at γ = 0.99; the critics bootstrap through the
+cut), so that the replay data hold ten times as many starts, do both agents improve on the prior and keep it?
+
+* ``horizon``: ``selected`` with its training episodes cut at the horizon;
+* ``horizon-warmup-weaker``: ``warmup-weaker`` with its training episodes cut at the horizon.
+
+The rule (:func:`choose`), stated before the first runs and unchanged for the second set: rule 1 (admissibility) and
+rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs
+alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
+admissible keeping ``selected``.
 
 Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``.
 """
@@ -45,8 +57,11 @@ CANDIDATES = {
     "selected": SELECTED,
     "warmup-weaker": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000},
     "warmup-weaker-slowpsi": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "psi_lr_scale": 0.1},
+    "horizon": {**SELECTED, "cut_at_horizon": True},
+    "horizon-warmup-weaker": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "cut_at_horizon": True},
 }
-"""Candidate name → its whole recipe; ``selected`` first, so that it wins ties."""
+"""Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
+(:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
 
 PREFIX = "refine-"
 """Job variants are ``refine-<candidate>``."""
