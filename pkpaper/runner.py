@@ -278,10 +278,11 @@ def _version(name: str) -> str | None:
         return None
 
 
-TRAINING_CODE_SINCE = "5963a931b173a980b266d6e30f3e65e96e7fbf1f"
-"""The commit that made today's evaluation and seeding (``pkpaper.seeding``), from which the one rerun of issues #23
-and #24 descends: a stored run trained at a commit that does not descend from it is of older code
-(:func:`trained_since`). ``tools/stored_run_check.py`` retrains stored runs at HEAD and compares them bit for bit."""
+TRAINING_CODE_SINCE = "933a8422299e3bb56350374fd26f29c5dd71fbbb"
+"""The last commit that changed a run's floating-point path (issue #23: fused Adam, the control law as one affine map
+in the observation's dtype), from which the one rerun of issue #24 descends: a stored run trained at a commit that does
+not descend from it is of older code (:func:`trained_since`). ``tools/stored_run_check.py`` retrains stored runs at
+HEAD and compares them bit for bit."""
 
 
 def trained_since(commit: str, since: str = TRAINING_CODE_SINCE) -> bool:
