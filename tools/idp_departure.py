@@ -7,10 +7,15 @@ PK-TD3 with the recipe and as printed), rolls out each run's final actor, determ
 of its logged evaluations). Per episode it records whether each stayed up for the whole episode, whether the actor's
 cart touched the rail, and the actor's departure from the prior: (a − a_prior(s)) / σ on the states s the actor
 visits, σ the exploration scale that the run's seed calibrated with the recipe (``exploration_calibration`` of its
-PK-TD3 run's JSON), as a root mean square over the episode and over its first :data:`EARLY` steps.
+PK-TD3 run's JSON), as a root mean square over the episode and over its first :data:`EARLY` steps; and the direction
+of that departure against the rail-aware LQR's (:data:`pkpaper.tasks.IDP_RAIL_AWARE` at the true ψ, the one
+classical controller that balances Table I's starts, ``lqr_baselines.csv``) on the same states, as the cosine of the
+two departures over the first :data:`EARLY` steps (1: the actor departs from the prior as the rail-aware LQR would).
+The rail-aware LQR's own episodes from the same starts are recorded too.
 
 Usage: ``python tools/idp_departure.py``; writes ``tools/results/idp_departure.csv`` and prints, per agent, how often
-it balances the starts from which the prior falls and from which it stays up, and its median departure on each.
+it balances the starts from which the prior falls and from which it stays up, its median departure and the median
+cosine on each, and how often the rail-aware LQR and the prior balance the starts.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from pkpaper.experiments import idp_curves
 from pkpaper.lqr import LQRPolicy
 from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import load_agent
-from pkpaper.tasks import TASKS
+from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 
 AGENTS = ("pk-sac", "pk-td3", "pk-sac-paper", "pk-td3-paper")
 """Run names of the Fig. 3b runs whose final actors are rolled out."""
@@ -39,21 +44,22 @@ starts come within 26 steps, ``lqr_baselines.csv``)."""
 RESULTS = Path(__file__).parent / "results" / "idp_departure.csv"
 
 
-def rollout(policy, env, start: int, prior: LQRPolicy | None = None) -> dict:
-    """One deterministic episode of `policy` from reset seed `start`; with `prior`, its departure from the prior's
-    action on the visited states (in action units, divided by σ later)."""
+def rollout(policy, env, start: int, prior: LQRPolicy | None = None, reference: LQRPolicy | None = None) -> dict:
+    """One deterministic episode of `policy` from reset seed `start`; with `prior` and `reference`, the departures
+    of its action and of the reference's from the prior's action on the states it visits (action units)."""
     obs, _ = env.reset(seed=start)
-    departures, rail, fell, length, done = [], False, False, 0, False
+    departures, references, rail, fell, length, done = [], [], False, False, 0, False
     while not done:
         action = policy(obs)
         if prior is not None:
-            departures.append(float(np.abs(np.asarray(action, dtype=np.float64) - prior(obs)).max()))
+            departures.append(float(np.asarray(action, dtype=np.float64)[0] - prior(obs)[0]))
+            references.append(float(reference(obs)[0] - prior(obs)[0]))
         obs, _, terminated, truncated, info = env.step(action)
         rail |= bool(info.get("rail_hit", False))
         fell |= bool(info.get("fallen", False))
         length, done = length + 1, terminated or truncated
     return {"balanced": not fell and length == env.spec.max_episode_steps, "rail": rail,
-            "departures": np.asarray(departures)}
+            "departures": np.asarray(departures), "references": np.asarray(references)}
 
 
 def main() -> None:
@@ -63,20 +69,25 @@ def main() -> None:
     for seed in idp_curves.SEEDS:
         env = jobs[("pk-td3", seed)].make_env()
         prior = LQRPolicy(task.controller(), env.action_space.low, env.action_space.high, "tanh")
+        rail_aware = LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), env.action_space.low, env.action_space.high)
         record = json.loads(jobs[("pk-td3", seed)].stem(runs_folder(DATA)).with_suffix(".json").read_text())
         sigma = record["exploration_calibration"]["sigma"]
         starts = seeding.episode_seeds(seeding.EVALUATION, seed, STARTS)
         prior_balanced = [rollout(prior, env, start)["balanced"] for start in starts]
+        rail_aware_balanced = [rollout(rail_aware, env, start)["balanced"] for start in starts]
         for name in AGENTS:
             agent = load_agent(jobs[(name, seed)], runs_folder(DATA))
             for episode, start in enumerate(starts):
-                result = rollout(lambda obs: agent.act(obs, deterministic=True), env, start, prior)
-                d = result["departures"] / sigma
+                result = rollout(lambda obs: agent.act(obs, deterministic=True), env, start, prior, rail_aware)
+                d, r = np.abs(result["departures"]) / sigma, result["references"][:EARLY]
+                early = result["departures"][:EARLY]
                 rows.append({"seed": seed, "agent": name, "episode": episode, "start": start, "sigma": sigma,
-                             "prior_balanced": prior_balanced[episode], "balanced": result["balanced"],
+                             "prior_balanced": prior_balanced[episode],
+                             "rail_aware_balanced": rail_aware_balanced[episode], "balanced": result["balanced"],
                              "rail": result["rail"], "departure_rms": float(np.sqrt(np.mean(d**2))),
                              "departure_rms_early": float(np.sqrt(np.mean(d[:EARLY] ** 2))),
-                             "departure_max": float(d.max())})
+                             "departure_max": float(d.max()),
+                             "cosine_to_rail_aware": float(early @ r / (np.linalg.norm(early) * np.linalg.norm(r)))})
         env.close()
     table = pd.DataFrame(rows)
     RESULTS.parent.mkdir(exist_ok=True)
@@ -86,7 +97,10 @@ def main() -> None:
             print(f"{name}, starts the prior {'balances' if prior_up else 'falls from'} ({len(part)}): balanced "
                   f"{part['balanced'].mean():.0%}, rail {part['rail'].mean():.0%}, median departure "
                   f"{part['departure_rms_early'].median():.2f} σ over the first {EARLY} steps, "
-                  f"{part['departure_rms'].median():.2f} σ over the episode")
+                  f"{part['departure_rms'].median():.2f} σ over the episode, median cosine to the rail-aware LQR's "
+                  f"departure {part['cosine_to_rail_aware'].median():+.2f}")
+    print(f"the rail-aware LQR balances {table.groupby(['seed', 'episode'])['rail_aware_balanced'].first().mean():.0%} "
+          f"of the starts, the prior {table.groupby(['seed', 'episode'])['prior_balanced'].first().mean():.0%}")
 
 
 if __name__ == "__main__":
