@@ -43,6 +43,7 @@ Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -70,9 +71,7 @@ PREFIX = "refine-"
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return []
-    return [Job(job.env_id, job.algo, job.seed, job.steps, config=config, eval_every=job.eval_every,
-                eval_episodes=job.eval_episodes, variant=PREFIX + name)
-            for name, config in CANDIDATES.items()
+    return [replace(job, config=config, variant=PREFIX + name) for name, config in CANDIDATES.items()
             for job in recipe_selection.jobs(quick=False) if job.variant == recipe_selection.PREFIX + "stored"]
 
 
