@@ -1,12 +1,11 @@
 """A second round of the recipe's selection, on the current code: can a change to the selected recipe let the double
 pendulum's PK agents improve on their prior, not only keep it?
 
-The selection (:mod:`~pkpaper.experiments.recipe_selection`) chose ``fit-fastpsi-linear-bounded``. On its development
-seeds that recipe's double-pendulum runs gain one or two evaluation episodes (of five) in four of the five seeds by
-step 1 500 and hardly move after it; on the artifacts' seeds the ablation's ``recipe`` runs end level with their
-prior. Along the ablation's penalty strengths (:data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS`), only
-PK-TD3 at a tenth of the δu penalty rises above its prior's interval by 5 000 steps, and it falls below the prior
-− 0.1 on the way: in two of its five seeds the balance rate drops to 0 at step 1 500, after its first 500 updates.
+The selection (:mod:`~pkpaper.experiments.recipe_selection`) chose ``fit-fastpsi-linear-bounded``, whose
+double-pendulum runs keep the prior without rising above it (results.md, "The paper's claims"). Along the ablation's
+penalty strengths (:data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS`), the one agent that rises above its
+prior's interval does so at a tenth of the δu penalty, and falls below the prior − 0.1 on the way, right after its
+first updates (results.md, "Ablation of the recipe", and those runs' logs).
 The question, stated before these runs: with the δu penalty at a tenth and 1 000 critic-only updates before the actor's
 first step (``critic_warmup``, so that the actor follows a critic fitted to the prior's data, not one of 500 updates),
 do both agents keep the prior and improve on it?
@@ -23,12 +22,12 @@ evaluation (:data:`~pkpaper.experiments.recipe_selection.SEEDS` 100–104, CartP
   rate per update whatever the gradient's size, is what felled the prior in the selection's ``trust`` runs.
 
 A second set of candidates, added after the first three's runs had kept ``selected``. The exact-parameter LQR's falls
-from the double pendulum's training starts come within 15–26 steps, every one against the rail
-(``lqr_baselines.csv``), so what decides a fall is the first second or so of an episode; yet an agent that balances
-starts a new episode only every 1 000 steps, and the PK agents of Fig. 3b finish about 8 training episodes by step
-5 000 (results.md, "What each agent had to learn from"). The question, stated before their runs: with training
+from the double pendulum's training starts come early in an episode, against the rail (``lqr_baselines.csv``), so what
+decides a fall is an episode's first steps; yet an agent that balances starts a new episode only once per episode
+limit, and the PK agents of Fig. 3b finish few training episodes (results.md, "What each agent had to learn from").
+The question, stated before their runs: with training
 episodes cut at the discount's horizon (``cut_at_horizon``: 100 steps at γ = 0.99; the critics bootstrap through the
-cut), so that the replay data hold ten times as many starts, do both agents improve on the prior and keep it?
+cut), so that the replay data hold many more starts, do both agents improve on the prior and keep it?
 
 * ``horizon``: ``selected`` with its training episodes cut at the horizon;
 * ``horizon-warmup-weaker``: ``warmup-weaker`` with its training episodes cut at the horizon.
