@@ -27,7 +27,7 @@ from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import TRAINING_CODE_SINCE, Job
-from pkpaper.stats import (first_step_reaching, improvement, iqm, iqm_curves, iqm_interval, steps_to_threshold,
+from pkpaper.stats import (first_step_reaching, improvement, improvement_interval, iqm, iqm_curves, iqm_interval, steps_to_threshold,
                            total_variation)
 from pkpaper.tasks import TASKS
 
@@ -512,6 +512,24 @@ def mecanum_table(costs: pd.DataFrame) -> pd.DataFrame:
     table = pd.DataFrame(rows).T
     table.index.name = "start"
     return table
+
+
+def mecanum_improvement_intervals(episodes: pd.DataFrame, labels: dict[str, str] = mecanum_tracking.LABELS) -> pd.DataFrame:
+    """Per start and PK-SAC variant (with the recipe, as printed): Table III's improvement over SAC with its 95 %
+    bootstrap interval over seeds (:func:`~pkpaper.stats.improvement_interval`), and the paper's, so that a reader
+    sees whether five seeds decide the claim either way."""
+    labelled = episodes.assign(label=episodes["policy"].map(labels))
+    paper = mecanum_tracking.PAPER
+    rows = []
+    for start in ("upper", "lower"):
+        at = labelled[labelled["start"] == start]
+        sac = at.loc[at["label"] == "SAC", "cost"].to_numpy()
+        for label in ("PK-SAC", "PK-SAC (as printed)"):
+            point, low, high = improvement_interval(at.loc[at["label"] == label, "cost"].to_numpy(), sac)
+            rows.append({"start": start, "agent": label, "improvement over SAC": f"{point:.1f} %",
+                         "95 % interval": f"[{low:.1f} %, {high:.1f} %]",
+                         "paper": f"{improvement(paper.loc[start, 'PK-SAC'], paper.loc[start, 'SAC']):.1f} %"})
+    return pd.DataFrame(rows)
 
 
 def mecanum_parts_table(tracking: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
@@ -1207,6 +1225,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "idp_residual_share": residual_share(idp_logs),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
+              "mecanum_intervals": mecanum_improvement_intervals(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
               "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
                                                    load_table("mecanum_parts.csv", data)),
@@ -1335,6 +1354,9 @@ def render_results(data: Path = DATA) -> str:
         "that no policy saw in training ([environments.md](environments.md)). Tracking cost, lower is better (mean ± "
         "std over seeds).",
         markdown(mecanum_table(t["mecanum"]).T),
+        "The improvement over SAC with its 95 % bootstrap interval over seeds (PK-SAC's and SAC's seeds resampled apart; "
+        "the claims table tests the point estimate, as the paper's Table III compares means):",
+        markdown(t["mecanum_intervals"], index=False),
         "Action smoothness from the lower start (total variation per episode, mean and std over seeds):",
         markdown(t["variation"].map(lambda x: f"{x:.2f}")),
         "The recipe's two weak-prior parts on this held-out task (`pkpaper/experiments/mecanum_parts.py`; a measurement "

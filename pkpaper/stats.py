@@ -89,6 +89,29 @@ def improvement(cost, baseline_cost) -> float:
     return 100.0 * (baseline_cost - cost) / baseline_cost
 
 
+def improvement_interval(cost, baseline_cost, confidence: float = 0.95, resamples: int = 2000,
+                         seed: int = 0) -> tuple[float, float, float]:
+    """:func:`improvement` of the mean of `cost` over the mean of `baseline_cost` (one score per seed of each agent)
+    and its percentile bootstrap interval, each agent's seeds resampled apart (``scipy.stats.bootstrap`` with two
+    independent samples, as :func:`iqm_interval` stratifies).
+
+    Returns ``(improvement, low, high)`` in percent; seeded by `seed`."""
+    cost, baseline_cost = _finite(cost, "improvement_interval"), _finite(baseline_cost, "improvement_interval")
+    if cost.size < 2 or baseline_cost.size < 2:
+        raise ValueError("improvement_interval needs at least two seeds of each agent")
+    point = improvement(cost.mean(), baseline_cost.mean())
+    if np.all(cost == cost[0]) and np.all(baseline_cost == baseline_cost[0]):
+        return point, point, point
+
+    def statistic(ours, baseline, axis):
+        base = baseline.mean(axis=axis)
+        return 100.0 * (base - ours.mean(axis=axis)) / base
+
+    interval = stats.bootstrap((cost, baseline_cost), statistic, n_resamples=resamples, confidence_level=confidence,
+                               method="percentile", rng=np.random.default_rng(seed))
+    return point, float(interval.confidence_interval.low), float(interval.confidence_interval.high)
+
+
 def total_variation(signal) -> float:
     """Σ |a_{t+1} − a_t| of a 1-d signal (0 for fewer than two samples)."""
     signal = np.asarray(signal, dtype=np.float64)

@@ -82,6 +82,13 @@ def test_mecanum_improvement_and_variation_by_hand():
     assert table.loc["upper", "improvement (ours with the recipe)"] == "30.0 %"  # 70 against 100
     assert table.loc["lower", "improvement (ours with the recipe)"] == "50.0 %"  # 50 against 100
     assert table.loc["upper", "improvement (paper)"] == "27.3 %" and table.loc["lower", "improvement (paper)"] == "39.9 %"
+    second_seed = pd.DataFrame({"policy": "pk-sac-paper", "seed": 1, "start": ["upper", "lower"], "cost": [95, 98]})
+    intervals = claims.mecanum_improvement_intervals(pd.concat([episodes, second_seed])).set_index(["start", "agent"])
+    upper = intervals.loc[("upper", "PK-SAC")]
+    assert upper["improvement over SAC"] == "30.0 %" and upper["paper"] == "27.3 %"
+    # PK-SAC's resampled means lie in [60, 80] and SAC's are 100, so the interval lies within [20 %, 40 %]
+    low, high = (float(x.strip(" %")) for x in upper["95 % interval"].strip("[]").split(","))
+    assert 20.0 <= low < 30.0 < high <= 40.0
     steps = pd.DataFrame({"policy": ["sac"] * 3 + ["pk-sac"] * 3, "seed": 0, "start": "lower",
                           "dv": [0, 1, 0, 0, 0.5, 0.5], "domega": [0, 0, 0, 1, 1, 1]})
     variation = claims.action_variation(steps)

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
-from pkpaper.stats import (balance_rate, first_step_reaching, improvement, iqm, iqm_curves, iqm_interval,
+from pkpaper.stats import (balance_rate, first_step_reaching, improvement, improvement_interval, iqm, iqm_curves, iqm_interval,
                            steps_to_threshold, total_variation)
 
 
@@ -70,3 +70,21 @@ def test_improvement_total_variation_and_balance_rate():
     assert balance_rate([1000, 15, 1000, 999], 1000) == 0.5
     with pytest.raises(ValueError, match="at least one"):
         balance_rate([], 1000)
+
+
+def test_improvement_interval_lies_within_the_improvements_that_resampled_means_can_give():
+    # each resample's means lie in [50, 60] and [100, 120], so its improvement in [100·40/100, 100·70/120]
+    point, low, high = improvement_interval([50.0, 60.0], [100.0, 120.0])
+    assert point == pytest.approx(100 * (110 - 55) / 110)
+    assert 40.0 <= low <= point <= high <= 100 * 70 / 120
+    assert low < point < high
+
+
+def test_improvement_interval_spans_zero_where_the_seeds_overlap_and_is_a_point_where_none_vary():
+    _, low, high = improvement_interval([60.0, 220.0, 80.0, 210.0, 65.0], [190.0, 155.0, 90.0, 360.0, 150.0])
+    assert low < 0 < high
+    assert improvement_interval([50.0, 50.0], [100.0, 100.0]) == (50.0, 50.0, 50.0)
+    with pytest.raises(ValueError, match="two seeds"):
+        improvement_interval([50.0], [100.0, 90.0])
+    with pytest.raises(ValueError, match="improvement_interval"):
+        improvement_interval([50.0, np.nan], [100.0, 90.0])
