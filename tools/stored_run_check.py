@@ -1,9 +1,9 @@
 """Does each stored run still come out of the current code? For seed 0 of every (environment, run
-name) of the paper's artifacts, retrain the first few evaluations at HEAD on this machine (one torch
+name) of the paper's artifacts (or of the experiments named, e.g. a study), retrain the first few evaluations at HEAD on this machine (one torch
 thread, as the sweeps run) and compare the evaluation returns with the stored log, bit for bit.
 Usage::
 
-    python tools/stored_run_check.py [--seeds 0 1] [--runs ENV:NAME ...] [--data DIR] [--out CSV]
+    python tools/stored_run_check.py [--experiments NAME ...] [--seeds 0 1] [--runs ENV:NAME ...] [--data DIR] [--out CSV]
 
 writes tools/results/stored_run_check.csv (or `--out`): per run, its recorded commit and processor (runs
 from before processors were recorded say so) beside this machine's, the steps rerun,
@@ -27,9 +27,14 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper.experiments import EXPERIMENTS, sweep_order
+from pkpaper.experiments import EXPERIMENTS, STUDIES, sweep_order
 from pkpaper.paths import DATA, runs_folder
-from pkpaper.runner import cpu, run
+from pkpaper.runner import run
+
+try:
+    from pkpaper.runner import cpu
+except ImportError:  # run from a worktree of a commit older than the processor's record (see the docstring)
+    from platform import processor as cpu
 
 RESULTS = Path(__file__).resolve().parent / "results" / "stored_run_check.csv"
 
@@ -42,19 +47,21 @@ def prefix_steps(job) -> int:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--experiments", nargs="+", default=list(EXPERIMENTS), choices=EXPERIMENTS + STUDIES,
+                        help="whose runs (default: the paper's artifacts)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--runs", nargs="+", metavar="ENV:NAME", help="only these runs (default: every run)")
     parser.add_argument("--data", type=Path, default=DATA, help="the data folder whose stored runs are compared")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    jobs = [job for job in sweep_order(EXPERIMENTS)
+    jobs = [job for job in sweep_order(args.experiments)
             if job.seed in args.seeds and (args.runs is None or f"{job.env_id}:{job.name}" in args.runs)]
     unknown = set(args.runs or ()) - {f"{job.env_id}:{job.name}" for job in jobs}
     if unknown:
-        raise SystemExit(f"no run of the paper's artifacts with --seeds {args.seeds} is named {sorted(unknown)}")
+        raise SystemExit(f"no run of {args.experiments} with --seeds {args.seeds} is named {sorted(unknown)}")
     if not jobs:
-        raise SystemExit(f"no run of the paper's artifacts has --seeds {args.seeds}")
+        raise SystemExit(f"no run of {args.experiments} has --seeds {args.seeds}")
     rows, scratch, this_cpu = [], Path(tempfile.mkdtemp()), cpu()
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))
