@@ -517,7 +517,7 @@ def mecanum_table(costs: pd.DataFrame) -> pd.DataFrame:
 def mecanum_improvement_intervals(episodes: pd.DataFrame, labels: dict[str, str] = mecanum_tracking.LABELS) -> pd.DataFrame:
     """Per start and PK-SAC variant (with the recipe, as printed): Table III's improvement over SAC with its 95 %
     bootstrap interval over seeds (:func:`~pkpaper.stats.improvement_interval`), and the paper's, so that a reader
-    sees whether five seeds decide the claim either way."""
+    sees whether the seeds decide the claim either way."""
     labelled = episodes.assign(label=episodes["policy"].map(labels))
     paper = mecanum_tracking.PAPER
     rows = []
