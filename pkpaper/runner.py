@@ -55,6 +55,9 @@ Stable-Baselines3's SAC and TD3 with their defaults, ``pk-sb3-sac`` and ``pk-sb3
 :class:`pkpaper.sb3.PKSAC` and :class:`~pkpaper.sb3.PKTD3` (with the recipe; as printed, SB3's algorithm
 with :class:`~pkpaper.sb3.PKSACPolicy` or :class:`~pkpaper.sb3.PKTD3Policy`)."""
 
+SB3_BASES = ("sb3-sac", "sb3-td3")
+"""The base algorithms that are Stable-Baselines3's own (its SAC and TD3, whether or not a job wraps them as PK)."""
+
 _BASE = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "pg": (VPG, VPGConfig), "ppo": (PPO, PPOConfig),
          "sb3-sac": (SB3Agent.sac, SB3SACConfig), "sb3-td3": (SB3Agent.td3, SB3TD3Config)}
 _RECIPE_FIELDS = frozenset(f.name for f in dataclasses.fields(Recipe))
@@ -223,7 +226,7 @@ def build_agent(job: Job, env: gym.Env):
     agent_class, _ = _BASE[job.base_algo]
     config = job.hyperparameters()
     controller, recipe = (job.task.controller(), job.recipe()) if job.is_pk else (None, None)
-    if job.base_algo in ("sb3-sac", "sb3-td3"):
+    if job.base_algo in SB3_BASES:
         agent = agent_class(env, config, job.seed, controller, recipe)
         # the PK actor trains its own copy of the controller
         return agent, controller and agent.model.actor.controller.model.psi
@@ -283,6 +286,19 @@ TRAINING_CODE_SINCE = "933a8422299e3bb56350374fd26f29c5dd71fbbb"
 in the observation's dtype), from which the one rerun of issue #24 descends: a stored run trained at a commit that does
 not descend from it is of older code (:func:`trained_since`). ``tools/stored_run_check.py`` retrains stored runs at
 HEAD and compares them bit for bit."""
+
+
+SB3_OWN_CODE_SINCE = "a1dfaf3a995b1f829d42f3d506243d9e4ee7cd3e"
+"""Where the one rerun begins for Stable-Baselines3's own SAC and TD3 without a PK actor: :data:`TRAINING_CODE_SINCE`'s
+changes are our agents' optimiser and the PK actor's control law, neither on their path, so their runs of this commit or
+a descendant are of the final code. ``tools/stored_run_check.py --experiments`` retrains such runs at HEAD and, from a
+worktree, at this commit, to compare the two on one machine (``tools/README.md``)."""
+
+
+def training_code_since(job: Job) -> str:
+    """The commit whose descendants train `job`'s runs as the final code does: :data:`SB3_OWN_CODE_SINCE` for SB3's
+    own agents (:data:`SB3_BASES`, not PK), :data:`TRAINING_CODE_SINCE` for every other run."""
+    return SB3_OWN_CODE_SINCE if job.base_algo in SB3_BASES and not job.is_pk else TRAINING_CODE_SINCE
 
 
 def trained_since(commit: str, since: str = TRAINING_CODE_SINCE) -> bool:

@@ -264,9 +264,9 @@ def test_stored_runs_reads_the_runs_records(tmp_path):
     with pytest.raises(ValueError, match="needs the lines"):
         claims.write_stored_runs(tmp_path)
     begin, end = claims.STORED_RUNS_SECTION
-    (tmp_path / "README.md").write_text(f"head\n{begin}\nold\n{end}\ntail\n")
+    (tmp_path / "README.md").write_text(f"head\n{begin}\nstale table\n{end}\ntail\n")
     text = claims.write_stored_runs(tmp_path).read_text()
-    assert text.startswith(f"head\n{begin}\n| experiment") and text.endswith(f"{end}\ntail\n") and "old" not in text
+    assert text.startswith(f"head\n{begin}\n| experiment") and text.endswith(f"{end}\ntail\n") and "stale table" not in text
 
 
 def test_level_with_base_by_hand():

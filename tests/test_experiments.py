@@ -1,6 +1,7 @@
 """The experiment pipeline end to end in quick mode (train → summaries), resumability, and the
 result helpers the notebooks use."""
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -9,9 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pkpaper.experiments import EXPERIMENTS, STUDIES, cartpole_curves, reproduce, sweep_order
+from pkpaper.envs import CARTPOLE
+from pkpaper.experiments import EXPERIMENTS, STUDIES, cartpole_curves, older_code_runs, reproduce, sweep_order
 from pkpaper.paths import DATA, runs_folder
-from pkpaper.runner import TRAINING_CODE_SINCE
+from pkpaper.runner import SB3_OWN_CODE_SINCE, TRAINING_CODE_SINCE, Job
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +84,24 @@ def test_a_rerun_names_the_finished_runs_of_older_code_it_keeps(quick, tmp_path)
     record.write_text(json.dumps({**json.loads(record.read_text()), "commit": older}))
     with pytest.warns(UserWarning, match=f"1 finished runs .* older than {TRAINING_CODE_SINCE[:7]}"):
         reproduce(["cartpole_curves"], quick=True, out=tmp_path, workers=1, progress=False)
+
+
+def _parent(commit: str) -> str:
+    return subprocess.run(["git", "rev-parse", f"{commit}^"], capture_output=True, text=True, check=True,
+                          cwd=DATA).stdout.strip()
+
+
+def test_sb3s_own_agents_are_of_the_final_code_from_their_own_root(tmp_path):
+    # SB3's own SAC is current from SB3_OWN_CODE_SINCE on, older before it; any PK run, SB3's PK one included, is
+    # current only from TRAINING_CODE_SINCE on, which SB3_OWN_CODE_SINCE is older than
+    sb3_sac, pk_sb3_sac, pk_sac = (Job(CARTPOLE, algo, 0, 100) for algo in ("sb3-sac", "pk-sb3-sac", "pk-sac"))
+    stored = [(sb3_sac, SB3_OWN_CODE_SINCE), (dataclasses.replace(sb3_sac, seed=1), _parent(SB3_OWN_CODE_SINCE)),
+              (pk_sb3_sac, SB3_OWN_CODE_SINCE), (pk_sac, SB3_OWN_CODE_SINCE),
+              (dataclasses.replace(pk_sac, seed=1), TRAINING_CODE_SINCE)]
+    for job, commit in stored:
+        stem = job.stem(tmp_path)
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        stem.with_suffix(".csv").write_text("step\n")
+        stem.with_suffix(".json").write_text(json.dumps({"job": dataclasses.asdict(job), "commit": commit}))
+    older = older_code_runs([job for job, _ in stored], tmp_path)
+    assert older == [stored[1][0], pk_sb3_sac, pk_sac]

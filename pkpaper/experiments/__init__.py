@@ -40,7 +40,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  recipe_selection, sb3_baselines, sb3_comparison)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
-from pkpaper.runner import TRAINING_CODE_SINCE, Job, provenance, sweep, trained_since
+from pkpaper.runner import Job, provenance, sweep, trained_since, training_code_since
 
 QUICK_OUT = SCRATCH / "quick"
 """Default output folder of quick mode."""
@@ -106,7 +106,8 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
 
     `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`). Every finished run in `out`
     is kept, whatever code trained it; a warning names how many of them are of code older than
-    :data:`~pkpaper.runner.TRAINING_CODE_SINCE` (:func:`older_code_runs`; not counting the :data:`HISTORICAL` ones)."""
+    the one rerun's root, :func:`~pkpaper.runner.training_code_since` (:func:`older_code_runs`; not counting the
+    :data:`HISTORICAL` ones)."""
     jobs, experiments = sweep_order(names, quick), _experiments()
     out = Path(out) if out is not None else (QUICK_OUT if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
@@ -115,8 +116,9 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
     historical = {job.stem(Path()) for name in names if name in HISTORICAL for job in experiments[name].jobs(quick)}
     kept = older_code_runs([job for job in jobs if job.stem(Path()) not in historical], runs_folder(out))
     if kept:
-        warnings.warn(f"{len(kept)} finished runs in {runs_folder(out)} were trained by code older than "
-                      f"{TRAINING_CODE_SINCE[:7]} (e.g. {kept[0].stem(Path())}): they are kept, not retrained, as every "
+        warnings.warn(f"{len(kept)} finished runs in {runs_folder(out)} were trained by code older than the one "
+                      f"rerun's root (e.g. {kept[0].stem(Path())}, older than {training_code_since(kept[0])[:7]}, "
+                      "runner.training_code_since): they are kept, not retrained, as every "
                       "finished run is; move them out of the folder to retrain them", stacklevel=2)
     start = time.perf_counter()
     sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)
@@ -142,11 +144,12 @@ HISTORICAL = ("recipe_selection",)
 
 def older_code_runs(jobs: Sequence[Job], folder: Path) -> list[Job]:
     """The jobs of `jobs` whose finished run in the runs folder `folder` was trained at a commit older than
-    :data:`~pkpaper.runner.TRAINING_CODE_SINCE` (:func:`~pkpaper.runner.trained_since`, asked once per commit)."""
-    commits = [(job, json.loads(job.stem(folder).with_suffix(".json").read_text())["commit"])
+    its :func:`~pkpaper.runner.training_code_since` (:func:`~pkpaper.runner.trained_since`, asked once per commit and
+    root)."""
+    commits = [(job, json.loads(job.stem(folder).with_suffix(".json").read_text())["commit"], training_code_since(job))
                for job in jobs if job.done(folder) and job.stem(folder).with_suffix(".json").exists()]
-    since = {commit: trained_since(commit) for commit in {commit for _, commit in commits}}
-    return [job for job, commit in commits if not since[commit]]
+    current = {pair: trained_since(*pair) for pair in {(commit, since) for _, commit, since in commits}}
+    return [job for job, commit, since in commits if not current[commit, since]]
 
 
 def stored_runs(out: Path = DATA) -> pd.DataFrame:
@@ -155,7 +158,7 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
     records (:func:`~pkpaper.runner.run`): ``runs`` defined, ``stored`` (finished), ``other_protocol`` (finished
     runs under a job's name whose protocol differs from the job's, :meth:`~pkpaper.runner.Job.protocol_differences`:
     stale runs that a rerun must replace, not counted in the later columns), ``older_code`` (stored runs trained at a
-    commit older than :data:`~pkpaper.runner.TRAINING_CODE_SINCE`, :func:`~pkpaper.runner.trained_since`; 0 for the
+    commit older than their :func:`~pkpaper.runner.training_code_since`, :func:`older_code_runs`; 0 for the
     :data:`HISTORICAL` experiments), ``commits`` (each short hash with its number of runs, most runs first),
     ``dirty`` (runs trained from a tree with uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of
     one core) and ``longest_min`` (the longest run, in minutes)."""
