@@ -12,9 +12,12 @@ time of one invocation from scratch on `workers` cores, as far as the recorded t
 a pool of that size (the sweeps that stored them ran 2 workers, partly beside other work:
 ``data/README.md``). It is a replay of stored timings, recorded at different commits, not a timing
 of HEAD. A second replay bounds what any speed-up of the PK module could give: every PK run's recorded
-time divided by its PK module's cost, the ratio of the mean time per step of the PK agent's stored runs to
-that of its base algorithm's on the same environment, both within one suite (whose runs were trained on
-one machine: ``data/README.md``), the first suite that has both. Writes
+time divided by its PK module's cost, the PK agent's time per training step over its base algorithm's as
+``benchmarks/step_profile.py`` measures them, interleaved in one process
+(``benchmarks/results/step_profile.csv``). Dividing the whole run, evaluation included, by a ratio of training
+steps makes the bound generous. The profile covers PK-SAC and PK-TD3 on CartPole and the double pendulum; the
+other PK runs keep their recorded times. (Per-step rates of different stored runs are no measure of that cost:
+their budgets, warm-ups and evaluations differ.) Writes
 benchmarks/results/reproduce_budget.csv (one row per suite, environment and algorithm) and
 benchmarks/results/reproduce_budget_totals.csv (one row per suite: core-seconds, both replays).
 """
@@ -33,6 +36,7 @@ from pkpaper.paths import DATA, runs_folder
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reproduce_budget.csv"
 TOTALS = RESULTS.with_name("reproduce_budget_totals.csv")
+PROFILE = RESULTS.with_name("step_profile.csv")
 
 
 def suites() -> dict[str, list]:
@@ -57,25 +61,16 @@ def replay(wall_times: list[float], workers: int) -> float:
     return max(free_at)
 
 
-def pk_cost_ratios(suites: list[pd.DataFrame]) -> dict[tuple[str, str], float]:
-    """(environment, PK algorithm) → the PK agent's mean time per step over its base algorithm's, from the
-    first of `suites` (each one suite's runs) that holds runs of both: a ratio within one machine's runs, as
-    the suites' runs were trained on different machines."""
-    ratios = {}
-    for runs in suites:
-        if runs.empty:
-            continue
-        per_step = (runs["wall_s"] / runs["steps"]).groupby([runs["env"], runs["algo"]]).mean()
-        for (env, algo), seconds in per_step.items():
-            base = algo.removeprefix("pk-")
-            if algo != base and (env, base) in per_step.index:
-                ratios.setdefault((env, algo), seconds / per_step[(env, base)])
-    return ratios
+def pk_cost_ratios(profile: pd.DataFrame) -> dict[tuple[str, str], float]:
+    """(environment, PK variant) → its time per training step over its base algorithm's, from
+    ``step_profile.py``'s table (`profile`), where the recipe's variant is named as the algorithm (``pk-sac``)."""
+    pk = profile[profile["variant"].str.startswith("pk-")]
+    return {(env, variant): ratio for env, variant, ratio in zip(pk["env"], pk["variant"], pk["time_per_step_vs_base"])}
 
 
 def free_pk_wall_times(jobs: list, runs: pd.DataFrame, ratios: dict[tuple[str, str], float]) -> list[float]:
     """The recorded wall times, each PK run's divided by its PK module's cost (`ratios`, from
-    :func:`pk_cost_ratios`; a PK run without a stored baseline keeps its own)."""
+    :func:`pk_cost_ratios`; a PK run whose cost is not profiled keeps its own)."""
     return [wall / ratios.get((job.env_id, job.algo), 1.0) if job.is_pk else wall
             for job, wall in zip(jobs, runs["wall_s"])]
 
@@ -91,8 +86,7 @@ def main() -> None:
         runs = pd.DataFrame([{"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
                               "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records])
         stored[suite] = (jobs, [job for job, _ in records], runs)
-    ratios = pk_cost_ratios([runs.assign(algo=[job.algo for job in stored_jobs])
-                             for _, stored_jobs, runs in stored.values()])
+    ratios = pk_cost_ratios(pd.read_csv(PROFILE))
     rows, totals = [], []
     for suite, (jobs, stored_jobs, runs) in stored.items():
         rows.append(runs.groupby(["suite", "env", "algo"], sort=False).agg(

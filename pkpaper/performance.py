@@ -234,9 +234,10 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "A two-job sweep on the process pool and on Ray, Ray's start-up included (`benchmarks/ray_sweep_bench.py`):",
         markdown(ray, index=False),
         "Each suite's one-core seconds and its 2-worker wall time, replayed from the stored runs "
-        "(`benchmarks/reproduce_budget.py`; \"free PK module\": every PK run's time divided by the PK agent's "
-        "cost per step over its base algorithm's, measured within one suite's runs). The times are those of the "
-        "machine that trained each suite's runs, which `data/README.md` names:",
+        "(`benchmarks/reproduce_budget.py`; \"free PK module\": every PK-SAC and PK-TD3 run on CartPole and the "
+        "double pendulum divided by its cost per training step over its base algorithm's, as `step_profile.py` "
+        "measures it above; the other PK runs, whose cost is not profiled, keep their times). The times are those "
+        "of the machine that trained each suite's runs, which `data/README.md` names:",
         markdown(totals),
     ]
     return "\n\n".join(sections) + "\n"
