@@ -11,12 +11,12 @@ each started on the first worker to become free, taking its recorded time. That 
 time of one invocation from scratch on `workers` cores, as far as the recorded times are those of
 a pool of that size (the sweeps that stored them ran 2 workers, partly beside other work:
 ``data/README.md``). It is a replay of stored timings, recorded at different commits, not a timing
-of HEAD. A second replay bounds what any speed-up of the PK module could give: every PK run's recorded
+of HEAD. A second replay estimates what a free PK module would give: every PK run's recorded
 time divided by its PK module's cost, the PK agent's time per training step over its base algorithm's as
 ``benchmarks/step_profile.py`` measures them, interleaved in one process
-(``benchmarks/results/step_profile.csv``). Dividing the whole run, evaluation included, by a ratio of training
-steps makes the bound generous. The profile covers PK-SAC and PK-TD3 on CartPole and the double pendulum; the
-other PK runs keep their recorded times. (Per-step rates of different stored runs are no measure of that cost:
+(``benchmarks/results/step_profile.csv``). It is an estimate, not a bound: the whole run, evaluation included,
+is divided by a ratio of training steps, and in a fixed order shorter jobs can end a pool later. The profile
+covers PK-SAC and PK-TD3 on CartPole and the double pendulum; the other PK runs keep their recorded times. (Per-step rates of different stored runs are no measure of that cost:
 their budgets, warm-ups and evaluations differ.) Writes
 benchmarks/results/reproduce_budget.csv (one row per suite, environment and algorithm) and
 benchmarks/results/reproduce_budget_totals.csv (one row per suite: core-seconds, both replays).
@@ -62,9 +62,10 @@ def replay(wall_times: list[float], workers: int) -> float:
 
 
 def pk_cost_ratios(profile: pd.DataFrame) -> dict[tuple[str, str], float]:
-    """(environment, PK variant) → its time per training step over its base algorithm's, from
-    ``step_profile.py``'s table (`profile`), where the recipe's variant is named as the algorithm (``pk-sac``)."""
-    pk = profile[profile["variant"].str.startswith("pk-")]
+    """(environment, PK algorithm) → its time per training step over its base algorithm's, from
+    ``step_profile.py``'s table (`profile`): the rows of the recipe's variant, named as the algorithm (``pk-sac``
+    beside ``sac``)."""
+    pk = profile[profile["variant"].isin("pk-" + profile["variant"])]
     return {(env, variant): ratio for env, variant, ratio in zip(pk["env"], pk["variant"], pk["time_per_step_vs_base"])}
 
 

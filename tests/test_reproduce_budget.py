@@ -36,11 +36,11 @@ def test_replay_matches_a_simulated_pool(workers):
 
 
 def test_free_pk_divides_only_profiled_pk_runs_by_their_profiled_ratio():
-    profile = pd.DataFrame({"env": ["cart", "cart", "cart", "pole"],
-                            "variant": ["sac", "pk-sac", "pk-sac-paper", "pk-td3"],
-                            "time_per_step_vs_base": [1.0, 1.25, 1.5, 2.0]})
+    profile = pd.DataFrame({"env": ["cart", "cart", "cart", "pole", "pole"],
+                            "variant": ["sac", "pk-sac", "pk-sac-paper", "td3", "pk-td3"],
+                            "time_per_step_vs_base": [1.0, 1.25, 1.5, 1.0, 2.0]})
     ratios = reproduce_budget.pk_cost_ratios(profile)
-    assert ratios[("cart", "pk-sac")] == 1.25 and ("cart", "sac") not in ratios
+    assert ratios == {("cart", "pk-sac"): 1.25, ("pole", "pk-td3"): 2.0}  # the recipe's rows, named as the algorithm
     jobs = [SimpleNamespace(env_id="cart", algo="pk-sac", is_pk=True),    # profiled: divided
             SimpleNamespace(env_id="cart", algo="sac", is_pk=False),      # no PK module: kept
             SimpleNamespace(env_id="mecanum", algo="pk-sac", is_pk=True),  # not profiled: kept
