@@ -213,11 +213,7 @@ def idp_exact_start(logs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
             f"improving: {'; '.join(parts)}.")
 
 
-STRENGTH_LADDER = ("recipe", *(pk_ablation.strength_variant(k) for k in pk_ablation.PENALTY_WEAKENINGS),
-                   "recipe-no-exploration-units", "recipe-no-residual-penalty")
-"""The ablation's variants that differ from the recipe in the δu penalty's strength alone, strongest first: the
-recipe, its β divided by each of :data:`~pkpaper.experiments.pk_ablation.PENALTY_WEAKENINGS`, δu in action units
-(β·f², f the calibrated exploration fraction) and no penalty."""
+STRENGTH_LADDER = pk_ablation.STRENGTH_LADDER
 
 
 def keep_improve_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPROVEMENT_STEP,
@@ -439,7 +435,75 @@ def wide_starts_costs(table_one: pd.DataFrame, wide: pd.DataFrame) -> pd.DataFra
     names = {job.name: WIDE_LABEL.format(job.algo.upper()) for job in pk_ablation.jobs(quick=False)
              if job.variant == pk_ablation.PREFIX + pk_ablation.WIDE_STARTS}
     return pd.concat([cost_statistics(table_one[table_one["policy"].map(idp_cost_table.LABELS).isin(
-        ["LQR", "PK-SAC", "PK-TD3"])]), cost_statistics(wide, names)])
+        ["LQR", "PK-SAC", "PK-TD3"])]), cost_statistics(wide[wide["policy"].isin(names)], names)])
+
+
+def strength_costs(table_one: pd.DataFrame, costs: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
+    """The Table I target's tests (:func:`table_one_test`, against the exact LQR of ``idp_cost_table.csv``, `table_one`)
+    on the final actors of the δu penalty's strengths (:data:`STRENGTH_LADDER`, from ``pk_ablation_cost_table.csv``,
+    `costs`), rows: variant label and agent: the rows above the LQR (``above``, of ``rows``), the share of episodes
+    that fell (``fell``), whether it ``passes``, and the share that fell with δu removed (``psi alone fell``, the
+    part ``learned-psi`` of ``pk_ablation_cost_table_parts.csv``, `parts`). Variants without stored policies are
+    left out."""
+    names = {job.name: (job.variant.removeprefix(pk_ablation.PREFIX), job.algo.upper())
+             for job in pk_ablation.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM
+             and job.variant.removeprefix(pk_ablation.PREFIX) in STRENGTH_LADDER and job.name in set(costs["policy"])}
+    if not names:
+        raise ValueError("pk_ablation_cost_table.csv holds no policy of the δu penalty's strengths: run `python -m "
+                         "pkpaper reproduce pk_ablation`")
+    lqr = table_one[table_one["policy"] == idp_cost_table.LQR]
+    statistics = pd.concat([cost_statistics(lqr), cost_statistics(costs[costs["policy"].isin(names)],
+                                                                   {name: name for name in names})])
+    alone = parts[parts["part"] == "learned-psi"].groupby("policy")["fell"].mean()
+    rows = []
+    for variant in STRENGTH_LADDER:
+        for name, (of, algo) in names.items():
+            if of == variant:
+                passes, above, count, fell = table_one_test(statistics, name)
+                rows.append({"variant": pk_ablation.LABELS[variant], "algo": algo, "above": above, "rows": count,
+                             "fell": fell, "passes": passes, "psi alone fell": float(alone[name])})
+    return pd.DataFrame(rows).set_index(["variant", "algo"])
+
+
+def strength_costs_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """:func:`strength_costs` as the results page shows it: per variant and agent, the rows above the exact LQR, the
+    share of episodes that fell, whether the target passes, and the falls of the learned ψ alone."""
+    wide = {}
+    for (variant, algo), row in table.iterrows():
+        wide.setdefault(variant, {})[f"{algo} from Table I's starts"] = (
+            f"above on {row['above']}/{row['rows']} rows, fell {share(row['fell'])} "
+            f"({'passes' if row['passes'] else 'fails'}); learned ψ alone fell {share(row['psi alone fell'])}")
+    return pd.DataFrame(wide).T
+
+
+def penalty_cost_reading(costs: pd.DataFrame, kept: pd.DataFrame) -> str:
+    """One sentence by the reading that :data:`~pkpaper.experiments.pk_ablation.COST_TABLE_VARIANTS` states: per agent,
+    the strengths under which its final actors pass the Table I target's tests (`costs`, :func:`strength_costs`), and
+    of them those that also keep its prior on the training starts (`kept`, :func:`keep_improve_table`)."""
+    agents = list(dict.fromkeys(costs.index.get_level_values("algo")))
+    listed = lambda names: ", ".join(f"“{name}”" for name in names) if names else "none"  # noqa: E731
+    texts, holds = [], {}
+    for algo in agents:
+        passing = [variant for variant, row in costs.xs(algo, level="algo").iterrows() if row["passes"]]
+        holds[algo] = [variant for variant in passing if (variant, algo) in kept.index and kept.loc[(variant, algo), "keeps"]]
+        texts.append(f"{algo} passes under: {listed(passing)} (with its prior kept: {listed(holds[algo])})")
+    head = "From Table I's starts, along the δu penalty's strength, " + "; ".join(texts) + ". "
+    if not any(holds.values()):
+        return head + "No strength passes Table I with the prior kept for either agent."
+    verdicts = []
+    for algo in agents:
+        if not holds[algo]:
+            verdicts.append(f"for {algo} no strength does")
+            continue
+        ladder = list(costs.xs(algo, level="algo").index)
+        neighbours = [ladder[i + step] for variant in holds[algo] for step in (-1, 1)
+                      if 0 <= (i := ladder.index(variant)) + step < len(ladder)
+                      and ladder[i + step] not in holds[algo]]
+        failing = [v for v in dict.fromkeys(neighbours) if not costs.loc[(v, algo), "passes"]]
+        verdicts.append(f"for {algo} {listed(holds[algo])} does" + (
+            f", but not the strengths beside it ({listed(failing)}): a point of the ladder, not a trend along β"
+            if failing else ""))
+    return head + "Passing Table I with the prior kept: " + "; ".join(verdicts) + "."
 
 
 def wide_starts_table(costs: pd.DataFrame) -> pd.DataFrame:
@@ -481,6 +545,57 @@ def cost_reading(statistics: pd.DataFrame) -> str:
              f"(the cart against the rail in {int(totals.loc[label, 'rail'])})" for label in shown]
     starts = statistics.index.get_level_values("initial_velocity").nunique()
     return f"Over the {starts} starts: " + "; ".join(parts) + "."
+
+
+PART_LABELS = {"initial": "prior (ψ₀, δu removed)", "learned-psi": "learned ψ, δu removed",
+               "final": "final actor (learned ψ and δu)"}
+"""Column names of :func:`cost_parts`, from the prior to the trained actor."""
+
+
+def cost_parts(episodes: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
+    """Each PK agent of Table I taken apart (``idp_cost_table_parts.csv``, `parts`, beside its final actors in
+    ``idp_cost_table.csv``, `episodes`): per agent (rows, with the recipe and as printed) and part (columns,
+    :data:`PART_LABELS`), over its seeds' policies and the starts, the episodes, how many fell, how many touched the
+    rail and the mean return."""
+    final = episodes[episodes["policy"].isin(parts["policy"].unique())].assign(part="final")
+    both = pd.concat([parts, final], ignore_index=True)
+    both = both.assign(rail=both["rail_hits"] > 0, label=both["policy"].map(idp_cost_table.LABELS))
+    totals = both.groupby(["label", "part"], sort=False).agg(episodes=("return", "count"), fell=("fell", "sum"),
+                                                            rail=("rail", "sum"), mean=("return", "mean"))
+    return totals.astype({"episodes": int, "fell": int, "rail": int})
+
+
+def cost_parts_table(totals: pd.DataFrame) -> pd.DataFrame:
+    """:func:`cost_parts` as a table: per agent and part, the falls (of the episodes), the rail contacts and the mean
+    return."""
+    cells = pd.Series({key: f"fell {row.fell}/{row.episodes} (rail {row.rail}), {row.mean:.0f}"
+                       for key, row in zip(totals.index, totals.itertuples())}).unstack()
+    table = cells.loc[list(dict.fromkeys(totals.index.get_level_values("label"))), list(PART_LABELS)]
+    table.index.name = ""
+    return table.rename(columns=PART_LABELS)
+
+
+def _change(removed: int) -> str:
+    return f"removes {removed}" if removed > 0 else f"adds {-removed}" if removed < 0 else "changes none"
+
+
+def cost_parts_reading(totals: pd.DataFrame) -> str:
+    """Sentences from :func:`cost_parts`: per agent, its falls from Table I's starts as its prior, with its learned ψ
+    alone and as trained, and so how many of the prior's falls its learned ψ and then its δu remove (or add); then
+    whether the agents with the recipe act as their prior does on these starts (neither part removes a fall)."""
+    labels = list(dict.fromkeys(totals.index.get_level_values("label")))
+    texts, recipe_kept = [], True
+    for label in labels:
+        initial, learned, final = (int(totals.loc[(label, part), "fell"]) for part in ("initial", "learned-psi", "final"))
+        n = int(totals.loc[(label, "final"), "episodes"])
+        texts.append(f"{label} falls in {initial}/{n} as its prior, {learned}/{n} with its learned ψ alone and {final}/{n} "
+                     f"as trained: its ψ {_change(initial - learned)}, its δu then {_change(learned - final)}")
+        if "as printed" not in label:
+            recipe_kept &= learned >= initial and final >= initial
+    verdict = ("Neither part of an agent with the recipe removes one of its prior's falls: on these starts they act as "
+               "their prior does." if recipe_kept else "Some part of an agent with the recipe removes some of its "
+               "prior's falls.")
+    return "; ".join(texts) + ". " + verdict
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1224,6 +1339,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "idp_residual_share": residual_share(idp_logs),
               "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
+              "cost_parts": cost_parts(load_table("idp_cost_table.csv", data),
+                                       load_table("idp_cost_table_parts.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
               "mecanum_intervals": mecanum_improvement_intervals(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
@@ -1238,6 +1355,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["wide_starts_kept"] = keep_improve_summary(tables["wide_starts_tests"])
     tables["wide_starts_costs"] = wide_starts_costs(load_table("idp_cost_table.csv", data),
                                                     load_table("pk_ablation_cost_table.csv", data))
+    tables["strength_costs"] = strength_costs(load_table("idp_cost_table.csv", data),
+                                              load_table("pk_ablation_cost_table.csv", data),
+                                              load_table("pk_ablation_cost_table_parts.csv", data))
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
     tables["knowledge"] = model_knowledge.aggregate(runs, priors)
     eps_jobs = [job for job in model_knowledge.pk_jobs(quick=False)
@@ -1349,6 +1469,13 @@ def render_results(data: Path = DATA) -> str:
         "starts lie outside that range.",
         markdown(cost_table(t["costs"]).T),
         cost_reading(t["costs"]),
+        "Each PK agent's final actors taken apart (`idp_cost_table_parts.csv`): δu removed, so that the actor acts "
+        "as its prior does at the ψ it learned, and δu removed with ψ back at ψ₀, so that it acts as at step 0 "
+        f"(the PK actors' `drop_residual`). Over the {len(idp_curves.SEEDS)} seeds' policies and the "
+        f"{len(idp_cost_table.INITIAL_VELOCITIES)} starts, the episodes that fell, those whose cart touched the rail, "
+        "and the mean return:",
+        markdown(cost_parts_table(t["cost_parts"])),
+        cost_parts_reading(t["cost_parts"]),
         "## Mecanum tracking, sim to \"real\" (Table III, Fig. 6)",
         "`notebooks/04_mecanum_tracking.ipynb`; there is no robot: \"real\" is a harder configuration of our simulator "
         "that no policy saw in training ([environments.md](environments.md)). Tracking cost, lower is better (mean ± "
@@ -1388,6 +1515,14 @@ def render_results(data: Path = DATA) -> str:
         "upper ends of the prior's 95 % intervals (the claims table's tests):",
         markdown(keep_improve_summary(t["penalty_strength"])),
         penalty_strength_reading(t["penalty_strength"]),
+        "The same strengths' final actors (after the ablation's "
+        f"{thousands(pk_ablation.STEPS[DOUBLE_PENDULUM, 'pk-sac'])} steps, where Table I's agents trained "
+        f"{thousands(idp_curves.STEPS['pk-sac'])}) from Table I's starts (`pk_ablation_cost_table.csv`; a question "
+        "asked after the runs, `pk_ablation.COST_TABLE_VARIANTS`), against the exact LQR: the Table I target's tests, "
+        "and the share of episodes the actor falls in with δu removed, at the ψ it learned "
+        "(`pk_ablation_cost_table_parts.csv`):",
+        markdown(strength_costs_summary(t["strength_costs"])),
+        penalty_cost_reading(t["strength_costs"], t["penalty_strength"]),
         "The recipe trained from wider starts on the double pendulum (`pk_ablation.WIDE_STARTS`: each joint's position "
         f"U(±{idp_cost_table.TILT:g}), so that the cost table's tilted starts lie inside the training distribution; its "
         f"docstring states the question and the reading before the runs), {len(pk_ablation.SEEDS)} seeds, "

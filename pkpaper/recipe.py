@@ -307,6 +307,18 @@ class RecipeHooks:
         actor_action = self.act_limit * torch.tanh(prior + residual)
         return (critic(prior_action) > critic(actor_action)).to(residual.dtype)
 
+    @torch.no_grad()
+    def drop_residual(self, reset_psi: bool = False) -> None:
+        """Remove δu in place (every parameter of ``residual_parameters()`` zeroed, so that the network adds 0 to the
+        mean), so that the actor acts as its prior does at its current ψ (bounded as the calibration set it); with
+        `reset_psi`, ψ back to ψ₀ too, so that it acts as it did at step 0. For taking a trained actor apart
+        (:mod:`~pkpaper.experiments.idp_cost_table`'s parts); SAC's σ, which deterministic actions do not use,
+        keeps its trunk."""
+        for parameter in self.residual_parameters():
+            parameter.zero_()
+        if reset_psi:
+            self.prior.model.log_psi.copy_(self.recipe_log_psi0)
+
     def trains(self, updates: int) -> bool:
         """Whether the agent's update number `updates` (counted from 0) steps the actor: not during
         the recipe's critic warm-up."""

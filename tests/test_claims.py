@@ -570,3 +570,72 @@ def test_sb3_baselines_tables_name_a_missing_run():
         claims.sb3_baselines_table(table)
     with pytest.raises(ValueError, match="lacks a run of seeds"):
         claims.sb3_settings_table(table)
+
+
+def cost_rows(policy, seed, fell, starts=("a", "b"), part=None):
+    """One cost-table episode per start: a fall (−14 000, against the rail) or a balanced episode (−100)."""
+    return [{"policy": policy, "seed": seed, "initial_velocity": start, "return": -14000.0 if f else -100.0,
+             "length": 30 if f else 1000, "rail_hits": int(f), "fell": f, **({"part": part} if part else {})}
+            for start, f in zip(starts, fell)]
+
+
+def test_cost_parts_count_each_parts_falls_and_the_reading_says_what_psi_and_the_residual_changed_by_hand():
+    """Two seeds, two starts. PK-SAC (the recipe) falls everywhere in every part; PK-TD3 as printed falls 4/4 as its
+    prior, 1/4 with its learned ψ alone and 2/4 as trained: its ψ removes 3 falls and its δu adds 1."""
+    final = pd.DataFrame(cost_rows("lqr", None, (True, True)) + cost_rows("pk-sac", 0, (True, True))
+                         + cost_rows("pk-sac", 1, (True, True)) + cost_rows("pk-td3-paper", 0, (False, True))
+                         + cost_rows("pk-td3-paper", 1, (True, False)))
+    parts = pd.DataFrame(
+        [row for seed in (0, 1) for part in ("learned-psi", "initial") for row in cost_rows("pk-sac", seed, (True, True), part=part)]
+        + cost_rows("pk-td3-paper", 0, (False, False), part="learned-psi") + cost_rows("pk-td3-paper", 1, (True, False), part="learned-psi")
+        + [row for seed in (0, 1) for row in cost_rows("pk-td3-paper", seed, (True, True), part="initial")])
+    totals = claims.cost_parts(final, parts)
+    assert set(totals.index.get_level_values("label")) == {"PK-SAC", "PK-TD3 (as printed)"}  # the LQR is not a PK agent
+    table = claims.cost_parts_table(totals)
+    assert list(table.columns) == list(claims.PART_LABELS.values())
+    assert table.loc["PK-TD3 (as printed)", claims.PART_LABELS["learned-psi"]] == f"fell 1/4 (rail 1), {(3 * -100 - 14000) / 4:.0f}"
+    assert table.loc["PK-SAC", claims.PART_LABELS["final"]] == "fell 4/4 (rail 4), -14000"
+    reading = claims.cost_parts_reading(totals)
+    assert "PK-SAC falls in 4/4 as its prior, 4/4 with its learned ψ alone and 4/4 as trained: its ψ changes none" in reading
+    assert "PK-TD3 (as printed) falls in 4/4 as its prior, 1/4 with its learned ψ alone and 2/4 as trained: its ψ " \
+           "removes 3, its δu then adds 1" in reading
+    assert reading.endswith("on these starts they act as their prior does.")
+    better = final.assign(fell=final["fell"] & ~((final["policy"] == "pk-sac") & (final["seed"] == 0)))
+    assert claims.cost_parts_reading(claims.cost_parts(better, parts)).endswith("removes some of its prior's falls.")
+
+
+def test_strength_costs_apply_the_table_one_tests_along_the_penalty_and_the_reading_finds_a_lone_point_by_hand():
+    """The cost table's three starts, the exact LQR falling from each. Along the strengths present (the recipe, ÷3, ÷10,
+    ÷30), PK-SAC's two seeds fall everywhere but at ÷10, where they balance from every start (above on 3/3, no falls:
+    passes, with its prior kept); PK-TD3 falls everywhere. Its learned ψ alone falls everywhere."""
+    from pkpaper.experiments import idp_cost_table, pk_ablation
+    starts = [str(list(v)) for v in idp_cost_table.INITIAL_VELOCITIES]
+    strengths = ["recipe", *(pk_ablation.strength_variant(k) for k in (3, 10, 30))]
+    name = lambda pk, variant: f"{pk}-{pk_ablation.PREFIX}{variant}"  # noqa: E731
+    table_one = pd.DataFrame(cost_rows("lqr", None, (True,) * 3, starts) + cost_rows("pk-sac", 0, (True,) * 3, starts))
+    passing = pk_ablation.strength_variant(10)
+    costs = pd.DataFrame([row for pk in ("pk-sac", "pk-td3") for variant in strengths for seed in (0, 1)
+                          for row in cost_rows(name(pk, variant), seed, (not (pk == "pk-sac" and variant == passing),) * 3, starts)])
+    parts = pd.DataFrame([row for policy in costs["policy"].unique() for seed in (0, 1)
+                          for row in cost_rows(policy, seed, (True,) * 3, starts, part="learned-psi")])
+    table = claims.strength_costs(table_one, costs, parts)
+    label = pk_ablation.LABELS
+    assert list(table.index.get_level_values("variant").unique()) == [label[v] for v in strengths]
+    assert table.loc[(label[passing], "PK-SAC")].to_dict() == {"above": 3, "rows": 3, "fell": 0.0, "passes": True,
+                                                               "psi alone fell": 1.0}
+    assert not table.loc[(label["recipe"], "PK-SAC"), "passes"] and not table["passes"].xs("PK-TD3", level="algo").any()
+    summary = claims.strength_costs_summary(table)
+    assert summary.loc[label[passing], "PK-SAC from Table I's starts"] == ("above on 3/3 rows, fell 0 % (passes); learned ψ "
+                                                                          "alone fell 100 %")
+    kept = pd.DataFrame([{"variant": label[v], "algo": pk, "keeps": True} for v in strengths for pk in ("PK-SAC", "PK-TD3")]
+                        ).set_index(["variant", "algo"])
+    reading = claims.penalty_cost_reading(table, kept)
+    assert f"PK-SAC passes under: “{label[passing]}” (with its prior kept: “{label[passing]}”)" in reading
+    assert "PK-TD3 passes under: none" in reading
+    assert (f"but not the strengths beside it (“{label[pk_ablation.strength_variant(3)]}”, "
+            f"“{label[pk_ablation.strength_variant(30)]}”): a point of the ladder") in reading
+    assert "for PK-TD3 no strength does" in reading
+    dropped = kept.assign(keeps=False)
+    assert claims.penalty_cost_reading(table, dropped).endswith("No strength passes Table I with the prior kept for either agent.")
+    with pytest.raises(ValueError, match="reproduce pk_ablation"):
+        claims.strength_costs(table_one, costs.iloc[:0], parts)

@@ -31,6 +31,8 @@ def test_quick_mode_trains_every_figure_and_writes_its_summaries(quick):
     assert pd.read_csv(quick / "cartpole_lqr.csv")["return"].mean() < 200  # the wrong-ψ LQR fails
     table = pd.read_csv(quick / "idp_cost_table.csv")
     assert set(table["policy"]) == {"lqr", "lqr-rail-aware", "pk-td3"} and len(table) == 9
+    parts = pd.read_csv(quick / "idp_cost_table_parts.csv")  # the PK agent taken apart, each part from each start
+    assert set(parts["policy"]) == {"pk-td3"} and parts.groupby("part").size().to_dict() == {"initial": 3, "learned-psi": 3}
     idp = pd.read_csv(quick / "runs" / "pkpaper__InvertedDoublePendulumQuadratic-v0" / "pk-td3" / "seed0.csv")
     evals = idp[idp["kind"] == "eval"]
     assert evals["completed"].between(0, 1).all() and (evals["length"] <= 1000).all()  # the balance rate is logged

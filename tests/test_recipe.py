@@ -605,3 +605,31 @@ def test_without_prior_acts_as_the_plain_actor_with_the_same_weights(pk_class, p
     penalty = actor.regularizer(OBS, torch.tensor(2.0)).detach()  # ψ is at ψ₀: its penalty is 0
     expected = 2.0 * actor.recipe.residual_penalty * actor.residual(OBS).detach().pow(2).mean()
     assert float(penalty) == pytest.approx(float(expected), rel=1e-5)
+
+
+@pytest.mark.parametrize("actor_class", [PKSquashedGaussianActor, PKDeterministicActor])
+def test_drop_residual_leaves_the_prior_at_the_learned_psi_and_with_reset_psi_the_untrained_actor(actor_class):
+    """An actor whose δu and ψ both moved: without δu it acts as python-control's LQR on its learned ψ, squashed
+    (:class:`~pkpaper.lqr.LQRPolicy`, no calibration so no bound), and with ψ reset as well exactly as the actor did
+    before training."""
+    torch.manual_seed(0)
+    actor = actor_class(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe())
+
+    def act(module):
+        with torch.no_grad():
+            out = module(OBS, deterministic=True) if actor_class is PKSquashedGaussianActor else module(OBS)
+        return (out[0] if isinstance(out, tuple) else out).numpy()
+    untrained = act(actor)
+    with torch.no_grad():  # as after some updates: every parameter moved
+        for parameter in actor.parameters():
+            parameter.add_(0.1 * torch.randn_like(parameter))
+        actor.prior.model.log_psi.add_(torch.tensor([0.5, -0.5, 0.5], dtype=torch.float64))
+    trained = act(actor)
+    learned = LQRPolicy(actor.prior, -1, 1, "tanh")(OBS.numpy().astype(np.float64))
+    actor.drop_residual()
+    without_residual = act(actor)
+    assert np.abs(trained - without_residual).max() > 1e-3  # δu had moved the actions
+    np.testing.assert_allclose(without_residual, learned, atol=1e-6)
+    assert np.abs(without_residual - untrained).max() > 1e-3  # and so had ψ
+    actor.drop_residual(reset_psi=True)
+    np.testing.assert_array_equal(act(actor), untrained)

@@ -18,6 +18,9 @@ per remaining step); the start is deterministic, so one episode is the whole dis
 
 Summary: ``idp_cost_table.csv`` — policy (:data:`LQR`, :data:`RAIL_AWARE_LQR` or the agent's job
 name), seed, initial velocity, return, length, steps against the rail, whether it fell.
+``idp_cost_table_parts.csv`` — the same columns and a ``part`` column for each PK agent's final actor taken
+apart (:data:`PARTS`): δu removed, and δu removed with ψ back at ψ₀ (the prior as at step 0), so that Table I's
+result of each agent is split into what its learned ψ and its δu contribute.
 """
 
 from __future__ import annotations
@@ -49,6 +52,10 @@ def jobs(quick: bool) -> list[Job]:
     return [job for job in idp_curves.jobs(quick) if job.is_pk]
 
 
+PARTS = {"learned-psi": False, "initial": True}
+"""The parts of ``idp_cost_table_parts.csv``: the final actor with δu removed, and whether ψ is also reset to ψ₀
+(:meth:`~pkpaper.recipe.RecipeHooks.drop_residual`)."""
+
 LABELS = {LQR: "LQR", RAIL_AWARE_LQR: "LQR (rail-aware)", **{job.name: job.label for job in jobs(quick=False)}}
 """Display name of each ``policy`` of ``idp_cost_table.csv``."""
 
@@ -63,12 +70,27 @@ def episodes(policy, name: str, seed: int | None, env_kwargs: dict, tilt: float 
     return rows
 
 
+def agent_episodes(jobs: list[Job], out: Path) -> tuple[list[dict], list[dict]]:
+    """The cost table's episodes of each of `jobs`' final actors (stored in `out`), and of each actor taken apart: the
+    rows of each part of :data:`PARTS`, with a ``part`` column."""
+    def rows(job, agent):
+        return episodes(lambda obs: agent.act(obs, deterministic=True), job.name, job.seed,
+                        TASKS[DOUBLE_PENDULUM].env_kwargs)
+    final, parts = [], []
+    for job in jobs:
+        final += rows(job, load_agent(job, runs_folder(out)))
+        for part, reset_psi in PARTS.items():
+            agent = load_agent(job, runs_folder(out))
+            agent.actor.drop_residual(reset_psi)
+            parts += [{**row, "part": part} for row in rows(job, agent)]
+    return final, parts
+
+
 def summarise(out: Path, quick: bool) -> None:
     task = TASKS[DOUBLE_PENDULUM]
-    policies = [(LQR, None, LQRPolicy(task.controller(task.true_psi), -1, 1)),
-                (RAIL_AWARE_LQR, None, LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1))]
-    for job in jobs(quick):
-        agent = load_agent(job, runs_folder(out))
-        policies.append((job.name, job.seed, lambda obs, agent=agent: agent.act(obs, deterministic=True)))
-    rows = [row for name, seed, policy in policies for row in episodes(policy, name, seed, task.env_kwargs)]
-    pd.DataFrame(rows).to_csv(Path(out) / "idp_cost_table.csv", index=False, float_format="%.6g")
+    rows = [row for name, policy in ((LQR, LQRPolicy(task.controller(task.true_psi), -1, 1)),
+                                     (RAIL_AWARE_LQR, LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1)))
+            for row in episodes(policy, name, None, task.env_kwargs)]
+    final, parts = agent_episodes(jobs(quick), out)
+    pd.DataFrame(rows + final).to_csv(Path(out) / "idp_cost_table.csv", index=False, float_format="%.6g")
+    pd.DataFrame(parts).to_csv(Path(out) / "idp_cost_table_parts.csv", index=False, float_format="%.6g")

@@ -14,8 +14,9 @@ balance rate (the evaluation at step 0, before any update), the first step whose
 475 (CartPole; NaN if none or on the double pendulum), the minimum evaluation return and balance
 rate after step 0, the final and the mean evaluation return, the final balance rate, and the
 calibrated exploration scale (a fraction of a_max; NaN where the variant does not calibrate).
-``pk_ablation_cost_table.csv``: the :data:`WIDE_STARTS` runs' final policies from the cost table's starts, the columns
-of ``idp_cost_table.csv``.
+``pk_ablation_cost_table.csv``: the final policies of the :data:`COST_TABLE_VARIANTS` runs (the wider starts and the δu
+penalty's strengths) from the cost table's starts, the columns of ``idp_cost_table.csv``;
+``pk_ablation_cost_table_parts.csv``: the same policies taken apart, the columns of ``idp_cost_table_parts.csv``.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import idp_cost_table
 from pkpaper.paths import runs_folder
 from pkpaper.recipe import PAPER_AS_PRINTED, Recipe
-from pkpaper.runner import Job, load_agent, load_log
+from pkpaper.runner import Job, load_log
 from pkpaper.stats import iqm_interval
 from pkpaper.tasks import TASKS
 
@@ -87,6 +88,22 @@ def strength_variant(divisor: int) -> str:
     """The variant name of the δu penalty's β divided by `divisor`."""
     return f"recipe-weaker-{divisor}"
 
+
+STRENGTH_LADDER = ("recipe", *(strength_variant(k) for k in PENALTY_WEAKENINGS), "recipe-no-exploration-units",
+                   "recipe-no-residual-penalty")
+"""The variants that differ from the recipe in the δu penalty's strength alone, strongest first: the recipe, its β
+divided by each of :data:`PENALTY_WEAKENINGS`, δu in action units (β·f², f the calibrated exploration fraction) and
+no penalty."""
+
+COST_TABLE_VARIANTS = (*STRENGTH_LADDER, WIDE_STARTS)
+"""The double pendulum's variants whose final actors the summary evaluates from the cost table's starts
+(``pk_ablation_cost_table.csv``), whole and taken apart (``pk_ablation_cost_table_parts.csv``, the parts of
+:data:`~pkpaper.experiments.idp_cost_table.PARTS`). :data:`WIDE_STARTS`, whose question is Table I's, came first; the
+strength variants were added after all the ablation's runs had been trained, to ask of Table I's target what their reading
+asks of the improvement target: does some strength of the δu penalty take the agents above the exact LQR on every
+row without falling in more than half the episodes, and does their learned ψ or their δu do it? Its reading
+(:func:`pkpaper.claims.penalty_cost_reading`) applies the Table I target's tests to each strength and agent; being
+stated after the runs, it selects nothing: the recipe stays as its selection chose it."""
 
 DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS)
 """Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
@@ -168,14 +185,12 @@ def summarise(out: Path, quick: bool) -> None:
     all_jobs = jobs(quick)
     table = pd.DataFrame([per_run(job, out) for job in all_jobs])
     table.to_csv(Path(out) / "pk_ablation.csv", index=False, float_format="%.6g")
-    wide = [job for job in all_jobs if job.variant == PREFIX + WIDE_STARTS]
-    if wide:
-        rows = []
-        for job in wide:
-            agent = load_agent(job, runs_folder(out))
-            rows += idp_cost_table.episodes(lambda obs, agent=agent: agent.act(obs, deterministic=True), job.name,
-                                            job.seed, TASKS[DOUBLE_PENDULUM].env_kwargs)
-        pd.DataFrame(rows).to_csv(Path(out) / "pk_ablation_cost_table.csv", index=False, float_format="%.6g")
+    costed = [job for job in all_jobs
+              if job.env_id == DOUBLE_PENDULUM and job.variant.removeprefix(PREFIX) in COST_TABLE_VARIANTS]
+    if costed:
+        final, parts = idp_cost_table.agent_episodes(costed, out)
+        pd.DataFrame(final).to_csv(Path(out) / "pk_ablation_cost_table.csv", index=False, float_format="%.6g")
+        pd.DataFrame(parts).to_csv(Path(out) / "pk_ablation_cost_table_parts.csv", index=False, float_format="%.6g")
 
 
 def aggregate(table: pd.DataFrame) -> pd.DataFrame:
