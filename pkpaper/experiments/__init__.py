@@ -120,6 +120,7 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
                       f"rerun's root (e.g. {kept[0].stem(Path())}, older than {training_code_since(kept[0])[:7]}, "
                       "runner.training_code_since): they are kept, not retrained, as every "
                       "finished run is; move them out of the folder to retrain them", stacklevel=2)
+    record = provenance()  # the tree the invocation started from: its own summaries below would mark it dirty
     start = time.perf_counter()
     sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)
     trained = time.perf_counter() - start
@@ -128,7 +129,6 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
         began = time.perf_counter()
         experiments[name].summarise(out, quick)
         rows.append({"experiment": name, "summary_s": round(time.perf_counter() - began, 1)})
-    record = provenance()
     log = pd.DataFrame(rows).assign(
         finished=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), quick=quick, runs=len(jobs),
         runs_trained_now=todo, training_wall_s=round(trained, 1), commit=record["commit"], dirty=record["dirty"])
