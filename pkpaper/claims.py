@@ -24,7 +24,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
-from pkpaper.paths import DATA, DOCS
+from pkpaper.paths import DATA, DOCS, runs_folder
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import Job
 from pkpaper.stats import (first_step_reaching, improvement, improvement_interval, iqm, iqm_curves, iqm_interval, steps_to_threshold,
@@ -228,6 +228,7 @@ def keep_improve_table(logs: pd.DataFrame, per_run: pd.DataFrame, by: int = IMPR
     weights = {"recipe": "1", **{pk_ablation.strength_variant(k): f"1/{k}" for k in pk_ablation.PENALTY_WEAKENINGS},
                "recipe-no-exploration-units": f"f² = 1/{1 / fraction**2:.0f}" if pd.notna(fraction) else "f²",
                "recipe-no-residual-penalty": "0", pk_ablation.WIDE_STARTS: "1"}
+    weights.update({pk_ablation.replication_variant(v): weights[v] for v in pk_ablation.REPLICATED})
     present = set(logs.loc[logs["env"] == DOUBLE_PENDULUM, "algo"]) if len(logs) else set()
     rows = []
     for variant in variants:
@@ -438,25 +439,26 @@ def wide_starts_costs(table_one: pd.DataFrame, wide: pd.DataFrame) -> pd.DataFra
         ["LQR", "PK-SAC", "PK-TD3"])]), cost_statistics(wide[wide["policy"].isin(names)], names)])
 
 
-def strength_costs(table_one: pd.DataFrame, costs: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
+def strength_costs(table_one: pd.DataFrame, costs: pd.DataFrame, parts: pd.DataFrame,
+                   variants: tuple[str, ...] = STRENGTH_LADDER) -> pd.DataFrame:
     """The Table I target's tests (:func:`table_one_test`, against the exact LQR of ``idp_cost_table.csv``, `table_one`)
-    on the final actors of the δu penalty's strengths (:data:`STRENGTH_LADDER`, from ``pk_ablation_cost_table.csv``,
-    `costs`), rows: variant label and agent: the rows above the LQR (``above``, of ``rows``), the share of episodes
+    on the final actors of the ablation's `variants` (default: the δu penalty's strengths, :data:`STRENGTH_LADDER`;
+    from ``pk_ablation_cost_table.csv``, `costs`), rows: variant label and agent: the rows above the LQR (``above``, of ``rows``), the share of episodes
     that fell (``fell``), whether it ``passes``, and the share that fell with δu removed (``psi alone fell``, the
     part ``learned-psi`` of ``pk_ablation_cost_table_parts.csv``, `parts`). Variants without stored policies are
     left out."""
     names = {job.name: (job.variant.removeprefix(pk_ablation.PREFIX), job.algo.upper())
              for job in pk_ablation.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM
-             and job.variant.removeprefix(pk_ablation.PREFIX) in STRENGTH_LADDER and job.name in set(costs["policy"])}
+             and job.variant.removeprefix(pk_ablation.PREFIX) in variants and job.name in set(costs["policy"])}
     if not names:
-        raise ValueError("pk_ablation_cost_table.csv holds no policy of the δu penalty's strengths: run `python -m "
+        raise ValueError(f"pk_ablation_cost_table.csv holds no policy of the variants {list(variants)}: run `python -m "
                          "pkpaper reproduce pk_ablation`")
     lqr = table_one[table_one["policy"] == idp_cost_table.LQR]
     statistics = pd.concat([cost_statistics(lqr), cost_statistics(costs[costs["policy"].isin(names)],
                                                                    {name: name for name in names})])
     alone = parts[parts["part"] == "learned-psi"].groupby("policy")["fell"].mean()
     rows = []
-    for variant in STRENGTH_LADDER:
+    for variant in variants:
         for name, (of, algo) in names.items():
             if of == variant:
                 passes, above, count, fell = table_one_test(statistics, name)
@@ -504,6 +506,56 @@ def penalty_cost_reading(costs: pd.DataFrame, kept: pd.DataFrame) -> str:
             f", but not the strengths beside it ({listed(failing)}): a point of the ladder, not a trend along β"
             if failing else ""))
     return head + "Passing Table I with the prior kept: " + "; ".join(verdicts) + "."
+
+
+REPLICATIONS = tuple(pk_ablation.replication_variant(v) for v in pk_ablation.REPLICATED)
+"""The ablation's replications on fresh seeds (:data:`~pkpaper.experiments.pk_ablation.REPLICATED`)."""
+
+
+def replication_reading(costs: pd.DataFrame, kept: pd.DataFrame, original_costs: pd.DataFrame,
+                        original_kept: pd.DataFrame, point: str = pk_ablation.strength_variant(10)) -> str:
+    """One sentence by the reading that :data:`~pkpaper.experiments.pk_ablation.REPLICATED` states before its runs: on
+    the fresh seeds (`costs`, :func:`strength_costs` of :data:`REPLICATIONS`; `kept`, :func:`keep_improve_table` of
+    them), which strengths pass Table I and keep the prior, beside the same on seeds 0–4 (`original_costs`,
+    `original_kept`), and whether the pass at `point` (÷ 10) replicates, and as a lone point."""
+    agent = "PK-SAC"
+    label = lambda variant: pk_ablation.LABELS[variant]  # noqa: E731
+    replicated = {variant: label(pk_ablation.replication_variant(variant)) for variant in pk_ablation.REPLICATED}
+
+    def tests(table, keep, variant_label):
+        return bool(table.loc[(variant_label, agent), "passes"]), bool(keep.loc[(variant_label, agent), "keeps"])
+
+    def cells(table, keep, labels):
+        return "; ".join(f"“{labels[v]}” {'passes' if p else 'fails'} Table I and {'keeps' if k else 'loses'} the prior"
+                         for v in pk_ablation.REPLICATED for p, k in [tests(table, keep, labels[v])])
+    originals = {variant: label(variant) for variant in pk_ablation.REPLICATED}
+    first, last = pk_ablation.SEEDS[0], pk_ablation.SEEDS[-1]
+    text = (f"{agent} on the fresh seeds: {cells(costs, kept, replicated)}. On seeds {first}–{last}: "
+            f"{cells(original_costs, original_kept, originals)}. ")
+    passes, keeps = tests(costs, kept, replicated[point])
+    neighbours = [v for v in pk_ablation.REPLICATED if v not in ("recipe", point)]
+    beside = [v for v in neighbours if tests(costs, kept, replicated[v])[0]]
+    if not (passes and keeps):
+        return text + f"The pass at “{label(point)}” on seeds {first}–{last} does not replicate on the fresh seeds."
+    if beside:
+        return text + (f"The pass at “{label(point)}” replicates, and is not a lone point: "
+                       f"{', '.join(f'“{replicated[v]}”' for v in beside)} passes Table I too.")
+    return text + f"The pass at “{label(point)}”, and the fails beside it, replicate on the fresh seeds."
+
+
+def replication_section(t: dict) -> list[str]:
+    """The results page's paragraphs on the replication of the strengths on fresh seeds
+    (:data:`~pkpaper.experiments.pk_ablation.REPLICATED`), or a line saying that its runs are still to come."""
+    seeds = pk_ablation.REPLICATION_SEEDS
+    strengths = ", ".join(f"“{pk_ablation.LABELS[v]}”" for v in pk_ablation.REPLICATED)
+    head = (f"PK-SAC under {strengths} rerun on fresh seeds {seeds[0]}–{seeds[-1]} "
+            "(`pk_ablation.REPLICATED`, whose docstring states the question and the reading before the runs): the tests "
+            "above on the training starts and from Table I's starts.")
+    if "replication_costs" not in t:
+        return [head + " Its runs are still to come (`python -m pkpaper reproduce pk_ablation`)."]
+    return [head, markdown(keep_improve_summary(t["replication_kept"]).drop(columns="δu penalty × the recipe's")),
+            markdown(strength_costs_summary(t["replication_costs"])),
+            replication_reading(t["replication_costs"], t["replication_kept"], t["strength_costs"], t["penalty_strength"])]
 
 
 def wide_starts_table(costs: pd.DataFrame) -> pd.DataFrame:
@@ -804,7 +856,7 @@ def ablation_summary(table: pd.DataFrame) -> pd.DataFrame:
     columns = [(env, algo.upper()) for env, algorithms in pk_ablation.ALGORITHMS.items() for algo in algorithms]
     wide = cells.unstack(["env", "algo"])[columns]
     wide.columns = [f"{TASK_NAMES[env]} {algo}" for env, algo in columns]
-    return wide.loc[[pk_ablation.LABELS[v] for v in pk_ablation.VARIANTS]]
+    return wide.loc[[label for v in pk_ablation.VARIANTS if (label := pk_ablation.LABELS[v]) in wide.index]]
 
 
 TASK_NAMES = {CARTPOLE: "CartPole", DOUBLE_PENDULUM: "double pendulum"}
@@ -1347,7 +1399,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
                                                    load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
-    ablation_logs = load_runs(pk_ablation.jobs(quick=False), data)
+    ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False)  # the replications' runs may be still to come
+                               if job.variant.removeprefix(pk_ablation.PREFIX) not in REPLICATIONS
+                               or job.done(runs_folder(data))], data)
     ablation_runs = load_table("pk_ablation.csv", data)
     tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
     tables["penalty_strength"] = keep_improve_table(ablation_logs, ablation_runs)
@@ -1358,6 +1412,13 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["strength_costs"] = strength_costs(load_table("idp_cost_table.csv", data),
                                               load_table("pk_ablation_cost_table.csv", data),
                                               load_table("pk_ablation_cost_table_parts.csv", data))
+    replicated = {job.name for job in pk_ablation.jobs(quick=False)
+                  if job.variant.removeprefix(pk_ablation.PREFIX) in REPLICATIONS}
+    if replicated <= set(load_table("pk_ablation_cost_table.csv", data)["policy"]):  # runs that may be still to come
+        tables["replication_costs"] = strength_costs(load_table("idp_cost_table.csv", data),
+                                                     load_table("pk_ablation_cost_table.csv", data),
+                                                     load_table("pk_ablation_cost_table_parts.csv", data), REPLICATIONS)
+        tables["replication_kept"] = keep_improve_table(ablation_logs, ablation_runs, variants=REPLICATIONS)
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
     tables["knowledge"] = model_knowledge.aggregate(runs, priors)
     eps_jobs = [job for job in model_knowledge.pk_jobs(quick=False)
@@ -1523,6 +1584,7 @@ def render_results(data: Path = DATA) -> str:
         "(`pk_ablation_cost_table_parts.csv`):",
         markdown(strength_costs_summary(t["strength_costs"])),
         penalty_cost_reading(t["strength_costs"], t["penalty_strength"]),
+        *replication_section(t),
         "The recipe trained from wider starts on the double pendulum (`pk_ablation.WIDE_STARTS`: each joint's position "
         f"U(±{idp_cost_table.TILT:g}), so that the cost table's tilted starts lie inside the training distribution; its "
         f"docstring states the question and the reading before the runs), {len(pk_ablation.SEEDS)} seeds, "

@@ -639,3 +639,29 @@ def test_strength_costs_apply_the_table_one_tests_along_the_penalty_and_the_read
     assert claims.penalty_cost_reading(table, dropped).endswith("No strength passes Table I with the prior kept for either agent.")
     with pytest.raises(ValueError, match="reproduce pk_ablation"):
         claims.strength_costs(table_one, costs.iloc[:0], parts)
+
+
+def test_replication_reading_follows_the_rule_stated_before_the_runs_by_hand():
+    """PK-SAC at the four replicated strengths; on seeds 0–4 only ÷ 10 passes Table I (and every strength keeps the
+    prior). Fresh seeds: (a) the same: the point replicates; (b) ÷ 10 fails Table I: it does not; (c) ÷ 10 and ÷ 30
+    pass: it replicates, not as a lone point; (d) ÷ 10 passes Table I but loses the prior: it does not."""
+    from pkpaper.experiments import pk_ablation
+    point = pk_ablation.strength_variant(10)
+
+    def tables(passing, losing=(), replicated=True):
+        name = pk_ablation.replication_variant if replicated else (lambda v: v)
+        index = pd.MultiIndex.from_tuples([(pk_ablation.LABELS[name(v)], "PK-SAC") for v in pk_ablation.REPLICATED],
+                                          names=["variant", "algo"])
+        costs = pd.DataFrame({"passes": [v in passing for v in pk_ablation.REPLICATED]}, index=index)
+        kept = pd.DataFrame({"keeps": [v not in losing for v in pk_ablation.REPLICATED]}, index=index)
+        return costs, kept
+    original = tables({point}, replicated=False)
+    reading = claims.replication_reading(*tables({point}), *original)
+    assert f"“{pk_ablation.LABELS[pk_ablation.replication_variant(point)]}” passes Table I and keeps the prior" in reading
+    assert f"On seeds 0–4: “{pk_ablation.LABELS['recipe']}” fails Table I and keeps the prior" in reading
+    assert reading.endswith("and the fails beside it, replicate on the fresh seeds.")
+    assert claims.replication_reading(*tables(set()), *original).endswith("does not replicate on the fresh seeds.")
+    both = claims.replication_reading(*tables({point, pk_ablation.strength_variant(30)}), *original)
+    assert "replicates, and is not a lone point" in both
+    assert claims.replication_reading(*tables({point}, losing={point}), *original).endswith(
+        "does not replicate on the fresh seeds.")

@@ -95,7 +95,27 @@ STRENGTH_LADDER = ("recipe", *(strength_variant(k) for k in PENALTY_WEAKENINGS),
 divided by each of :data:`PENALTY_WEAKENINGS`, δu in action units (β·f², f the calibrated exploration fraction) and
 no penalty."""
 
-COST_TABLE_VARIANTS = (*STRENGTH_LADDER, WIDE_STARTS)
+REPLICATED = ("recipe", *(strength_variant(k) for k in (3, 10, 30)))
+"""Strengths rerun for PK-SAC on the double pendulum on fresh seeds (:data:`REPLICATION_SEEDS`), each as the variant
+``replicate-<strength>`` (:func:`replication_variant`). Added after the cost-table reading of the strengths
+(:data:`COST_TABLE_VARIANTS`) had found, on seeds 0–4, PK-SAC passing Table I's tests with its prior kept at the δu
+penalty ÷ 10 alone, and not at ÷ 3 or ÷ 30 beside it. Is that one point of the ladder a property of the strength, or
+of those seeds? Stated before these runs, the reading (:func:`pkpaper.claims.replication_reading`): the same tests on
+the fresh seeds (Table I's, from the cost table's starts; the keep test, on the training starts). If ÷ 10 passes both
+again and ÷ 3 and ÷ 30 do not pass Table I, the point replicates; if ÷ 10 fails either test, the pass on seeds 0–4
+does not replicate; if ÷ 10 passes and a neighbour passes Table I too, it replicates and is not a lone point. The
+recipe (÷ 1) runs beside them as the fresh seeds' reference. Either way the recipe stays as its selection chose it."""
+
+REPLICATION_SEEDS = (5, 6, 7, 8, 9)
+"""The fresh seeds of :data:`REPLICATED`: no run of the ablation or of the curve experiments used them."""
+
+
+def replication_variant(variant: str) -> str:
+    """The variant name of `variant` (one of :data:`REPLICATED`) rerun on :data:`REPLICATION_SEEDS`."""
+    return f"replicate-{variant}"
+
+
+COST_TABLE_VARIANTS = (*STRENGTH_LADDER, WIDE_STARTS, *(replication_variant(v) for v in REPLICATED))
 """The double pendulum's variants whose final actors the summary evaluates from the cost table's starts
 (``pk_ablation_cost_table.csv``), whole and taken apart (``pk_ablation_cost_table_parts.csv``, the parts of
 :data:`~pkpaper.experiments.idp_cost_table.PARTS`). :data:`WIDE_STARTS`, whose question is Table I's, came first; the
@@ -105,7 +125,8 @@ row without falling in more than half the episodes, and does their learned ψ or
 (:func:`pkpaper.claims.penalty_cost_reading`) applies the Table I target's tests to each strength and agent; being
 stated after the runs, it selects nothing: the recipe stays as its selection chose it."""
 
-DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS)
+DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS,
+                        *(replication_variant(v) for v in REPLICATED))
 """Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
 
 
@@ -116,11 +137,12 @@ def variants(recipe: Recipe | None = None) -> dict[str, dict]:
     recipe = recipe or Recipe()
     on = {name: removal for name, (_, removal) in PARTS.items()
           if any(getattr(recipe, field) != value for field, value in removal.items())}
+    strengths = {strength_variant(k): {"residual_penalty": recipe.residual_penalty / k} for k in PENALTY_WEAKENINGS}
     return {"paper": PAPER_AS_PRINTED, "psi-only": {**PAPER_AS_PRINTED, "freeze_residual": True},
             "residual-only": {**PAPER_AS_PRINTED, "freeze_psi": True}, "recipe": {},
             **{f"recipe-no-{name}": removal for name, removal in on.items()},
-            **{strength_variant(k): {"residual_penalty": recipe.residual_penalty / k} for k in PENALTY_WEAKENINGS},
-            WIDE_STARTS: {}}
+            **strengths, WIDE_STARTS: {},
+            **{replication_variant(v): {"recipe": {}, **strengths}[v] for v in REPLICATED}}
 
 
 VARIANTS = variants()
@@ -130,6 +152,8 @@ LABELS = {"paper": "paper as printed", "psi-only": "ψ only", "residual-only": "
           **{f"recipe-no-{name}": f"recipe − {label}" for name, (label, _) in PARTS.items()},
           **{strength_variant(k): f"recipe, δu penalty ÷ {k}" for k in PENALTY_WEAKENINGS},
           WIDE_STARTS: "recipe, wider training starts"}
+LABELS.update({replication_variant(v): f"{LABELS[v]}, seeds {REPLICATION_SEEDS[0]}–{REPLICATION_SEEDS[-1]}"
+               for v in REPLICATED})
 """Display names of the variants."""
 
 PREFIX = "ablation-"
@@ -154,13 +178,22 @@ def jobs(quick: bool) -> list[Job]:
     return [Job(env, algo, seed, STEPS[env, algo], config=config, eval_every=EVAL_EVERY[env, algo], eval_episodes=5,
                 env_kwargs=WIDE_START_KWARGS if variant == WIDE_STARTS else None, variant=PREFIX + variant)
             for env, algorithms in ALGORITHMS.items() for variant, config in VARIANTS.items() for algo in algorithms
-            for seed in SEEDS if runs_on(env, algo, variant)]
+            for seed in seeds(variant) if runs_on(env, algo, variant)]
+
+
+def seeds(variant: str) -> tuple[int, ...]:
+    """The seeds `variant` runs: :data:`REPLICATION_SEEDS` for a replication, else :data:`SEEDS`."""
+    replications = {replication_variant(v) for v in REPLICATED}
+    return REPLICATION_SEEDS if variant in replications else SEEDS
 
 
 def runs_on(env: str, algo: str, variant: str) -> bool:
-    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, and the variants of
-    :data:`DOUBLE_PENDULUM_ONLY` run on the double pendulum only."""
+    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, the variants of
+    :data:`DOUBLE_PENDULUM_ONLY` run on the double pendulum only, and the replications of :data:`REPLICATED` for
+    PK-SAC only."""
     if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY:
+        return False
+    if variant in {replication_variant(v) for v in REPLICATED} and algo != "pk-sac":
         return False
     return env == DOUBLE_PENDULUM or variant not in DOUBLE_PENDULUM_ONLY
 
