@@ -11,11 +11,13 @@ PK-TD3 run's JSON), as a root mean square over the episode and over its first :d
 of that departure against the rail-aware LQR's (:data:`pkpaper.tasks.IDP_RAIL_AWARE` at the true ψ, the one
 classical controller that balances Table I's starts, ``lqr_baselines.csv``) on the same states, as the cosine of the
 two departures over the first :data:`EARLY` steps (1: the actor departs from the prior as the rail-aware LQR would).
-The rail-aware LQR's own episodes from the same starts are recorded too.
+The rail-aware LQR's own episodes from the same starts are recorded too, and whether the actor with δu removed, at the
+ψ it learned (:meth:`~pkpaper.recipe.RecipeHooks.drop_residual`), stays up from each start: which of its two parts
+carries a change in how often it balances.
 
 Usage: ``python tools/idp_departure.py``; writes ``tools/results/idp_departure.csv`` and prints, per agent, how often
-it balances the starts from which the prior falls and from which it stays up, its median departure and the median
-cosine on each, and how often the rail-aware LQR and the prior balance the starts.
+it balances the starts from which the prior falls and from which it stays up (whole, and with δu removed), its
+median departure and the median cosine on each, and how often the rail-aware LQR and the prior balance the starts.
 """
 
 from __future__ import annotations
@@ -76,14 +78,17 @@ def main() -> None:
         prior_balanced = [rollout(prior, env, start)["balanced"] for start in starts]
         rail_aware_balanced = [rollout(rail_aware, env, start)["balanced"] for start in starts]
         for name in AGENTS:
-            agent = load_agent(jobs[(name, seed)], runs_folder(DATA))
+            agent, alone = (load_agent(jobs[(name, seed)], runs_folder(DATA)) for _ in range(2))
+            alone.actor.drop_residual()
             for episode, start in enumerate(starts):
                 result = rollout(lambda obs: agent.act(obs, deterministic=True), env, start, prior, rail_aware)
+                psi_alone = rollout(lambda obs: alone.act(obs, deterministic=True), env, start)["balanced"]
                 d, r = np.abs(result["departures"]) / sigma, result["references"][:EARLY]
                 early = result["departures"][:EARLY]
                 rows.append({"seed": seed, "agent": name, "episode": episode, "start": start, "sigma": sigma,
                              "prior_balanced": prior_balanced[episode],
                              "rail_aware_balanced": rail_aware_balanced[episode], "balanced": result["balanced"],
+                             "learned_psi_balanced": psi_alone,
                              "rail": result["rail"], "departure_rms": float(np.sqrt(np.mean(d**2))),
                              "departure_rms_early": float(np.sqrt(np.mean(d[:EARLY] ** 2))),
                              "departure_max": float(d.max()),
@@ -95,7 +100,8 @@ def main() -> None:
     for name, runs in table.groupby("agent", sort=False):
         for prior_up, part in runs.groupby("prior_balanced"):
             print(f"{name}, starts the prior {'balances' if prior_up else 'falls from'} ({len(part)}): balanced "
-                  f"{part['balanced'].mean():.0%}, rail {part['rail'].mean():.0%}, median departure "
+                  f"{part['balanced'].mean():.0%} (with δu removed {part['learned_psi_balanced'].mean():.0%}), "
+                  f"rail {part['rail'].mean():.0%}, median departure "
                   f"{part['departure_rms_early'].median():.2f} σ over the first {EARLY} steps, "
                   f"{part['departure_rms'].median():.2f} σ over the episode, median cosine to the rail-aware LQR's "
                   f"departure {part['cosine_to_rail_aware'].median():+.2f}")
