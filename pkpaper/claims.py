@@ -508,8 +508,7 @@ def penalty_cost_reading(costs: pd.DataFrame, kept: pd.DataFrame) -> str:
     return head + "Passing Table I with the prior kept: " + "; ".join(verdicts) + "."
 
 
-REPLICATIONS = tuple(pk_ablation.replication_variant(v) for v in pk_ablation.REPLICATED)
-"""The ablation's replications on fresh seeds (:data:`~pkpaper.experiments.pk_ablation.REPLICATED`)."""
+REPLICATIONS = pk_ablation.REPLICATIONS
 
 
 def replication_reading(costs: pd.DataFrame, kept: pd.DataFrame, original_costs: pd.DataFrame,
@@ -1380,6 +1379,7 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     """Every table the results page needs, computed from the stored runs and summaries in `data`."""
     cartpole_logs = load_runs(cartpole_curves.jobs(quick=False), data)
     idp_logs = load_runs(idp_curves.jobs(quick=False), data)
+    table_one = load_table("idp_cost_table.csv", data)
     tables = {"cartpole": cartpole_outcomes(cartpole_logs),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
               "idp_improvement": idp_improvement(idp_logs),
@@ -1390,9 +1390,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
                    if job.env_id == DOUBLE_PENDULUM and job.variant == EXACT_START], data)),
               "idp_experience": training_experience(idp_logs, gym.spec(DOUBLE_PENDULUM).max_episode_steps),
               "idp_residual_share": residual_share(idp_logs),
-              "costs": cost_statistics(load_table("idp_cost_table.csv", data)),
-              "cost_parts": cost_parts(load_table("idp_cost_table.csv", data),
-                                       load_table("idp_cost_table_parts.csv", data)),
+              "costs": cost_statistics(table_one),
+              "cost_parts": cost_parts(table_one, load_table("idp_cost_table_parts.csv", data)),
               "mecanum": mecanum_costs(load_table("mecanum_tracking.csv", data)),
               "mecanum_intervals": mecanum_improvement_intervals(load_table("mecanum_tracking.csv", data)),
               "variation": action_variation(load_table("mecanum_trajectories.csv", data)),
@@ -1407,17 +1406,13 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["penalty_strength"] = keep_improve_table(ablation_logs, ablation_runs)
     tables["wide_starts_tests"] = keep_improve_table(ablation_logs, ablation_runs, variants=(pk_ablation.WIDE_STARTS,))
     tables["wide_starts_kept"] = keep_improve_summary(tables["wide_starts_tests"])
-    tables["wide_starts_costs"] = wide_starts_costs(load_table("idp_cost_table.csv", data),
-                                                    load_table("pk_ablation_cost_table.csv", data))
-    tables["strength_costs"] = strength_costs(load_table("idp_cost_table.csv", data),
-                                              load_table("pk_ablation_cost_table.csv", data),
-                                              load_table("pk_ablation_cost_table_parts.csv", data))
+    ablation_costs, ablation_parts = (load_table(f"pk_ablation_cost_table{suffix}.csv", data) for suffix in ("", "_parts"))
+    tables["wide_starts_costs"] = wide_starts_costs(table_one, ablation_costs)
+    tables["strength_costs"] = strength_costs(table_one, ablation_costs, ablation_parts)
     replicated = {job.name for job in pk_ablation.jobs(quick=False)
                   if job.variant.removeprefix(pk_ablation.PREFIX) in REPLICATIONS}
-    if replicated <= set(load_table("pk_ablation_cost_table.csv", data)["policy"]):  # runs that may be still to come
-        tables["replication_costs"] = strength_costs(load_table("idp_cost_table.csv", data),
-                                                     load_table("pk_ablation_cost_table.csv", data),
-                                                     load_table("pk_ablation_cost_table_parts.csv", data), REPLICATIONS)
+    if replicated <= set(ablation_costs["policy"]):  # runs that may be still to come
+        tables["replication_costs"] = strength_costs(table_one, ablation_costs, ablation_parts, REPLICATIONS)
         tables["replication_kept"] = keep_improve_table(ablation_logs, ablation_runs, variants=REPLICATIONS)
     runs, priors = load_table("model_knowledge.csv", data), load_table("model_knowledge_priors.csv", data)
     tables["knowledge"] = model_knowledge.aggregate(runs, priors)

@@ -45,8 +45,9 @@ def main() -> None:
     for job in tqdm(stored, desc="runs"):
         final, parts = idp_cost_table.agent_episodes([job], args.data)
         rows += [{**row, "part": "final"} for row in final] + parts
-    table = pd.DataFrame(rows).assign(variant=lambda t: t["policy"].str.split(pk_ablation.PREFIX).str[1],
-                                      algo=lambda t: t["policy"].str.split("-" + pk_ablation.PREFIX).str[0])
+    of = {job.name: (job.variant.removeprefix(pk_ablation.PREFIX), job.algo) for job in jobs}
+    table = pd.DataFrame(rows)
+    table[["variant", "algo"]] = table["policy"].map(of).tolist()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out, index=False, float_format="%.6g")
     shares = table.groupby(["variant", "algo", "part"], sort=False)["fell"].mean().unstack("part")

@@ -98,9 +98,8 @@ no penalty."""
 REPLICATED = ("recipe", *(strength_variant(k) for k in (3, 10, 30)))
 """Strengths rerun for PK-SAC on the double pendulum on fresh seeds (:data:`REPLICATION_SEEDS`), each as the variant
 ``replicate-<strength>`` (:func:`replication_variant`). Added after the cost-table reading of the strengths
-(:data:`COST_TABLE_VARIANTS`) had found, on seeds 0–4, PK-SAC passing Table I's tests with its prior kept at the δu
-penalty ÷ 10 alone, and not at ÷ 3 or ÷ 30 beside it. Is that one point of the ladder a property of the strength, or
-of those seeds? Stated before these runs, the reading (:func:`pkpaper.claims.replication_reading`): the same tests on
+(:data:`COST_TABLE_VARIANTS`, results.md) on seeds 0–4, to ask of its one point of the ladder, ÷ 10 with ÷ 3 and
+÷ 30 beside it: is what it found a property of the strength, or of those seeds? Stated before these runs, the reading (:func:`pkpaper.claims.replication_reading`): the same tests on
 the fresh seeds (Table I's, from the cost table's starts; the keep test, on the training starts). If ÷ 10 passes both
 again and ÷ 3 and ÷ 30 do not pass Table I, the point replicates; if ÷ 10 fails either test, the pass on seeds 0–4
 does not replicate; if ÷ 10 passes and a neighbour passes Table I too, it replicates and is not a lone point. The
@@ -115,7 +114,10 @@ def replication_variant(variant: str) -> str:
     return f"replicate-{variant}"
 
 
-COST_TABLE_VARIANTS = (*STRENGTH_LADDER, WIDE_STARTS, *(replication_variant(v) for v in REPLICATED))
+REPLICATIONS = tuple(replication_variant(v) for v in REPLICATED)
+"""The variant names of the replications of :data:`REPLICATED`."""
+
+COST_TABLE_VARIANTS = (*STRENGTH_LADDER, WIDE_STARTS, *REPLICATIONS)
 """The double pendulum's variants whose final actors the summary evaluates from the cost table's starts
 (``pk_ablation_cost_table.csv``), whole and taken apart (``pk_ablation_cost_table_parts.csv``, the parts of
 :data:`~pkpaper.experiments.idp_cost_table.PARTS`). :data:`WIDE_STARTS`, whose question is Table I's, came first; the
@@ -125,8 +127,7 @@ row without falling in more than half the episodes, and does their learned ψ or
 (:func:`pkpaper.claims.penalty_cost_reading`) applies the Table I target's tests to each strength and agent; being
 stated after the runs, it selects nothing: the recipe stays as its selection chose it."""
 
-DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS,
-                        *(replication_variant(v) for v in REPLICATED))
+DOUBLE_PENDULUM_ONLY = (*(strength_variant(k) for k in PENALTY_WEAKENINGS), WIDE_STARTS, *REPLICATIONS)
 """Variants that run on the double pendulum only: its improvement target and its cost table are their questions."""
 
 
@@ -183,8 +184,7 @@ def jobs(quick: bool) -> list[Job]:
 
 def seeds(variant: str) -> tuple[int, ...]:
     """The seeds `variant` runs: :data:`REPLICATION_SEEDS` for a replication, else :data:`SEEDS`."""
-    replications = {replication_variant(v) for v in REPLICATED}
-    return REPLICATION_SEEDS if variant in replications else SEEDS
+    return REPLICATION_SEEDS if variant in REPLICATIONS else SEEDS
 
 
 def runs_on(env: str, algo: str, variant: str) -> bool:
@@ -193,7 +193,7 @@ def runs_on(env: str, algo: str, variant: str) -> bool:
     PK-SAC only."""
     if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY:
         return False
-    if variant in {replication_variant(v) for v in REPLICATED} and algo != "pk-sac":
+    if variant in REPLICATIONS and algo != "pk-sac":
         return False
     return env == DOUBLE_PENDULUM or variant not in DOUBLE_PENDULUM_ONLY
 
