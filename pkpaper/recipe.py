@@ -61,6 +61,11 @@ class Recipe:
     exploration_keep: float = 0.5
     """Share of the prior's return (above the uniform-random policy's) that the noisy prior must
     keep; in (0, 1]."""
+    exploration_scale: float = 1.0
+    """The agent's exploration as a multiple of the calibrated σ, its fraction of the box capped at 1: the
+    replay data then span wider actions around the prior, while δu's unit (``residual_in_exploration_units``) and
+    the prior's bound (``prior_within_exploration``) stay the calibrated σ, so that the restoring forces keep their
+    scale. Without a calibration it has no effect; > 0."""
     residual_in_exploration_units: bool = True
     """Measure δu in the penalty in units of the calibrated exploration scale (the fraction f = σ/a_max
     for SAC and TD3, σ itself for PG and PPO): β·s·mean((δu/f)²). The replay data spans about ±σ around
@@ -128,7 +133,7 @@ class Recipe:
 
     def __post_init__(self):
         validate(self, residual_penalty=NON_NEGATIVE, psi_penalty=NON_NEGATIVE, exploration_keep=OPEN_UNIT,
-                 exploration_reference=OPEN_UNIT,
+                 exploration_reference=OPEN_UNIT, exploration_scale=POSITIVE,
                  critic_warmup=STEPS, psi_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
@@ -379,14 +384,20 @@ class RecipeHooks:
     def calibrate_exploration(self, policy: Callable[[np.ndarray], np.ndarray], env: gym.Env, seed: int) -> dict | None:
         """:func:`calibrate_exploration` of the deterministic `policy` on `env` if the recipe asks
         for it (from the run's :data:`~pkpaper.seeding.CALIBRATION` seeds), else ``None``. Keeps δu's unit (σ in
-        the units the actor forms its mean in) and the trust in the prior from it."""
+        the units the actor forms its mean in) and the trust in the prior from it. With ``exploration_scale`` ≠ 1 the
+        result's ``sigma`` and ``fraction``, which the agent explores with, are scaled (the fraction capped at 1) and
+        ``calibrated_fraction`` keeps the measured one."""
         if not self.recipe.calibrate_exploration:
             return None
         first = seeding.episode_seeds(seeding.CALIBRATION, seed, CALIBRATION_EPISODES).start
         result = calibrate_exploration(policy, env, self.recipe.exploration_keep, first)
         self.recipe_unit.fill_(result["sigma"] if self._MEAN_IN_ACTION_UNITS else result["fraction"])
         self.recipe_trust.fill_(max(0.0, 2 * result["prior_wins"] - 1))
-        return result
+        if self.recipe.exploration_scale == 1:
+            return result
+        fraction = min(1.0, self.recipe.exploration_scale * result["fraction"])
+        return {**result, "calibrated_fraction": result["fraction"], "fraction": fraction,
+                "sigma": result["sigma"] / result["fraction"] * fraction}
 
 
 def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: int = CALIBRATION_EPISODES) -> dict:

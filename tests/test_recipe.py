@@ -16,7 +16,10 @@ from pkpaper.lqr import LQRPolicy
 from pkpaper.networks import DeterministicActor, GaussianActor, SquashedGaussianActor
 from pkpaper.pk import PKDeterministicActor, PKGaussianActor, PKSquashedGaussianActor
 from pkpaper.models.cartpole import TRUE_PARAMETERS as CARTPOLE_TRUE
-from pkpaper.recipe import EXPLORATION_GRID, FIT_DAMPING, FIT_TRANSITIONS, PAPER_AS_PRINTED, Recipe, calibrate_exploration
+from pkpaper import seeding
+from pkpaper.agents.common import initial_exploration
+from pkpaper.recipe import (CALIBRATION_EPISODES, EXPLORATION_GRID, FIT_DAMPING, FIT_TRANSITIONS, PAPER_AS_PRINTED, Recipe,
+                            calibrate_exploration)
 from pkpaper.tasks import TASKS
 
 OBS = torch.as_tensor(np.random.default_rng(0).normal(0, 0.1, (32, 4)), dtype=torch.float32)
@@ -105,7 +108,8 @@ def test_the_baseline_agents_know_nothing_of_the_recipe():
 @pytest.mark.parametrize("field, value, allowed", [
     ("residual_penalty", -1.0, "≥ 0"), ("psi_penalty", -1e-3, "≥ 0"), ("exploration_keep", 0.0, r"in \(0, 1\]"),
     ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr_scale", 0.0, "> 0"),
-    ("critic_warmup", -1, "an integer ≥ 0"), ("exploration_reference", 0.0, r"in \(0, 1\]"), ("critic_warmup", 1.5, "an integer ≥ 0")])
+    ("critic_warmup", -1, "an integer ≥ 0"), ("exploration_reference", 0.0, r"in \(0, 1\]"), ("critic_warmup", 1.5, "an integer ≥ 0"),
+    ("exploration_scale", 0.0, "> 0")])
 def test_recipe_values_out_of_range_are_refused(field, value, allowed):
     with pytest.raises(ValueError, match=f"Recipe.{field} must be {allowed}, got"):
         Recipe(**{field: value})
@@ -254,6 +258,22 @@ def test_the_calibration_sets_the_residual_unit_and_the_trust_in_the_prior():
     gaussian = PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1, Recipe(residual_in_exploration_units=True))
     result = gaussian.calibrate_exploration(balancing, gym.make(CARTPOLE), seed=3)
     assert float(gaussian.recipe_unit) == result["sigma"]
+
+
+def test_exploration_scale_widens_the_agents_noise_and_keeps_the_calibrated_unit():
+    """With ``exploration_scale`` the agent explores at that multiple of the fraction which the calibration, run on its
+    own (:func:`calibrate_exploration` of the agent's deterministic policy, from the same seeds), measures, capped at the
+    box; δu's unit stays the measured fraction."""
+    env = gym.make(CARTPOLE)
+    for scale in (1.0, 2.0, 1000.0):
+        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(exploration_scale=scale))
+        agent = TD3(4, 1, 1.0, TD3Config(), actor=actor)
+        first = seeding.episode_seeds(seeding.CALIBRATION, 3, CALIBRATION_EPISODES).start
+        measured = calibrate_exploration(lambda obs: agent.act(obs, deterministic=True), env, 0.5, first)["fraction"]
+        result = initial_exploration(agent, env, seed=3)
+        assert float(actor.recipe_unit) == measured < 1
+        assert agent.act_noise == pytest.approx(min(1.0, scale * measured)) == result["fraction"]
+        assert result.get("calibrated_fraction", measured) == measured
 
 
 def test_the_penalty_in_exploration_units_and_scaled_by_trust():

@@ -32,7 +32,20 @@ cut), so that the replay data hold many more starts, do both agents improve on t
 * ``horizon``: ``selected`` with its training episodes cut at the horizon;
 * ``horizon-warmup-weaker``: ``warmup-weaker`` with its training episodes cut at the horizon.
 
-The rule (:func:`choose`), stated before the first runs and unchanged for the second set: rule 1 (admissibility) and
+A third set, added after the second set's runs had kept ``selected``. Rolled out from the double pendulum's training
+starts, the one PK agent of Fig. 3b that balances most of the starts its prior falls from (PK-TD3 as printed) departs
+from the prior's actions there by about one calibrated σ, the edge of the band the replay data span, and the recipe's
+agents by less (``tools/idp_departure.py``); with the recipe the agents see few falls in training (results.md, "What
+each agent had to learn from"). Both point at the data, not at the restoring forces, whose unit is that same σ.
+The question, stated before their runs: with the agents exploring at a multiple of the calibrated σ
+(``exploration_scale``), δu's unit and the prior's bound left at the calibrated σ, so that the replay data span the
+departure that pays and hold more falls while the forces keep their scale, do both agents improve on the prior and
+keep it?
+
+* ``explore-2x``: ``selected`` exploring at twice the calibrated σ;
+* ``explore-4x``: ``selected`` exploring at four times the calibrated σ.
+
+The rule (:func:`choose`), stated before the first runs and unchanged for the second and third sets: rule 1 (admissibility) and
 rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs
 alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
 admissible keeping ``selected``.
@@ -59,6 +72,8 @@ CANDIDATES = {
     "warmup-weaker-slowpsi": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "psi_lr_scale": 0.1},
     "horizon": {**SELECTED, "cut_at_horizon": True},
     "horizon-warmup-weaker": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "cut_at_horizon": True},
+    "explore-2x": {**SELECTED, "exploration_scale": 2.0},
+    "explore-4x": {**SELECTED, "exploration_scale": 4.0},
 }
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""

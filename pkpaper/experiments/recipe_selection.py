@@ -85,7 +85,8 @@ from pkpaper.runner import Job, load_log
 from pkpaper.stats import iqm
 
 STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration": True, "exploration_keep": 0.5,
-          "residual_in_exploration_units": False, "exploration_reference": 1.0, "trust_scaled": False,
+          "exploration_scale": 1.0, "residual_in_exploration_units": False, "exploration_reference": 1.0,
+          "trust_scaled": False,
           "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
           "psi_lr_scale": 1.0, "linear_region": False,
           "prior_within_exploration": False}
