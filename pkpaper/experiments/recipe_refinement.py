@@ -45,7 +45,17 @@ keep it?
 * ``explore-2x``: ``selected`` exploring at twice the calibrated σ;
 * ``explore-4x``: ``selected`` exploring at four times the calibrated σ.
 
-The rule (:func:`choose`), stated before the first runs and unchanged for the second and third sets: rule 1 (admissibility) and
+A fourth set, added after the third set's PK-SAC runs on the double pendulum, whose evaluations stayed at their
+prior's while their training data held many more falls than ``selected``'s (their logs' training episodes): with
+the forces' unit left at the calibrated σ, those runs cannot tell whether the forces hold the policy whatever the
+data, or whether wider data do not help. The question, stated before their runs: with δu measured in units of the
+σ the agent explores with (``residual_penalty`` divided by ``exploration_scale`` squared, the δu penalty's strength
+relative to the replay data's width the same as ``selected``'s), do both agents improve on the prior and keep it?
+
+* ``explore-2x-unit``: ``explore-2x`` with δu in units of twice the calibrated σ;
+* ``explore-4x-unit``: ``explore-4x`` with δu in units of four times the calibrated σ.
+
+The rule (:func:`choose`), stated before the first runs and unchanged for the second, third and fourth sets: rule 1 (admissibility) and
 rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs
 alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
 admissible keeping ``selected``.
@@ -74,6 +84,8 @@ CANDIDATES = {
     "horizon-warmup-weaker": {**SELECTED, "residual_penalty": 0.1, "critic_warmup": 1000, "cut_at_horizon": True},
     "explore-2x": {**SELECTED, "exploration_scale": 2.0},
     "explore-4x": {**SELECTED, "exploration_scale": 4.0},
+    "explore-2x-unit": {**SELECTED, "exploration_scale": 2.0, "residual_penalty": SELECTED["residual_penalty"] / 2.0**2},
+    "explore-4x-unit": {**SELECTED, "exploration_scale": 4.0, "residual_penalty": SELECTED["residual_penalty"] / 4.0**2},
 }
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
