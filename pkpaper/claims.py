@@ -307,25 +307,35 @@ def prior_phase(logs: pd.DataFrame, jobs: list[Job]) -> str:
             + ("equals its step-0 evaluation, the prior's." if constant else "does not all equal its step-0 evaluation."))
 
 
-def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
+def experience_counts(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
     """Per run label and step of `steps`: the median over seeds of the training episodes a run had finished by
-    that step and of those among them that fell (ended before `horizon` steps), the data from which an
-    agent can learn to catch a fall; ``"episodes (falls)"`` text, empty where the runs end before the step."""
+    that step and of those among them that fell (ended before `horizon` steps), the data from which an agent can
+    learn to catch a fall; columns label, step, episodes, falls, NaN where the runs end before the step."""
     train = logs[logs["kind"] == "train"]
-    rows = {}
+    rows = []
     for label, runs in train.groupby("label", sort=False):
-        cells = {}
         for step in steps:
             if logs.loc[logs["label"] == label, "step"].max() < step:
-                cells[f"by {thousands(step)}"] = ""
+                rows.append({"label": label, "step": step, "episodes": np.nan, "falls": np.nan})
                 continue
             seen = runs[runs["step"] <= step].groupby("seed")
             episodes = seen.size().reindex(runs["seed"].unique(), fill_value=0)
             falls = seen["length"].apply(lambda lengths: int((lengths < horizon).sum())).reindex(episodes.index,
                                                                                               fill_value=0)
-            cells[f"by {thousands(step)}"] = f"{episodes.median():.0f} ({falls.median():.0f})"
-        rows[label] = cells
-    return pd.DataFrame(rows).T
+            rows.append({"label": label, "step": step, "episodes": float(episodes.median()),
+                         "falls": float(falls.median())})
+    return pd.DataFrame(rows)
+
+
+def training_experience(logs: pd.DataFrame, horizon: int, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
+    """:func:`experience_counts` as ``"episodes (falls)"`` text per run label (rows) and ``by <step>`` (columns),
+    empty where the runs end before the step."""
+    counts = experience_counts(logs, horizon, steps)
+    cells = counts.assign(column="by " + counts["step"].map(thousands),
+                          cell=[f"{e:.0f} ({f:.0f})" if pd.notna(e) else "" for e, f in zip(counts["episodes"], counts["falls"])])
+    table = cells.pivot(index="label", columns="column", values="cell")
+    return table.reindex(index=list(dict.fromkeys(counts["label"])), columns=list(dict.fromkeys(cells["column"]))) \
+        .rename_axis(None).rename_axis(None, axis=1)
 
 
 def residual_share(logs: pd.DataFrame, steps=EXPERIENCE_STEPS) -> pd.DataFrame:
@@ -798,6 +808,54 @@ def refinement_table(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.Data
     return pd.DataFrame(rows).T
 
 
+def refinement_experience(logs: pd.DataFrame, limits: dict[str, int], by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """What the refinement's double-pendulum runs (`logs`, :func:`~pkpaper.results.load_runs` of their jobs) trained on
+    and how far training moved them, per candidate (the run's variant less :data:`recipe_refinement.PREFIX`) and agent:
+    the median over seeds of the training episodes finished by step `by` and of the falls among them, the episodes
+    shorter than the candidate's training episode limit `limits[candidate]` (:func:`experience_counts`), and δu's
+    rms over the prior's at the runs' last evaluation, IQM with its 95 % interval over seeds (:func:`residual_share`);
+    columns candidate, agent, episodes, falls, share, share low, share high, and ``at``, that evaluation's step."""
+    candidate = logs["algo"].str.partition("-" + recipe_refinement.PREFIX)[2]
+    logs = logs.assign(label=candidate + " " + logs["label"].str.partition(" ")[0], candidate=candidate)
+    counts = pd.concat([experience_counts(runs, limits[name], steps=(by,))
+                        for name, runs in logs.groupby("candidate", sort=False)]).set_index("label")
+    last = int(logs.loc[logs["kind"] == "eval", "step"].max())
+    shares = residual_share(logs, steps=(last,)).set_index("label")
+    labels = list(dict.fromkeys(logs["label"]))
+    return pd.DataFrame({"candidate": [label.rpartition(" ")[0] for label in labels],
+                         "agent": [label.rpartition(" ")[2] for label in labels],
+                         "episodes": counts.loc[labels, "episodes"].to_numpy(),
+                         "falls": counts.loc[labels, "falls"].to_numpy(),
+                         "share": shares.loc[labels, "iqm"].to_numpy(), "share low": shares.loc[labels, "low"].to_numpy(),
+                         "share high": shares.loc[labels, "high"].to_numpy(), "at": last})
+
+
+def refinement_experience_markdown(experience: pd.DataFrame, table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
+    """:func:`refinement_experience` as a table, and a sentence from it and :func:`refinement_table`'s `table`: the
+    candidates under which an agent rises above its prior's interval by step `by`, and per agent the candidate whose
+    runs saw the most falls by then, with its test."""
+    last = int(experience["at"].iloc[0])
+    cells = experience.assign(**{
+        f"training episodes by {thousands(by)} (falls)": [f"{e:.0f} ({f:.0f})" for e, f in
+                                                         zip(experience["episodes"], experience["falls"])],
+        f"δu rms / prior's at {thousands(last)}": [f"{r['share']:.4f} [{r['share low']:.4f}, {r['share high']:.4f}]"
+                                                  for _, r in experience.iterrows()]})
+    cells = cells.drop(columns=["episodes", "falls", "share", "share low", "share high", "at"])
+    test = f"at {thousands(by)}: balance, return"
+    above = [f"{name} ({algo.upper()})" for name, row in table.iterrows() for algo in recipe_selection.ALGORITHMS
+             if "(above" in str(row[f"{algo.upper()} {test}"])]
+    most = []
+    for agent, runs in experience.groupby("agent", sort=False):
+        row = runs.loc[runs["falls"].idxmax()]
+        cell = table.loc[row["candidate"], f"{agent} {test}"]
+        most.append(f"{agent} under “{row['candidate']}” ({row['falls']:.0f} falls; "
+                    f"{'above' if '(above' in cell else 'not above'} its prior at {thousands(by)}, δu's rms "
+                    f"{row['share']:.4f} of the prior's at the end)")
+    return (markdown(cells, index=False) + "\n\n" + f"An agent rises above its prior's interval by {thousands(by)} steps "
+            f"under: {', '.join(above) if above else 'none'}. The most falls in an agent's training data by then: "
+            + "; ".join(most) + ".")
+
+
 def selection_verdict(table: pd.DataFrame) -> str:
     """One sentence from :func:`selection_table`: which candidates meet every condition, and the choice."""
     admissible = [name for name, row in table.iterrows() if row["failed conditions"] == 0]
@@ -824,7 +882,10 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + (
         ": the selected recipe stays the defaults." if chosen == "selected" else ", which is now the recipe's defaults.")
         + f" Rerun on this code and its evaluation starts, the selected recipe (`{selected}`) scores "
-        f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}."]
+        f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}.",
+        "What each candidate's double-pendulum runs trained on, and how far training moved the actor from its prior "
+        "(the evaluations' own diagnostics on the states the actor visits):",
+        refinement_experience_markdown(tables["refinement_experience"], table)]
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
@@ -1427,6 +1488,10 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
     if (Path(data) / "recipe_refinement.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["refinement"] = refinement_table(load_table("recipe_refinement.csv", data))
+        refined = [job for job in recipe_refinement.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM]
+        limits = {job.variant.removeprefix(recipe_refinement.PREFIX):
+                  job.hyperparameters().episode_cut or gym.spec(DOUBLE_PENDULUM).max_episode_steps for job in refined}
+        tables["refinement_experience"] = refinement_experience(load_runs(refined, data), limits)
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so

@@ -18,7 +18,7 @@ a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.m
 * ``calibrate_exploration`` — before training, the largest exploration scale σ of
   :data:`EXPLORATION_GRID` under which the noisy prior keeps ``exploration_keep`` of its return
   (measured between the uniform-random policy and the noiseless prior) becomes the agent's
-  initial exploration (:func:`calibrate_exploration`).
+  initial exploration (:func:`calibrate_exploration`), times ``exploration_scale``.
 
 s is the batch's mean |Q| (SAC, TD3) or mean |Â| (PG, PPO), detached, so that the penalties are
 relative to the objective's own scale (the normalisation of TD3+BC, Fujimoto & Gu 2021). δu is

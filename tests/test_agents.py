@@ -150,3 +150,4 @@ def test_cut_at_horizon_truncates_training_episodes_at_the_discounts_horizon_and
     assert (log.loc[log["kind"] == "train", "length"] == 10).all() and (log["kind"] == "train").sum() == 20
     assert (log.loc[log["kind"] == "eval", "length"] == 200).all()
     assert not np.concatenate(agent.done_flags).any()
+    assert agent.config.episode_cut == 10 and SACConfig().episode_cut is None  # the limit the results page reads

@@ -665,3 +665,31 @@ def test_replication_reading_follows_the_rule_stated_before_the_runs_by_hand():
     assert "replicates, and is not a lone point" in both
     assert claims.replication_reading(*tables({point}, losing={point}), *original).endswith(
         "does not replicate on the fresh seeds.")
+
+
+def test_refinement_experience_counts_falls_against_each_candidates_episode_limit_by_hand():
+    """Two seeds alike. ``selected`` (episodes of up to 1 000 steps) finishes episodes of 1 000 and 400 steps by
+    5 000: 2 episodes, 1 fall. ``horizon`` (cut at 100) finishes 100, 100 and 60: 3 episodes, 1 fall, where the
+    uncut limit would count 3. δu's rms over the prior's at the last evaluation: 0.01 / 0.2 and 0.03 / 0.2."""
+    rows = []
+    for candidate, lengths, residual in (("selected", (1000, 400), 0.01), ("horizon", (100, 100, 60), 0.03)):
+        for algo in ("pk-sac", "pk-td3"):
+            for seed in (100, 101):
+                common = {"algo": f"{algo}-refine-{candidate}", "label": f"{algo.upper()} (refine-{candidate})", "seed": seed}
+                rows += [{**common, "kind": "train", "step": 1000 * (k + 1), "length": n} for k, n in enumerate(lengths)]
+                rows += [{**common, "kind": "eval", "step": step, "length": 1000, "residual_rms": residual,
+                          "prior_rms": 0.2} for step in (0, 8000)]
+    experience = claims.refinement_experience(pd.DataFrame(rows), {"selected": 1000, "horizon": 100})
+    by = experience.set_index(["candidate", "agent"])
+    assert by.loc[("selected", "PK-SAC"), ["episodes", "falls"]].tolist() == [2, 1]
+    assert by.loc[("horizon", "PK-TD3"), ["episodes", "falls"]].tolist() == [3, 1]
+    assert by.loc[("horizon", "PK-SAC"), "share"] == pytest.approx(0.03 / 0.2) and (experience["at"] == 8000).all()
+    test = "at 5 000: balance, return"
+    table = pd.DataFrame({f"PK-SAC {test}": ["60 %, -6000 (not above the prior's 60 %, -6000)"] * 2,
+                          f"PK-TD3 {test}": ["60 %, -6000 (not above the prior's 60 %, -6000)",
+                                             "100 %, -4000 (above the prior's 60 %, -6000)"]}, index=["selected", "horizon"])
+    text = claims.refinement_experience_markdown(experience, table)
+    assert "| selected | PK-SAC | 2 (1) | 0.0500 [0.0500, 0.0500] |" in text
+    assert ("An agent rises above its prior's interval by 5 000 steps under: horizon (PK-TD3). The most falls in an "
+            "agent's training data by then: PK-SAC under “selected” (1 falls; not above its prior at 5 000, δu's rms "
+            "0.0500 of the prior's at the end); PK-TD3 under “selected” (1 falls;") in text

@@ -55,6 +55,11 @@ class OffPolicyConfig:
         validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
                  update_after=STEPS, update_every=COUNT, hidden=LAYERS)
 
+    @property
+    def episode_cut(self) -> int | None:
+        """The training episodes' length limit of ``cut_at_horizon``, 1/(1 − gamma) rounded; ``None`` without it."""
+        return round(1 / (1 - self.gamma)) if self.cut_at_horizon else None
+
 
 @contextmanager
 def frozen(parameters: Iterable[torch.nn.Parameter]) -> Iterator[None]:
@@ -122,7 +127,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
-    cut = round(1 / (1 - config.gamma)) if config.cut_at_horizon else None
+    cut = config.episode_cut
     for step in tqdm(range(1, total_steps + 1), disable=not progress, desc=type(agent).__name__, mininterval=1.0):
         action = env.action_space.sample() if step <= config.start_steps else agent.act(obs, deterministic=False)
         next_obs, reward, terminated, truncated, _ = env.step(action)
