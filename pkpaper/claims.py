@@ -848,7 +848,7 @@ def refinement_experience_markdown(experience: pd.DataFrame, table: pd.DataFrame
     for agent, runs in experience.groupby("agent", sort=False):
         row = runs.loc[runs["falls"].idxmax()]
         cell = table.loc[row["candidate"], f"{agent} {test}"]
-        most.append(f"{agent} under “{row['candidate']}” ({row['falls']:.0f} falls; "
+        most.append(f"{agent} under “{row['candidate']}” ({row['falls']:.0f} {'fall' if row['falls'] == 1 else 'falls'}; "
                     f"{'above' if '(above' in cell else 'not above'} its prior at {thousands(by)}, δu's rms "
                     f"{row['share']:.4f} of the prior's at the end)")
     return (markdown(cells, index=False) + "\n\n" + f"An agent rises above its prior's interval by {thousands(by)} steps "

@@ -691,5 +691,5 @@ def test_refinement_experience_counts_falls_against_each_candidates_episode_limi
     text = claims.refinement_experience_markdown(experience, table)
     assert "| selected | PK-SAC | 2 (1) | 0.0500 [0.0500, 0.0500] |" in text
     assert ("An agent rises above its prior's interval by 5 000 steps under: horizon (PK-TD3). The most falls in an "
-            "agent's training data by then: PK-SAC under “selected” (1 falls; not above its prior at 5 000, δu's rms "
-            "0.0500 of the prior's at the end); PK-TD3 under “selected” (1 falls;") in text
+            "agent's training data by then: PK-SAC under “selected” (1 fall; not above its prior at 5 000, δu's rms "
+            "0.0500 of the prior's at the end); PK-TD3 under “selected” (1 fall;") in text
