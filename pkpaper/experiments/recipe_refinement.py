@@ -55,7 +55,22 @@ relative to the replay data's width the same as ``selected``'s), do both agents 
 * ``explore-2x-unit``: ``explore-2x`` with δu in units of twice the calibrated σ;
 * ``explore-4x-unit``: ``explore-4x`` with δu in units of four times the calibrated σ.
 
-The rule (:func:`choose`), stated before the first runs and unchanged for the second, third and fourth sets: rule 1 (admissibility) and
+A fifth set, added after the fourth set's runs had kept ``selected``. The issue that asked for this study (#24)
+reports a three-seed pre-study, on the package's code of that day, in which one variant, the δu penalty in σ units with
+2 000 critic-only updates and ψ's RL step at a tenth of the actor's learning rate, and no fit of ψ, never fell below
+its prior (6 of 6 runs) and rose above it in 4 of 6 within 8 000 steps. That variant was never a candidate here: the
+selection's slow-ψ candidates added the trust scaling, a Q-filter, a trust region or the ψ fit to it, and
+``warmup-weaker-slowpsi`` kept the fit and weakened the δu penalty. The fit's damped Gauss–Newton step moves ψ every
+40 updates toward the ψ that best predicts the transitions, near the true one, whose LQR falls from the starts the prior
+falls from (``lqr_baselines.csv``); it may undo the RL gradient's steps on ψ, which the pre-study credits with its
+improvement. The question, stated before their runs: with ψ's RL step at a tenth and 2 000 critic-only updates,
+without the ψ fit and with it, do both agents improve on the prior and keep it?
+
+* ``slowpsi-warmup``: ``selected`` without the ψ fit, ψ's RL step at a tenth (``psi_lr_scale`` 0.1) and 2 000
+  critic-only updates: the pre-study's variant, with the recipe's two weak-prior parts;
+* ``slowpsi-warmup-fit``: the same with the ψ fit kept.
+
+The rule (:func:`choose`), stated before the first runs and unchanged for the second to fifth sets: rule 1 (admissibility) and
 rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs
 alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
 admissible keeping ``selected``.
@@ -86,6 +101,8 @@ CANDIDATES = {
     "explore-4x": {**SELECTED, "exploration_scale": 4.0},
     "explore-2x-unit": {**SELECTED, "exploration_scale": 2.0, "residual_penalty": SELECTED["residual_penalty"] / 2.0**2},
     "explore-4x-unit": {**SELECTED, "exploration_scale": 4.0, "residual_penalty": SELECTED["residual_penalty"] / 4.0**2},
+    "slowpsi-warmup": {**SELECTED, "psi_fit": False, "psi_lr_scale": 0.1, "critic_warmup": 2000},
+    "slowpsi-warmup-fit": {**SELECTED, "psi_lr_scale": 0.1, "critic_warmup": 2000},
 }
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
