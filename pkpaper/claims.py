@@ -808,6 +808,56 @@ def refinement_table(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.Data
     return pd.DataFrame(rows).T
 
 
+def psi_drift(logs: pd.DataFrame) -> pd.DataFrame:
+    """How far training moved ψ: per run label and component of ψ (the logs' ``psi_<name>`` columns), the IQM over
+    seeds of the component's value at each run's last evaluation over its value at the first, with its 95 % interval;
+    columns label, parameter, iqm, low, high. Runs that log no ψ (baselines) are left out."""
+    evals = logs[logs["kind"] == "eval"]
+    names = [column for column in evals.columns if column.startswith("psi_") and evals[column].notna().any()]
+    rows = []
+    for label, runs in evals.dropna(subset=names).groupby("label", sort=False):
+        ends = runs.sort_values("step").groupby("seed")
+        first, last = ends.first(), ends.last()
+        rows += [{"label": label, "parameter": name.removeprefix("psi_"),
+                  **dict(zip(("iqm", "low", "high"), iqm_interval((last[name] / first[name]).to_numpy())))}
+                 for name in names]
+    return pd.DataFrame(rows)
+
+
+def by_refinement_candidate(logs: pd.DataFrame) -> pd.DataFrame:
+    """The refinement's run logs with ``candidate`` (the run's variant less :data:`recipe_refinement.PREFIX`) and
+    ``label`` "<candidate> <agent>" (e.g. "selected PK-SAC")."""
+    candidate = logs["algo"].str.partition("-" + recipe_refinement.PREFIX)[2]
+    return logs.assign(label=candidate + " " + logs["label"].str.partition(" ")[0], candidate=candidate)
+
+
+def refinement_psi_markdown(drift: pd.DataFrame, true_over_initial: dict[str, float]) -> str:
+    """:func:`psi_drift` of the refinement's runs (labels of :func:`by_refinement_candidate`) as a table of
+    ``IQM [low, high]`` per candidate and agent, under a first row of the true ψ over ψ₀ (`true_over_initial`, per
+    component), and a sentence: per candidate without the ψ fit, the components that end on the other side of ψ₀ than
+    under ``selected`` for every agent."""
+    cells = drift.assign(cell=[f"{r.iqm:.2f} [{r.low:.2f}, {r.high:.2f}]" for r in drift.itertuples()])
+    table = cells.pivot(index="label", columns="parameter", values="cell").reindex(
+        index=list(dict.fromkeys(drift["label"])), columns=list(dict.fromkeys(drift["parameter"])))
+    table.index = pd.MultiIndex.from_tuples([tuple(label.rsplit(" ", 1)) for label in table.index],
+                                            names=["candidate", "agent"])
+    truth = pd.DataFrame([{parameter: f"{true_over_initial[parameter]:.2f}" for parameter in table.columns}],
+                         index=pd.MultiIndex.from_tuples([("true ψ / ψ₀", "")], names=table.index.names))
+    side = np.sign(drift.set_index(["label", "parameter"])["iqm"] - 1)
+    agents = list(dict.fromkeys(label.rsplit(" ", 1)[1] for label in drift["label"]))
+    readings = []
+    for name, recipe in recipe_refinement.CANDIDATES.items():
+        if recipe.get("psi_fit", True) or f"{name} {agents[0]}" not in table.index.map(" ".join):
+            continue
+        opposite = [parameter for parameter in table.columns
+                    if all(side[(f"{name} {agent}", parameter)] == -side[(f"selected {agent}", parameter)] != 0
+                           for agent in agents)]
+        readings.append(f"under “{name}”, {', '.join(opposite) if opposite else 'none'}")
+    reading = ("Without the ψ fit, the components of ψ that end on the other side of ψ₀ than under “selected”, for "
+               "every agent: " + ("; ".join(readings) if readings else "no candidate runs without the fit") + ".")
+    return markdown(pd.concat([truth, table]).reset_index(), index=False) + "\n\n" + reading
+
+
 def refinement_experience(logs: pd.DataFrame, limits: dict[str, int], by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
     """What the refinement's double-pendulum runs (`logs`, :func:`~pkpaper.results.load_runs` of their jobs) trained on
     and how far training moved them, per candidate (the run's variant less :data:`recipe_refinement.PREFIX`) and agent:
@@ -815,8 +865,7 @@ def refinement_experience(logs: pd.DataFrame, limits: dict[str, int], by: int = 
     shorter than the candidate's training episode limit `limits[candidate]` (:func:`experience_counts`), and δu's
     rms over the prior's at the runs' last evaluation, IQM with its 95 % interval over seeds (:func:`residual_share`);
     columns candidate, agent, episodes, falls, share, share low, share high, and ``at``, that evaluation's step."""
-    candidate = logs["algo"].str.partition("-" + recipe_refinement.PREFIX)[2]
-    logs = logs.assign(label=candidate + " " + logs["label"].str.partition(" ")[0], candidate=candidate)
+    logs = by_refinement_candidate(logs)
     counts = pd.concat([experience_counts(runs, limits[name], steps=(by,))
                         for name, runs in logs.groupby("candidate", sort=False)]).set_index("label")
     last = int(logs.loc[logs["kind"] == "eval", "step"].max())
@@ -885,7 +934,10 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
         f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}.",
         "What each candidate's double-pendulum runs trained on, and how far training moved the actor from its prior "
         "(the evaluations' own diagnostics on the states the actor visits):",
-        refinement_experience_markdown(tables["refinement_experience"], table)]
+        refinement_experience_markdown(tables["refinement_experience"], table),
+        "How far training moved ψ: each component's value at the double-pendulum runs' last evaluation over its value "
+        "at step 0, IQM [95 %] over seeds, beside the true ψ (the environment's) over the ψ₀ the runs start from:",
+        refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"])]
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
@@ -1491,7 +1543,11 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         refined = [job for job in recipe_refinement.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM]
         limits = {job.variant.removeprefix(recipe_refinement.PREFIX):
                   job.hyperparameters().episode_cut or gym.spec(DOUBLE_PENDULUM).max_episode_steps for job in refined}
-        tables["refinement_experience"] = refinement_experience(load_runs(refined, data), limits)
+        refined_logs = load_runs(refined, data)
+        tables["refinement_experience"] = refinement_experience(refined_logs, limits)
+        tables["refinement_psi"] = psi_drift(by_refinement_candidate(refined_logs))
+        task = TASKS[DOUBLE_PENDULUM]
+        tables["refinement_true_psi"] = {name: task.true_psi[name] / task.initial_psi[name] for name in task.initial_psi}
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so

@@ -693,3 +693,28 @@ def test_refinement_experience_counts_falls_against_each_candidates_episode_limi
     assert ("An agent rises above its prior's interval by 5 000 steps under: horizon (PK-TD3). The most falls in an "
             "agent's training data by then: PK-SAC under “selected” (1 fall; not above its prior at 5 000, δu's rms "
             "0.0500 of the prior's at the end); PK-TD3 under “selected” (1 fall;") in text
+
+
+def test_psi_drift_is_each_components_last_over_first_evaluation_by_hand():
+    """Five seeds alike. Under ``selected`` the pole's length doubles and the mass stays; under ``slowpsi-warmup`` (no ψ
+    fit) the length halves and the mass stays: only the length ends on the other side of ψ₀ than under ``selected``.
+    A run that logs no ψ (a baseline) is left out."""
+    rows = []
+    for candidate, length in (("selected", 2.0), ("slowpsi-warmup", 0.5)):
+        for algo in ("pk-sac", "pk-td3"):
+            for seed in range(100, 105):
+                common = {"algo": f"{algo}-refine-{candidate}", "label": f"{algo.upper()} (refine-{candidate})",
+                          "seed": seed, "kind": "eval"}
+                rows += [{**common, "step": 8000, "psi_mass": 3.0, "psi_length": 0.6 * length},  # out of step order
+                         {**common, "step": 0, "psi_mass": 3.0, "psi_length": 0.6}]
+    rows.append({"algo": "sac", "label": "SAC", "seed": 100, "kind": "eval", "step": 0})
+    drift = claims.psi_drift(claims.by_refinement_candidate(pd.DataFrame(rows)))
+    by = drift.set_index(["label", "parameter"])
+    assert by.loc[("selected PK-SAC", "length"), ["iqm", "low", "high"]].tolist() == pytest.approx([2.0, 2.0, 2.0])
+    assert by.loc[("slowpsi-warmup PK-TD3", "length"), "iqm"] == pytest.approx(0.5)
+    assert by.loc[("slowpsi-warmup PK-TD3", "mass"), "iqm"] == pytest.approx(1.0)
+    assert len(drift) == 8  # two candidates × two agents × two components; the baseline left out
+    text = claims.refinement_psi_markdown(drift, {"mass": 1.1, "length": 0.9})
+    assert "| true ψ / ψ₀ |  | 1.10 | 0.90 |" in text
+    assert "| slowpsi-warmup | PK-SAC | 1.00 [1.00, 1.00] | 0.50 [0.50, 0.50] |" in text
+    assert text.endswith("for every agent: under “slowpsi-warmup”, length.")
