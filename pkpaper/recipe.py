@@ -120,6 +120,9 @@ class Recipe:
     ψ₀ as a Gaussian prior where the data leave ψ undetermined. The RL gradient still reaches ψ
     through the DARE; the fit pulls ψ toward values that explain the data. It runs from the first
     update on, during a critic warm-up too; PG and PPO hand it each epoch's transitions."""
+    psi_fit_steps: int | None = None
+    """With ``psi_fit``, the Gauss–Newton steps after which the fit stops, leaving ψ to the RL gradient alone (counted
+    from the actor's construction; a saved actor does not keep the count); ``None``: the fit never stops; ≥ 0."""
     psi_lr_scale: float = 1.0
     """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
@@ -137,6 +140,8 @@ class Recipe:
                  critic_warmup=STEPS, psi_lr_scale=POSITIVE)
         if self.action_radius is not None:
             validate(self, action_radius=POSITIVE)
+        if self.psi_fit_steps is not None:
+            validate(self, psi_fit_steps=STEPS)
         if self.region_of not in ("policy", "prior"):
             raise ValueError(f"Recipe.region_of must be 'policy' or 'prior', got {self.region_of!r}")
 
@@ -197,6 +202,7 @@ class RecipeHooks:
         self.recipe = recipe if recipe is not None else Recipe()
         self._seen_residual: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         self._fit_pending: list[dict[str, torch.Tensor]] = []
+        self._fit_steps_taken = 0
         # what the calibration measured, kept with the actor's state: δu's unit and the trust in the prior
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
@@ -332,14 +338,16 @@ class RecipeHooks:
     def fit_model(self, batch: dict[str, torch.Tensor]) -> float | None:
         """With ``psi_fit`` (and ψ not frozen), keep the transitions ``batch["obs"], batch["act"],
         batch["next_obs"]``; once :data:`FIT_TRANSITIONS` are kept, step log ψ on all of them
-        (:meth:`_fit_step`) and return the mean squared prediction error before the step; else ``None``."""
-        if not self.recipe.psi_fit or self.recipe.freeze_psi:
+        (:meth:`_fit_step`) and return the mean squared prediction error before the step; else ``None``, and
+        always once ``psi_fit_steps`` steps are taken."""
+        if not self.recipe.psi_fit or self.recipe.freeze_psi or self._fit_steps_taken == self.recipe.psi_fit_steps:
             return None
         self._fit_pending.append({key: batch[key].detach() for key in ("obs", "act", "next_obs")})
         if sum(len(part["obs"]) for part in self._fit_pending) < FIT_TRANSITIONS:
             return None
         data = {key: torch.cat([part[key] for part in self._fit_pending]) for key in ("obs", "act", "next_obs")}
         self._fit_pending = []
+        self._fit_steps_taken += 1
         return self._fit_step(data["obs"], data["act"], data["next_obs"])
 
     @torch.no_grad()

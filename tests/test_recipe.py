@@ -109,7 +109,7 @@ def test_the_baseline_agents_know_nothing_of_the_recipe():
     ("residual_penalty", -1.0, "≥ 0"), ("psi_penalty", -1e-3, "≥ 0"), ("exploration_keep", 0.0, r"in \(0, 1\]"),
     ("exploration_keep", 1.5, r"in \(0, 1\]"), ("psi_lr_scale", 0.0, "> 0"),
     ("critic_warmup", -1, "an integer ≥ 0"), ("exploration_reference", 0.0, r"in \(0, 1\]"), ("critic_warmup", 1.5, "an integer ≥ 0"),
-    ("exploration_scale", 0.0, "> 0")])
+    ("exploration_scale", 0.0, "> 0"), ("psi_fit_steps", -1, "an integer ≥ 0")])
 def test_recipe_values_out_of_range_are_refused(field, value, allowed):
     with pytest.raises(ValueError, match=f"Recipe.{field} must be {allowed}, got"):
         Recipe(**{field: value})
@@ -506,6 +506,19 @@ def test_without_psi_fit_or_with_psi_frozen_nothing_is_fitted():
         assert actor.fit_model(batch) is None
         assert actor.prior.model.psi() == pytest.approx(TASKS[CARTPOLE].initial_psi)
     assert DeterministicActor(4, 1, 1.0).fit_model(batch) is None
+
+
+def test_the_psi_fit_stops_after_its_steps_and_leaves_psi_where_they_put_it():
+    """With ``psi_fit_steps`` = 2 the fit steps on the first two batches of FIT_TRANSITIONS and then never again: ψ is
+    where a fit that never stops is after two steps."""
+    batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
+    stopping, unbounded = (PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(psi_fit=True, psi_fit_steps=steps))
+                           for steps in (2, None))
+    assert [stopping.fit_model(batch) is not None for _ in range(4)] == [True, True, False, False]
+    for _ in range(2):
+        unbounded.fit_model(batch)
+    assert stopping.prior.model.psi() == unbounded.prior.model.psi() != pytest.approx(TASKS[CARTPOLE].initial_psi)
+    assert unbounded.fit_model(batch) is not None and unbounded.prior.model.psi() != stopping.prior.model.psi()
 
 
 def test_transitions_that_say_nothing_about_psi_leave_it_alone():

@@ -124,7 +124,8 @@ def test_the_refinement_changes_the_selected_recipe_in_the_fields_it_names_only(
                            "explore-2x-unit": {"exploration_scale", "residual_penalty"},
                            "explore-4x-unit": {"exploration_scale", "residual_penalty"},
                            "slowpsi-warmup": {"psi_fit", "psi_lr_scale", "critic_warmup"},
-                           "slowpsi-warmup-fit": {"psi_lr_scale", "critic_warmup"}}[name]
+                           "slowpsi-warmup-fit": {"psi_lr_scale", "critic_warmup"},
+                           "fit-in-warmup": {"psi_lr_scale", "critic_warmup", "psi_fit_steps"}}[name]
     jobs = refinement.jobs(quick=False)
     assert len(jobs) == len(refinement.CANDIDATES) * len(selection.SEEDS) * len(selection.ALGORITHMS) * len(selection.STEPS)
     assert {(job.env_id, job.steps, job.eval_every, job.eval_episodes) for job in jobs} == {

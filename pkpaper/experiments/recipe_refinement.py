@@ -70,7 +70,19 @@ without the ψ fit and with it, do both agents improve on the prior and keep it?
   critic-only updates: the pre-study's variant, with the recipe's two weak-prior parts;
 * ``slowpsi-warmup-fit``: the same with the ψ fit kept.
 
-The rule (:func:`choose`), stated before the first runs and unchanged for the second to fifth sets: rule 1 (admissibility) and
+A sixth set, added after the fifth set's runs had kept ``selected``. In them the fit and ψ's RL gradient moved ψ in
+opposite directions: under ``selected`` and with the fit both poles' lengths ended above ψ₀, without it below, and
+the cart's mass too (results.md, the table of how far training moved ψ); without the fit PK-SAC balanced every
+evaluation start at 8 000 steps in 2 of 5 seeds and fell below its prior in 1, and CartPole, whose ψ₀ is wrong, reached 475 in no seed.
+So the fit is what corrects a wrong ψ₀, and what may undo the RL gradient's steps on ψ. The question, stated before
+its runs: with the fit only during the 2 000 critic-only updates, where it identifies ψ while the actor waits, and ψ
+left to its slowed RL step after them, does CartPole still reach 475, and do both agents improve on the prior and keep
+it?
+
+* ``fit-in-warmup``: ``slowpsi-warmup-fit`` with the fit stopped once the warm-up's batches are fitted
+  (``psi_fit_steps``: 2 000 updates × 100 transitions a batch ÷ the fit's 4 000 transitions a step = 50 steps).
+
+The rule (:func:`choose`), stated before the first runs and unchanged for the second to sixth sets: rule 1 (admissibility) and
 rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.recipe_selection.assess` on these runs
 alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
 admissible keeping ``selected``.
@@ -85,11 +97,16 @@ from pathlib import Path
 
 import pandas as pd
 
+from pkpaper.agents.off_policy import OffPolicyConfig
 from pkpaper.experiments import recipe_selection
+from pkpaper.recipe import FIT_TRANSITIONS
 from pkpaper.runner import Job
 
 SELECTED = recipe_selection.CANDIDATES["fit-fastpsi-linear-bounded"]
 """The selection's choice, every field it sets spelt out."""
+
+WARMUP = 2000
+"""The fifth and sixth sets' critic-only updates (``critic_warmup``), the issue's pre-study's."""
 
 CANDIDATES = {
     "selected": SELECTED,
@@ -101,8 +118,10 @@ CANDIDATES = {
     "explore-4x": {**SELECTED, "exploration_scale": 4.0},
     "explore-2x-unit": {**SELECTED, "exploration_scale": 2.0, "residual_penalty": SELECTED["residual_penalty"] / 2.0**2},
     "explore-4x-unit": {**SELECTED, "exploration_scale": 4.0, "residual_penalty": SELECTED["residual_penalty"] / 4.0**2},
-    "slowpsi-warmup": {**SELECTED, "psi_fit": False, "psi_lr_scale": 0.1, "critic_warmup": 2000},
-    "slowpsi-warmup-fit": {**SELECTED, "psi_lr_scale": 0.1, "critic_warmup": 2000},
+    "slowpsi-warmup": {**SELECTED, "psi_fit": False, "psi_lr_scale": 0.1, "critic_warmup": WARMUP},
+    "slowpsi-warmup-fit": {**SELECTED, "psi_lr_scale": 0.1, "critic_warmup": WARMUP},
+    "fit-in-warmup": {**SELECTED, "psi_lr_scale": 0.1, "critic_warmup": WARMUP,
+                      "psi_fit_steps": WARMUP * OffPolicyConfig().batch_size // FIT_TRANSITIONS},
 }
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
