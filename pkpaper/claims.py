@@ -928,8 +928,11 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     table = tables["refinement"]
     chosen = table.index[table["chosen"] != ""][0]
     selected = tables["selection"].index[tables["selection"]["chosen"] != ""][0]
-    return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + (
-        ": the selected recipe stays the defaults." if chosen == "selected" else ", which is now the recipe's defaults.")
+    adopted = recipe_refinement.ADOPTED
+    verdict = (": the selected recipe stays the defaults." if chosen == adopted == "selected"
+               else ", which is now the recipe's defaults." if chosen == adopted
+               else f", which is not yet the recipe's defaults (they stay `{adopted}`'s): {recipe_refinement.ADOPTION_PENDING}.")
+    return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + verdict
         + f" Rerun on this code and its evaluation starts, the selected recipe (`{selected}`) scores "
         f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}.",
         "What each candidate's double-pendulum runs trained on, and how far training moved the actor from its prior "

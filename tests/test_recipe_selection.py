@@ -10,7 +10,7 @@ from scipy.stats import trim_mean
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_refinement as refinement
 from pkpaper.experiments import recipe_selection as selection
-from pkpaper.paths import DATA
+from pkpaper.paths import DATA, DOCS
 from pkpaper.recipe import Recipe
 
 
@@ -133,14 +133,18 @@ def test_the_refinement_changes_the_selected_recipe_in_the_fields_it_names_only(
 
 
 def chosen_recipe() -> dict:
-    """The recipe the stored runs choose: the refinement's choice once all its runs are summarised, else the
-    selection's."""
+    """The recipe the stored runs choose: the refinement's adopted candidate once all its runs are summarised (its
+    rule's choice, or the candidate the defaults stay while results.md says why they differ), else the selection's."""
     table, pendulum = (pd.read_csv(DATA / name) for name in ("recipe_selection.csv", "pendulum_validation.csv"))
     refined = DATA / "recipe_refinement.csv"
     if refined.exists():
         rows = pd.read_csv(refined)
         if len(rows.groupby(["candidate", "env", "algo", "seed"])) == len(refinement.jobs(quick=False)):
-            return refinement.CANDIDATES[refinement.choose(rows)]
+            chosen = refinement.choose(rows)
+            if chosen != refinement.ADOPTED:
+                assert (f"The refinement's rule chose `{chosen}`, which is not yet the recipe's defaults (they stay "
+                        f"`{refinement.ADOPTED}`'s): {refinement.ADOPTION_PENDING}.") in (DOCS / "results.md").read_text()
+            return refinement.CANDIDATES[refinement.ADOPTED]
     return selection.CANDIDATES[selection.choose(table, pendulum)]
 
 

@@ -87,6 +87,11 @@ rule 2 (the score) of the selection, computed by :func:`~pkpaper.experiments.rec
 alone; the admissible candidate with the highest score replaces the selected recipe, ties and a field with none
 admissible keeping ``selected``.
 
+Adoption, added after the sixth set's runs, in which the rule chose ``fit-in-warmup``: the rule's choice becomes the
+recipe's defaults once every agent of the package can train it and the stored runs of the paper's artifacts and the
+studies have been retrained on it. Until then :data:`ADOPTED` names the candidate the defaults are, and results.md
+says why the two differ (:data:`ADOPTION_PENDING`).
+
 Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``.
 """
 
@@ -125,6 +130,14 @@ CANDIDATES = {
 }
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
+
+ADOPTED = "selected"
+"""The candidate whose recipe :class:`~pkpaper.recipe.Recipe`'s defaults are (module docstring, "Adoption")."""
+
+ADOPTION_PENDING = ("ψ's own learning rate (`psi_lr_scale` ≠ 1), which the choice needs, is refused by `pkpaper.sb3`'s "
+                    "algorithms, whose learning-rate schedule sets every parameter group's rate, and every stored run of the "
+                    "paper's artifacts and of the studies was trained on the present defaults")
+"""Why the rule's choice is not :data:`ADOPTED` yet, for results.md."""
 
 PREFIX = "refine-"
 """Job variants are ``refine-<candidate>``."""

@@ -89,7 +89,7 @@ STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration":
           "trust_scaled": False,
           "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
           "psi_lr_scale": 1.0, "linear_region": False,
-          "prior_within_exploration": False}
+          "prior_within_exploration": False, "psi_fit_steps": None}
 """The recipe the stored runs were trained with before this study, every field a candidate changes
 spelt out, so that the candidates do not depend on the defaults of :class:`~pkpaper.recipe.Recipe`."""
 
