@@ -360,9 +360,6 @@ class _PKAlgorithm:
             policy_kwargs["controller"] = controller
         if recipe is not None:
             policy_kwargs["recipe"] = recipe
-        if (policy_kwargs.get("recipe") or Recipe()).psi_lr_scale != 1:
-            raise ValueError("Recipe.psi_lr_scale must be 1 in SB3's algorithms: SB3 sets every parameter group's "
-                             "learning rate from its schedule")
         self.exploration_calibration: dict | None = None
         super().__init__(policy or self.default_policy, env, *args, policy_kwargs=policy_kwargs or None, **kwargs)
 
@@ -370,6 +367,19 @@ class _PKAlgorithm:
     def pk_module(self):
         """The module whose hooks carry the recipe: the actor (SAC, TD3) or the whole policy (PPO)."""
         return self.policy
+
+    def _update_learning_rate(self, optimizers) -> None:
+        """SB3's schedule sets every parameter group's rate (``update_learning_rate``); then ψ's own group, which the
+        PK module's optimiser has with ``psi_lr_scale`` ≠ 1 (:meth:`~pkpaper.recipe.RecipeHooks.parameter_groups`),
+        gets that multiple of the scheduled rate."""
+        super()._update_learning_rate(optimizers)
+        module = self.pk_module
+        if module.recipe.psi_lr_scale != 1:
+            rate = self.lr_schedule(self._current_progress_remaining)
+            psi = {id(p) for p in module.prior.parameters()}
+            for group in module.optimizer.param_groups:
+                if {id(p) for p in group["params"]} <= psi:
+                    group["lr"] = module.recipe.psi_lr_scale * rate
 
     def learn(self, total_timesteps: int, callback=None, **kwargs):
         """SB3's ``learn``, after the recipe's exploration calibration on the first call (a loaded

@@ -190,10 +190,20 @@ def test_ppo_hands_each_rollouts_transitions_to_the_fit(monkeypatch):
     assert bool((batch["next_obs"][:-1][ended].abs() > limits).any(-1).all())   # an episode ended by failing
 
 
-def test_recipe_algorithm_refuses_a_learning_rate_sb3_would_overwrite():
+@pytest.mark.parametrize("algorithm", [PKSAC, PKTD3, PKPPO], ids=["sac", "td3", "ppo"])
+def test_psis_learning_rate_stays_its_multiple_of_sb3s_schedule(algorithm):
+    """SB3's schedule (here linear in the progress, 2e-4 when the optimiser is built) sets every parameter group's
+    rate at each training step; ψ's group keeps ``psi_lr_scale`` times it, the other groups the scheduled rate."""
     task = TASKS[CARTPOLE]
-    with pytest.raises(ValueError, match="psi_lr_scale"):
-        PKSAC(gym.make(CARTPOLE), controller=task.controller(), recipe=Recipe(psi_lr_scale=0.1))
+    kwargs = {"n_steps": 64, "batch_size": 32} if algorithm is PKPPO else {"learning_starts": 50}
+    model = algorithm(gym.make(CARTPOLE), controller=task.controller(), seed=0, learning_rate=lambda left: 1e-4 * (1 + left),
+                      recipe=Recipe(psi_lr_scale=0.1, calibrate_exploration=False, critic_warmup=0), **kwargs)
+    model.learn(200)
+    psi = {id(p) for p in model.pk_module.prior.parameters()}
+    rates = {{id(p) for p in group["params"]} <= psi: group["lr"] for group in model.pk_module.optimizer.param_groups}
+    scheduled = model.lr_schedule(model._current_progress_remaining)  # at the last training step
+    assert scheduled < 1.5e-4
+    assert rates == {False: pytest.approx(scheduled), True: pytest.approx(0.1 * scheduled)}
 
 
 def test_pk_sac_as_printed_is_sb3s_own_sac_with_the_pk_policy():

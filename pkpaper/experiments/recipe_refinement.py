@@ -134,9 +134,8 @@ CANDIDATES = {
 ADOPTED = "selected"
 """The candidate whose recipe :class:`~pkpaper.recipe.Recipe`'s defaults are (module docstring, "Adoption")."""
 
-ADOPTION_PENDING = ("ψ's own learning rate (`psi_lr_scale` ≠ 1), which the choice needs, is refused by `pkpaper.sb3`'s "
-                    "algorithms, whose learning-rate schedule sets every parameter group's rate, and every stored run of the "
-                    "paper's artifacts and of the studies was trained on the present defaults")
+ADOPTION_PENDING = ("every stored run of the paper's artifacts and of the studies was trained on the present defaults, "
+                    "and the choice becomes the defaults with the rerun of those runs on it")
 """Why the rule's choice is not :data:`ADOPTED` yet, for results.md."""
 
 PREFIX = "refine-"
