@@ -11,9 +11,12 @@ import torch
 from pkpaper.agents import SAC, TD3, SACConfig, TD3Config, seed_everything, train_off_policy
 from pkpaper.envs import CARTPOLE
 from pkpaper.pk import PKDeterministicActor, PKSquashedGaussianActor
+from pkpaper.recipe import Recipe
 from pkpaper.tasks import TASKS
 
 SHORT = dict(start_steps=100, update_after=100, update_every=50, batch_size=32)
+ACTOR_STEPS_AT_ONCE = Recipe(critic_warmup=0)
+"""The recipe for these short runs: the actor steps from the first update, whatever the defaults' critic warm-up."""
 
 
 def make_agent(name: str, seed: int):
@@ -22,11 +25,11 @@ def make_agent(name: str, seed: int):
     if name == "sac":
         return SAC(4, 1, 1.0, SACConfig(**SHORT)), None
     if name == "pk-sac":
-        actor = PKSquashedGaussianActor(controller, 4, 1, 1.0)
+        actor = PKSquashedGaussianActor(controller, 4, 1, 1.0, ACTOR_STEPS_AT_ONCE)
         return SAC(4, 1, 1.0, SACConfig(**{**SHORT, "start_steps": 0}), actor=actor), controller.model.psi
     if name == "td3":
         return TD3(4, 1, 1.0, TD3Config(**SHORT), seed=seed), None
-    actor = PKDeterministicActor(controller, 4, 1, 1.0)
+    actor = PKDeterministicActor(controller, 4, 1, 1.0, ACTOR_STEPS_AT_ONCE)
     return TD3(4, 1, 1.0, TD3Config(**{**SHORT, "start_steps": 0}), actor=actor, seed=seed), controller.model.psi
 
 
@@ -71,7 +74,8 @@ def test_the_gain_follows_psi_through_the_agents_optimiser_steps(agent_class):
     import control
 
     controller = TASKS[CARTPOLE].controller()
-    actor = (PKSquashedGaussianActor if agent_class is SAC else PKDeterministicActor)(controller, 4, 1, 1.0)
+    actor = (PKSquashedGaussianActor if agent_class is SAC else PKDeterministicActor)(controller, 4, 1, 1.0,
+                                                                                       ACTOR_STEPS_AT_ONCE)
     agent = agent_class(4, 1, 1.0, actor=actor)
     rng = np.random.default_rng(0)
     obs = torch.as_tensor(rng.normal(0, 0.05, (100, 4)), dtype=torch.float32)

@@ -154,7 +154,9 @@ def test_set_exploration_in_each_agent():
 def test_freezing_keeps_one_part_fixed_through_training():
     def train(**recipe):
         torch.manual_seed(0)
-        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(**recipe))
+        # the actor steps from the first update, ψ at the actor's rate: whatever the defaults' warm-up and ψ's rate
+        actor = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0,
+                                     Recipe(critic_warmup=0, psi_lr_scale=1.0, **recipe))
         agent = TD3(4, 1, 1.0, TD3Config(start_steps=0, update_after=50, update_every=50, batch_size=32), actor=actor)
         psi = dict(actor.prior.model.psi())
         train_off_policy(agent, gym.make(CARTPOLE), gym.make(CARTPOLE), 300, seed=0, eval_every=300,

@@ -138,8 +138,10 @@ def test_the_recipes_penalty_enters_the_actor_step(name):
     residuals = {}
     for algorithm in (recipe_algorithm, stock_algorithm):
         task = TASKS[CARTPOLE]
-        model = algorithm(policy, gym.make(CARTPOLE), policy_kwargs={"controller": task.controller()}, seed=0,
-                          learning_starts=10_000, batch_size=32, **({"ent_coef": 0.0} if name == "sac" else {}))
+        # the actor steps at once, whatever the defaults' critic warm-up (SB3's own algorithm ignores the recipe)
+        model = algorithm(policy, gym.make(CARTPOLE), seed=0, learning_starts=10_000, batch_size=32,
+                          policy_kwargs={"controller": task.controller(), "recipe": Recipe(critic_warmup=0)},
+                          **({"ent_coef": 0.0} if name == "sac" else {}))
         model.learn(200)                                      # fills the replay buffer, trains nothing
         for q_net in model.critic.q_networks:
             torch.nn.init.zeros_(q_net[-1].weight)
