@@ -21,6 +21,7 @@ import pandas as pd
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
                                  mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_refinement,
+                                 recipe_replication,
                                  recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
@@ -940,7 +941,37 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
         refinement_experience_markdown(tables["refinement_experience"], table),
         "How far training moved ψ: each component's value at the double-pendulum runs' last evaluation over its value "
         "at step 0, IQM [95 %] over seeds, beside the true ψ (the environment's) over the ψ₀ the runs start from:",
-        refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"])]
+        refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"]),
+        *refinement_replication_section(tables)]
+
+
+def refinement_replication_markdown(table: pd.DataFrame) -> str:
+    """The replication of the refinement's choice (rows of ``recipe_replication.csv``): per candidate the double
+    pendulum's cells of the selection's rule and its score, and a sentence with the module's reading
+    (:func:`~pkpaper.experiments.recipe_replication.replicates`)."""
+    assessed = recipe_replication.assess(table)
+    cells = pd.DataFrame({name: {**{key: value for key, value in _rule_cells(row).items() if "CartPole" not in key},
+                                 "kept (both agents)": "yes" if all(row[f"{algo} kept"] for algo in recipe_selection.ALGORITHMS)
+                                 else "no", "score": f"{row['score']:+.2f}"}
+                          for name, row in assessed.iterrows()}).T
+    choice, reference = recipe_replication.CANDIDATES[1], recipe_replication.CANDIDATES[0]
+    reading = (f"On seeds {recipe_replication.SEEDS[0]}–{recipe_replication.SEEDS[-1]}, “{choice}” "
+               + ("keeps the prior for both agents and scores above" if recipe_replication.replicates(table)
+                  else "does not both keep the prior for both agents and score above")
+               + f" “{reference}”: the refinement's choice "
+               + ("replicates." if recipe_replication.replicates(table) else "does not replicate."))
+    return markdown(cells) + "\n\n" + reading
+
+
+def refinement_replication_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``recipe_replication``; one sentence where its summary is not stored."""
+    head = ("Whether the refinement's choice replicates on fresh seeds (`pkpaper/experiments/recipe_replication.py`, its "
+            "question and reading stated before its runs): the double pendulum, seeds "
+            f"{recipe_replication.SEEDS[0]}–{recipe_replication.SEEDS[-1]}, the same budget and evaluation:")
+    if "refinement_replication" not in tables:
+        return [head.removesuffix(":") + ". Its summary `recipe_replication.csv` is not stored yet (`make studies` "
+                "trains its runs and writes it)."]
+    return [head, refinement_replication_markdown(tables["refinement_replication"])]
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
@@ -1551,6 +1582,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["refinement_psi"] = psi_drift(by_refinement_candidate(refined_logs))
         task = TASKS[DOUBLE_PENDULUM]
         tables["refinement_true_psi"] = {name: task.true_psi[name] / task.initial_psi[name] for name in task.initial_psi}
+    if (Path(data) / "recipe_replication.csv").exists():  # a study whose runs may be still to come: its section says so
+        tables["refinement_replication"] = load_table("recipe_replication.csv", data)
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so

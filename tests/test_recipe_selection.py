@@ -151,3 +151,26 @@ def chosen_recipe() -> dict:
 def test_the_recipes_defaults_are_the_candidate_the_rules_choose_on_the_stored_runs():
     chosen, defaults = chosen_recipe(), dataclasses.asdict(Recipe())
     assert {field: defaults[field] for field in chosen} == chosen
+
+
+def test_the_replication_reads_the_choices_score_and_keep_on_the_double_pendulum_alone():
+    """Double-pendulum rows only (the replication runs no CartPole): the choice replicates where it keeps the prior for
+    both agents and scores above ``selected``; not where it falls 0.2 below the prior, nor where the scores tie."""
+    from pkpaper import claims
+    from pkpaper.experiments import recipe_replication as replication
+
+    def rows(candidate, curve):
+        table = pd.DataFrame(runs(candidate, SOLVED, curve))
+        return table[table["env"] == DOUBLE_PENDULUM]
+    keeps, improves, falls = {0: 0.6, 500: 0.6, 5000: 0.6}, {0: 0.6, 500: 0.6, 5000: 0.8}, {0: 0.6, 500: 0.4, 5000: 1.0}
+    assert replication.replicates(pd.concat([rows("selected", keeps), rows("fit-in-warmup", improves)]))
+    assert not replication.replicates(pd.concat([rows("selected", keeps), rows("fit-in-warmup", falls)]))
+    assert not replication.replicates(pd.concat([rows("selected", improves), rows("fit-in-warmup", improves)]))
+    text = claims.refinement_replication_markdown(pd.concat([rows("selected", keeps), rows("fit-in-warmup", improves)]))
+    assert "| fit-in-warmup | 60 % → 60 % (+0.20) | 60 % → 60 % (+0.20) | yes | +0.20 |" in text
+    assert text.endswith("“fit-in-warmup” keeps the prior for both agents and scores above “selected”: the "
+                         "refinement's choice replicates.")
+    jobs = replication.jobs(quick=False)
+    assert {job.seed for job in jobs} == set(replication.SEEDS) and not set(replication.SEEDS) & set(selection.SEEDS)
+    assert {job.env_id for job in jobs} == {DOUBLE_PENDULUM}
+    assert all(job.config == refinement.CANDIDATES[job.variant.removeprefix(replication.PREFIX)] for job in jobs)
