@@ -846,9 +846,10 @@ def refinement_psi_markdown(drift: pd.DataFrame, true_over_initial: dict[str, fl
                          index=pd.MultiIndex.from_tuples([("true ψ / ψ₀", "")], names=table.index.names))
     side = np.sign(drift.set_index(["label", "parameter"])["iqm"] - 1)
     agents = list(dict.fromkeys(label.rsplit(" ", 1)[1] for label in drift["label"]))
+    present = {label.rsplit(" ", 1)[0] for label in drift["label"]}
     readings = []
     for name, recipe in recipe_refinement.CANDIDATES.items():
-        if recipe.get("psi_fit", True) or f"{name} {agents[0]}" not in table.index.map(" ".join):
+        if recipe.get("psi_fit", True) or name not in present:
             continue
         opposite = [parameter for parameter in table.columns
                     if all(side[(f"{name} {agent}", parameter)] == -side[(f"selected {agent}", parameter)] != 0
@@ -955,11 +956,11 @@ def refinement_replication_markdown(table: pd.DataFrame) -> str:
                                  else "no", "score": f"{row['score']:+.2f}"}
                           for name, row in assessed.iterrows()}).T
     choice, reference = recipe_replication.CANDIDATES[1], recipe_replication.CANDIDATES[0]
+    replicated = recipe_replication.replicates(table)
     reading = (f"On seeds {recipe_replication.SEEDS[0]}–{recipe_replication.SEEDS[-1]}, “{choice}” "
-               + ("keeps the prior for both agents and scores above" if recipe_replication.replicates(table)
+               + ("keeps the prior for both agents and scores above" if replicated
                   else "does not both keep the prior for both agents and score above")
-               + f" “{reference}”: the refinement's choice "
-               + ("replicates." if recipe_replication.replicates(table) else "does not replicate."))
+               + f" “{reference}”: the refinement's choice " + ("replicates." if replicated else "does not replicate."))
     return markdown(cells) + "\n\n" + reading
 
 

@@ -72,8 +72,8 @@ without the ψ fit and with it, do both agents improve on the prior and keep it?
 
 A sixth set, added after the fifth set's runs had kept ``selected``. In them the fit and ψ's RL gradient moved ψ in
 opposite directions: under ``selected`` and with the fit both poles' lengths ended above ψ₀, without it below, and
-the cart's mass too (results.md, the table of how far training moved ψ); without the fit PK-SAC balanced every
-evaluation start at 8 000 steps in 2 of 5 seeds and fell below its prior in 1, and CartPole, whose ψ₀ is wrong, reached 475 in no seed.
+the cart's mass too (results.md, the table of how far training moved ψ); without the fit some of PK-SAC's seeds rose
+above their prior by 8 000 steps and one fell below it, and CartPole, whose ψ₀ is wrong, reached 475 in no seed.
 So the fit is what corrects a wrong ψ₀, and what may undo the RL gradient's steps on ψ. The question, stated before
 its runs: with the fit only during the 2 000 critic-only updates, where it identifies ψ while the actor waits, and ψ
 left to its slowed RL step after them, does CartPole still reach 475, and do both agents improve on the prior and keep
