@@ -17,7 +17,11 @@ Usage, from the repository root::
 
 ``compare`` checks every logged column but the wall time (numbers within ``--rtol``, the rest
 exactly) and, bit for bit only, the saved state dicts; it prints one line per run and exits with 1
-if any differs.
+if any differs. With ``--experiments`` it compares the runs of those experiments instead of the short
+runs above, e.g. a full rerun of ``make reproduce`` in another folder against the stored runs::
+
+    python tools/same_results_check.py compare data/runs OUT/runs --experiments cartpole_curves idp_curves \
+        idp_cost_table mecanum_tracking
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import pandas as pd
 import torch
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.experiments import sweep_order
 from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job, sweep
 
@@ -65,9 +70,10 @@ def first_difference(a: pd.DataFrame, b: pd.DataFrame, rtol: float) -> int | Non
     return None if same.all() else int(a["step"].iloc[int(np.argmin(same))])
 
 
-def compare(old: Path, new: Path, rtol: float = 0.0) -> bool:
+def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = None) -> bool:
+    """Whether every run of `runs` (default :func:`jobs`) is the same in the runs folders `old` and `new`."""
     same = True
-    for job in jobs():
+    for job in jobs() if runs is None else runs:
         a, b = job.stem(old), job.stem(new)
         logs = [pd.read_csv(stem.with_suffix(".csv")).drop(columns="wall_time") for stem in (a, b)]
         step = first_difference(*logs, rtol)
@@ -88,10 +94,11 @@ def main() -> None:
     compare_parser.add_argument("old", type=Path)
     compare_parser.add_argument("new", type=Path)
     compare_parser.add_argument("--rtol", type=float, default=0.0, help="relative tolerance on numbers (default 0: bit for bit)")
+    compare_parser.add_argument("--experiments", nargs="+", help="compare these experiments' runs instead of the short runs")
     args = parser.parse_args()
     if args.command == "run":
         sweep(jobs(), args.out, workers=2, progress=False)
-    elif not compare(args.old, args.new, args.rtol):
+    elif not compare(args.old, args.new, args.rtol, sweep_order(args.experiments) if args.experiments else None):
         sys.exit(1)
 
 
