@@ -17,8 +17,9 @@ Usage, from the repository root::
 
 ``compare`` checks every logged column but the wall time (numbers within ``--rtol``, the rest
 exactly) and, bit for bit only, the saved state dicts; it prints one line per run and exits with 1
-if any differs. With ``--experiments`` it compares the runs of those experiments instead of the short
-runs above, e.g. a full rerun of ``make reproduce`` in another folder against the stored runs::
+if any differs (a run that NEW lacks is listed, not counted as differing). With ``--experiments`` it
+compares the runs of those experiments instead of the short runs above, e.g. a full rerun of
+``make reproduce`` in another folder against the stored runs::
 
     python tools/same_results_check.py compare data/runs OUT/runs --experiments cartpole_curves idp_curves \
         idp_cost_table mecanum_tracking
@@ -71,18 +72,25 @@ def first_difference(a: pd.DataFrame, b: pd.DataFrame, rtol: float) -> int | Non
 
 
 def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = None) -> bool:
-    """Whether every run of `runs` (default :func:`jobs`) is the same in the runs folders `old` and `new`."""
-    same = True
+    """Whether every run of `runs` (default :func:`jobs`) that `new` holds is the same in the runs folders `old` and
+    `new` (a run `new` has not finished, as in a rerun still under way, is listed and counted apart)."""
+    same, counts = True, {"same": 0, "different": 0, "not in NEW": 0}
     for job in jobs() if runs is None else runs:
         a, b = job.stem(old), job.stem(new)
+        if not b.with_suffix(".csv").exists():
+            counts["not in NEW"] += 1
+            print(f"{'not in NEW':>28}  {job.env_id} {job.name} seed {job.seed}")
+            continue
         logs = [pd.read_csv(stem.with_suffix(".csv")).drop(columns="wall_time") for stem in (a, b)]
         step = first_difference(*logs, rtol)
         states_differ = rtol == 0.0 and not equal(*(torch.load(stem.with_suffix(".pt"), weights_only=False)
                                                     for stem in (a, b)))
         same &= step is None and not states_differ
+        counts["same" if step is None and not states_differ else "different"] += 1
         verdict = (f"DIFFERENT from step {step}" if step is not None
                    else "logs same, state dicts DIFFERENT" if states_differ else "same")
-        print(f"{verdict:>28}  {job.env_id} {job.name}")
+        print(f"{verdict:>28}  {job.env_id} {job.name} seed {job.seed}")
+    print(", ".join(f"{count} {what}" for what, count in counts.items()))
     return same
 
 
