@@ -74,7 +74,7 @@ def first_difference(a: pd.DataFrame, b: pd.DataFrame, rtol: float) -> int | Non
 def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = None) -> bool:
     """Whether every run of `runs` (default :func:`jobs`) that `new` holds is the same in the runs folders `old` and
     `new` (a run `new` has not finished, as in a rerun still under way, is listed and counted apart)."""
-    same, counts = True, {"same": 0, "different": 0, "not in NEW": 0}
+    counts = {"same": 0, "different": 0, "not in NEW": 0}
     for job in jobs() if runs is None else runs:
         a, b = job.stem(old), job.stem(new)
         if not b.with_suffix(".csv").exists():
@@ -85,13 +85,12 @@ def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = No
         step = first_difference(*logs, rtol)
         states_differ = rtol == 0.0 and not equal(*(torch.load(stem.with_suffix(".pt"), weights_only=False)
                                                     for stem in (a, b)))
-        same &= step is None and not states_differ
-        counts["same" if step is None and not states_differ else "different"] += 1
         verdict = (f"DIFFERENT from step {step}" if step is not None
                    else "logs same, state dicts DIFFERENT" if states_differ else "same")
+        counts["same" if verdict == "same" else "different"] += 1
         print(f"{verdict:>28}  {job.env_id} {job.name} seed {job.seed}")
     print(", ".join(f"{count} {what}" for what, count in counts.items()))
-    return same
+    return counts["different"] == 0
 
 
 def main() -> None:
