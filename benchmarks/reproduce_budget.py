@@ -1,7 +1,7 @@
 """Where the time of `make reproduce` and of each study goes, from the wall times recorded in the
 stored runs' JSONs. Usage::
 
-    python benchmarks/reproduce_budget.py [--workers 2]
+    python benchmarks/reproduce_budget.py [--workers 2] [--data data] [--out benchmarks/results]
 
 For each suite (``make reproduce``: the paper's artifacts; then each study of ``make studies``) it
 sums the recorded wall times per environment and algorithm (a study: only the runs that ``make
@@ -18,8 +18,10 @@ time divided by its PK module's cost, the PK agent's time per training step over
 is divided by a ratio of training steps, and in a fixed order shorter jobs can end a pool later. The profile
 covers PK-SAC and PK-TD3 on CartPole and the double pendulum; the other PK runs keep their recorded times. (Per-step rates of different stored runs are no measure of that cost:
 their budgets, warm-ups and evaluations differ.) Writes
-benchmarks/results/reproduce_budget.csv (one row per suite, environment and algorithm) and
-benchmarks/results/reproduce_budget_totals.csv (one row per suite: core-seconds, both replays).
+reproduce_budget.csv (one row per suite, environment and algorithm) and reproduce_budget_totals.csv (one
+row per suite: core-seconds, both replays) into ``--out`` (default benchmarks/results, which
+``docs/performance.md`` shows), from the runs under ``--data`` (default data/, the stored runs; another
+output folder of ``python -m pkpaper reproduce --out`` replays that invocation's own runs).
 """
 
 from __future__ import annotations
@@ -34,9 +36,8 @@ import pandas as pd
 from pkpaper.experiments import EXPERIMENTS, STUDIES, sweep_order
 from pkpaper.paths import DATA, runs_folder
 
-RESULTS = Path(__file__).resolve().parent / "results" / "reproduce_budget.csv"
-TOTALS = RESULTS.with_name("reproduce_budget_totals.csv")
-PROFILE = RESULTS.with_name("step_profile.csv")
+RESULTS_FOLDER = Path(__file__).resolve().parent / "results"
+PROFILE = RESULTS_FOLDER / "step_profile.csv"
 
 
 def suites() -> dict[str, list]:
@@ -79,11 +80,16 @@ def free_pk_wall_times(jobs: list, runs: pd.DataFrame, ratios: dict[tuple[str, s
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--data", type=Path, default=DATA, help="output folder whose runs/ to replay (default data/)")
+    parser.add_argument("--out", type=Path, default=RESULTS_FOLDER, help="folder for the two CSVs")
     args = parser.parse_args()
+    if not runs_folder(args.data).is_dir():
+        raise SystemExit(f"no runs folder {runs_folder(args.data)}: --data must be an output folder of "
+                         "`python -m pkpaper reproduce --out`")
     stored = {}
     for suite, jobs in suites().items():
         records = [(job, json.loads(path.read_text())) for job in jobs
-                   if (path := job.stem(runs_folder(DATA)).with_suffix(".json")).exists()]
+                   if (path := job.stem(runs_folder(args.data)).with_suffix(".json")).exists()]
         runs = pd.DataFrame([{"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
                               "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records])
         stored[suite] = (jobs, [job for job, _ in records], runs)
@@ -101,11 +107,11 @@ def main() -> None:
                        f"free_pk_wall_s_{args.workers}_workers":
                            replay(free_pk_wall_times(stored_jobs, runs, ratios), args.workers) if complete else nan})
     table = pd.concat(rows, ignore_index=True)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(RESULTS, index=False, float_format="%.3f")
+    args.out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out / "reproduce_budget.csv", index=False, float_format="%.3f")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     summary = pd.DataFrame(totals)
-    summary.to_csv(TOTALS, index=False, float_format="%.1f")
+    summary.to_csv(args.out / "reproduce_budget_totals.csv", index=False, float_format="%.1f")
     print()
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.0f}"))
     for row in totals:
