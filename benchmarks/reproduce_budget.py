@@ -91,7 +91,8 @@ def main() -> None:
         records = [(job, json.loads(path.read_text())) for job in jobs
                    if (path := job.stem(runs_folder(args.data)).with_suffix(".json")).exists()]
         runs = pd.DataFrame([{"suite": suite, "env": job.env_id, "algo": job.name, "steps": job.steps,
-                              "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records])
+                              "wall_s": record["wall_time_s"], "commit": record["commit"][:7]} for job, record in records],
+                            columns=["suite", "env", "algo", "steps", "wall_s", "commit"])  # a suite with none stored: no rows
         stored[suite] = (jobs, [job for job, _ in records], runs)
     ratios = pk_cost_ratios(pd.read_csv(PROFILE))
     rows, totals = [], []

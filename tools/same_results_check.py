@@ -23,6 +23,13 @@ compares the runs of those experiments instead of the short runs above, e.g. a f
 
     python tools/same_results_check.py compare data/runs OUT/runs --experiments cartpole_curves idp_curves \
         idp_cost_table mecanum_tracking
+
+``rerun`` trains some of those experiments' runs in full into a runs folder (``--runs`` and ``--seeds`` select
+them), for example on another machine or under another BLAS kernel, for ``compare`` to set against the stored::
+
+    OPENBLAS_CORETYPE=Haswell python tools/same_results_check.py rerun OUT --experiments idp_curves \
+        --runs pkpaper/InvertedDoublePendulumQuadratic-v0:pk-sac --seeds 0
+    python tools/same_results_check.py compare data/runs OUT --experiments idp_curves
 """
 
 from __future__ import annotations
@@ -93,6 +100,16 @@ def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = No
     return counts["different"] == 0
 
 
+def selected(runs: list[Job], names: list[str] | None, seeds: list[int] | None) -> list[Job]:
+    """The jobs of `runs` named ``ENV:NAME`` in `names` and with a seed in `seeds` (``None``: every one); a name
+    that no job has is an error."""
+    unknown = set(names or ()) - {f"{job.env_id}:{job.name}" for job in runs}
+    if unknown:
+        raise SystemExit(f"no such run in these experiments: {', '.join(sorted(unknown))}")
+    return [job for job in runs if (names is None or f"{job.env_id}:{job.name}" in names)
+            and (seeds is None or job.seed in seeds)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -102,9 +119,16 @@ def main() -> None:
     compare_parser.add_argument("new", type=Path)
     compare_parser.add_argument("--rtol", type=float, default=0.0, help="relative tolerance on numbers (default 0: bit for bit)")
     compare_parser.add_argument("--experiments", nargs="+", help="compare these experiments' runs instead of the short runs")
+    rerun_parser = commands.add_parser("rerun")
+    rerun_parser.add_argument("out", type=Path)
+    rerun_parser.add_argument("--experiments", nargs="+", required=True)
+    rerun_parser.add_argument("--runs", nargs="+", metavar="ENV:NAME", help="only these runs (default: every run)")
+    rerun_parser.add_argument("--seeds", type=int, nargs="+", help="only these seeds (default: every seed)")
     args = parser.parse_args()
     if args.command == "run":
         sweep(jobs(), args.out, workers=2, progress=False)
+    elif args.command == "rerun":
+        sweep(selected(sweep_order(args.experiments), args.runs, args.seeds), args.out, workers=2, progress=False)
     elif not compare(args.old, args.new, args.rtol, sweep_order(args.experiments) if args.experiments else None):
         sys.exit(1)
 
