@@ -102,15 +102,12 @@ def compare(old: Path, new: Path, rtol: float = 0.0, runs: list[Job] | None = No
 
 def selected(runs: list[Job], names: list[str] | None, seeds: list[int] | None) -> list[Job]:
     """The jobs of `runs` named ``ENV:NAME`` in `names` and with a seed in `seeds` (``None``: every one); a name
-    that no job has, or a selection of no job, is an error."""
+    that no job has is an error."""
     unknown = set(names or ()) - {f"{job.env_id}:{job.name}" for job in runs}
     if unknown:
         raise SystemExit(f"no such run in these experiments: {', '.join(sorted(unknown))}")
-    chosen = [job for job in runs if (names is None or f"{job.env_id}:{job.name}" in names)
-              and (seeds is None or job.seed in seeds)]
-    if not chosen:
-        raise SystemExit(f"no run of these experiments has the seeds {seeds}")
-    return chosen
+    return [job for job in runs if (names is None or f"{job.env_id}:{job.name}" in names)
+            and (seeds is None or job.seed in seeds)]
 
 
 def main() -> None:

@@ -30,7 +30,6 @@ from tqdm.auto import tqdm
 from pkpaper.experiments import EXPERIMENTS, STUDIES, sweep_order
 from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import run
-from same_results_check import selected  # this script's neighbour in tools/
 
 try:
     from pkpaper.runner import cpu
@@ -56,7 +55,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    jobs = selected(sweep_order(args.experiments), args.runs, args.seeds)
+    jobs = [job for job in sweep_order(args.experiments)
+            if job.seed in args.seeds and (args.runs is None or f"{job.env_id}:{job.name}" in args.runs)]
+    unknown = set(args.runs or ()) - {f"{job.env_id}:{job.name}" for job in jobs}
+    if unknown:
+        raise SystemExit(f"no run of {args.experiments} with --seeds {args.seeds} is named {sorted(unknown)}")
+    if not jobs:
+        raise SystemExit(f"no run of {args.experiments} has --seeds {args.seeds}")
     rows, scratch, this_cpu = [], Path(tempfile.mkdtemp()), cpu()
     for job in tqdm(jobs, desc="stored runs"):
         short = replace(job, steps=prefix_steps(job))
