@@ -1616,12 +1616,14 @@ def sb3_baselines_section(tables: dict[str, pd.DataFrame]) -> list[str]:
 
 def incomplete_runs_note(stored: pd.DataFrame) -> str:
     """A sentence naming each experiment of `stored` (:func:`~pkpaper.experiments.stored_runs`) whose stored runs
-    are not all of its current definition: runs stored under another protocol, trained by older code, or not stored;
+    are not all of its current definition: runs stored under another protocol, trained by older code or with another
+    recipe than today's, or not stored;
     empty when every experiment has all of its runs from today's code."""
     parts = []
     for row in stored.itertuples():
         gaps = [f"{row.other_protocol} stored under another protocol"] if row.other_protocol else []
         gaps += [f"{row.older_code} trained by code older than the rerun's"] if row.older_code else []
+        gaps += [f"{row.other_recipe} trained with another recipe than today's"] if row.other_recipe else []
         missing = row.runs - row.stored - row.other_protocol
         gaps += [f"{missing} not stored"] if missing else []
         if gaps:
@@ -1801,6 +1803,7 @@ def stored_runs_markdown(data: Path = DATA) -> str:
     """The table of :func:`~pkpaper.experiments.stored_runs` for `data`, as markdown."""
     table = stored_runs(data).rename(columns={
         "other_protocol": "stored under another protocol", "older_code": "of code older than the rerun's",
+        "other_recipe": "of another recipe than today's",
         "commits": "trained at (commit ×runs)", "dirty": "from a dirty tree", "core_h": "one-core hours",
         "longest_min": "longest run (min)"})
     return markdown(table, index=False)

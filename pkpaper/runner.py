@@ -387,6 +387,16 @@ def recorded_job(job: Job, out: Path) -> Job:
     return dataclasses.replace(job, config={**job.config, **recorded})
 
 
+def recipe_differences(job: Job, out: Path) -> list[str]:
+    """How the recipe that the finished run of `job` in `out` trained with (:func:`recorded_job`) differs from the one
+    `job` trains with today, one ``"<field> <there> there, <here> here"`` each: a run of the recipe's earlier defaults,
+    which a rerun must replace. Empty for a baseline, for a run whose record holds no recipe, and where they agree."""
+    if not job.is_pk:
+        return []
+    there, here = dataclasses.asdict(recorded_job(job, out).recipe()), dataclasses.asdict(job.recipe())
+    return [f"{name} {there[name]!r} there, {here[name]!r} here" for name in here if there[name] != here[name]]
+
+
 def load_agent(job: Job, out: Path):
     """Rebuild the agent of a finished `job` with its saved final actor (for evaluation), a PK actor with the
     recipe its run recorded (:func:`recorded_job`)."""

@@ -252,7 +252,7 @@ def test_stored_runs_reads_the_runs_records(tmp_path):
         store(job, commit, dirty, wall)
     table = stored_runs(tmp_path).set_index("experiment")
     assert table.loc["cartpole_curves"].to_dict() == {
-        "runs": len(jobs), "stored": 3, "other_protocol": 1, "older_code": 1,
+        "runs": len(jobs), "stored": 3, "other_protocol": 1, "older_code": 1, "other_recipe": 0,
         "commits": f"{current[:7]} ×2, {older[:7]} ×1", "dirty": 1, "core_h": 1.6, "longest_min": 60.0}
     store(jobs[4], "0" * 40)
     with pytest.raises(ValueError, match="is not in this checkout's history"):
@@ -486,11 +486,12 @@ def test_mecanum_parts_table_puts_the_variants_beside_the_recipe_and_the_lqr_by_
 
 
 def test_incomplete_runs_note_names_each_experiment_with_a_gap():
-    stored = pd.DataFrame({"experiment": ["a", "b", "c"], "runs": [10, 10, 4], "stored": [10, 4, 0],
-                           "other_protocol": [0, 6, 0], "older_code": [0, 3, 0]})
+    stored = pd.DataFrame({"experiment": ["a", "b", "c"], "runs": [10, 10, 4], "stored": [10, 4, 2],
+                           "other_protocol": [0, 6, 0], "older_code": [0, 3, 0], "other_recipe": [0, 0, 2]})
     assert claims.incomplete_runs_note(stored) == (
         "Not every experiment's stored runs are of its current definition: `b` (6 stored under another protocol and "
-        "3 trained by code older than the rerun's, of 10 runs); `c` (4 not stored, of 4 runs). Their sections read the "
+        "3 trained by code older than the rerun's, of 10 runs); `c` (2 trained with another recipe than today's and 2 not "
+        "stored, of 4 runs). Their sections read the "
         "summaries written from the runs stored then (`data/README.md`).")
     assert claims.incomplete_runs_note(stored.iloc[:1]) == ""
 

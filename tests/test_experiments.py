@@ -11,9 +11,10 @@ import pandas as pd
 import pytest
 
 from pkpaper.envs import CARTPOLE
-from pkpaper.experiments import EXPERIMENTS, STUDIES, cartpole_curves, older_code_runs, reproduce, sweep_order
+from pkpaper.experiments import (EXPERIMENTS, STUDIES, cartpole_curves, older_code_runs, other_recipe_runs, reproduce,
+                                 sweep_order)
 from pkpaper.paths import DATA, runs_folder
-from pkpaper.runner import SB3_OWN_CODE_SINCE, TRAINING_CODE_SINCE, Job
+from pkpaper.runner import SB3_OWN_CODE_SINCE, TRAINING_CODE_SINCE, Job, recipe_differences
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +87,24 @@ def test_a_rerun_names_the_finished_runs_of_older_code_it_keeps(quick, tmp_path)
     record.write_text(json.dumps({**json.loads(record.read_text()), "commit": older}))
     with pytest.warns(UserWarning, match=f"1 finished runs .* older than {TRAINING_CODE_SINCE[:7]}"):
         reproduce(["cartpole_curves"], quick=True, out=tmp_path, workers=1, progress=False)
+
+
+def test_a_rerun_names_the_finished_runs_of_another_recipe_it_keeps(quick, tmp_path):
+    shutil.copytree(quick / "runs", runs_folder(tmp_path))
+    pk = next(job for job in cartpole_curves.jobs(quick=True) if job.is_pk and not job.variant)
+    record = pk.stem(runs_folder(tmp_path)).with_suffix(".json")
+    stored = json.loads(record.read_text())
+    assert recipe_differences(pk, runs_folder(tmp_path)) == []
+    recipe = {**stored["recipe"], "residual_penalty": stored["recipe"]["residual_penalty"] / 2}
+    del recipe["linear_region"]  # a record from before the field existed: trained without it
+    record.write_text(json.dumps({**stored, "recipe": recipe}))
+    half = stored["recipe"]["residual_penalty"] / 2
+    assert recipe_differences(pk, runs_folder(tmp_path)) == [
+        f"residual_penalty {half!r} there, {stored['recipe']['residual_penalty']!r} here",
+        "linear_region False there, True here"]
+    with pytest.warns(UserWarning, match="1 finished runs .* another recipe than their job's today"):
+        reproduce(["cartpole_curves"], quick=True, out=tmp_path, workers=1, progress=False)
+    assert other_recipe_runs(cartpole_curves.jobs(quick=True), runs_folder(tmp_path)) == [pk]
 
 
 def _parent(commit: str) -> str:

@@ -40,7 +40,7 @@ from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lq
                                  recipe_replication, recipe_selection, sb3_baselines, sb3_comparison)
 from pkpaper.experiments.common import Experiment
 from pkpaper.paths import DATA, SCRATCH, runs_folder
-from pkpaper.runner import Job, provenance, sweep, trained_since, training_code_since
+from pkpaper.runner import Job, provenance, recipe_differences, sweep, trained_since, training_code_since
 
 QUICK_OUT = SCRATCH / "quick"
 """Default output folder of quick mode."""
@@ -109,7 +109,8 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
     `backend` and `address` choose where the runs execute (:func:`pkpaper.runner.sweep`). Every finished run in `out`
     is kept, whatever code trained it; a warning names how many of them are of code older than
     the one rerun's root, :func:`~pkpaper.runner.training_code_since` (:func:`older_code_runs`; not counting the
-    :data:`HISTORICAL` ones)."""
+    :data:`HISTORICAL` ones), and another how many trained with another recipe than their job's today
+    (:func:`other_recipe_runs`)."""
     jobs, experiments = sweep_order(names, quick), _experiments()
     out = Path(out) if out is not None else (QUICK_OUT if quick else DATA)
     if quick and out.resolve() == DATA.resolve():
@@ -122,6 +123,12 @@ def reproduce(names: Sequence[str] = EXPERIMENTS, quick: bool = False, out: Path
                       f"rerun's root (e.g. {kept[0].stem(Path())}, older than {training_code_since(kept[0])[:7]}, "
                       "runner.training_code_since): they are kept, not retrained, as every "
                       "finished run is; move them out of the folder to retrain them", stacklevel=2)
+    other_recipe = other_recipe_runs(jobs, runs_folder(out))
+    if other_recipe:
+        warnings.warn(f"{len(other_recipe)} finished runs in {runs_folder(out)} trained with another recipe than "
+                      f"their job's today (e.g. {other_recipe[0].stem(Path())}: "
+                      f"{'; '.join(recipe_differences(other_recipe[0], runs_folder(out)))}): they are kept, not "
+                      "retrained, as every finished run is; move them out of the folder to retrain them", stacklevel=2)
     record = provenance()  # the tree the invocation started from: its own summaries below would mark it dirty
     start = time.perf_counter()
     sweep(jobs, runs_folder(out), workers=workers, progress=progress, backend=backend, address=address)
@@ -154,6 +161,12 @@ def older_code_runs(jobs: Sequence[Job], folder: Path) -> list[Job]:
     return [job for job, commit, since in commits if not current[commit, since]]
 
 
+def other_recipe_runs(jobs: Sequence[Job], folder: Path) -> list[Job]:
+    """The jobs of `jobs` whose finished run in the runs folder `folder` trained with another recipe than the job's
+    today (:func:`~pkpaper.runner.recipe_differences`): runs of the recipe's earlier defaults."""
+    return [job for job in jobs if job.done(folder) and recipe_differences(job, folder)]
+
+
 def stored_runs(out: Path = DATA) -> pd.DataFrame:
     """Where the runs stored under `out` come from, one row per experiment of :data:`EXPERIMENTS` +
     :data:`STUDIES` that trains runs, each run counted under the first of them that defines it, read from the runs' JSON
@@ -161,7 +174,8 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
     runs under a job's name whose protocol differs from the job's, :meth:`~pkpaper.runner.Job.protocol_differences`:
     stale runs that a rerun must replace, not counted in the later columns), ``older_code`` (stored runs trained at a
     commit older than their :func:`~pkpaper.runner.training_code_since`, :func:`older_code_runs`; 0 for the
-    :data:`HISTORICAL` experiments), ``commits`` (each short hash with its number of runs, most runs first),
+    :data:`HISTORICAL` experiments), ``other_recipe`` (stored runs trained with another recipe than their job's today,
+    :func:`other_recipe_runs`), ``commits`` (each short hash with its number of runs, most runs first),
     ``dirty`` (runs trained from a tree with uncommitted changes), ``core_h`` (the runs' wall times summed, in hours of
     one core) and ``longest_min`` (the longest run, in minutes)."""
     experiments, seen, rows = _experiments(), set(), []
@@ -180,9 +194,10 @@ def stored_runs(out: Path = DATA) -> pd.DataFrame:
                 done.append(job)
         commits = Counter(record["commit"][:7] for record in records)
         older = 0 if name in HISTORICAL else len(older_code_runs(done, runs_folder(out)))
+        other_recipe = len(other_recipe_runs(done, runs_folder(out)))
         wall = [record["wall_time_s"] for record in records]
         rows.append({"experiment": name, "runs": len(jobs), "stored": len(records), "other_protocol": other_protocol,
-                     "older_code": older, "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
+                     "older_code": older, "other_recipe": other_recipe, "commits": ", ".join(f"{commit} ×{count}" for commit, count in commits.most_common()),
                      "dirty": sum(bool(record["dirty"]) for record in records),
                      "core_h": round(sum(wall) / 3600, 2), "longest_min": round(max(wall, default=0) / 60, 1)})
     return pd.DataFrame(rows)
