@@ -964,6 +964,22 @@ def refinement_replication_markdown(table: pd.DataFrame) -> str:
     return markdown(cells) + "\n\n" + reading
 
 
+def paired_gains_text(rows: pd.DataFrame, reference: str, choice: str) -> str:
+    """Run by run, how `choice`'s double-pendulum runs compare with `reference`'s of the same agent and seed (rows of
+    ``recipe_refinement.csv`` and ``recipe_replication.csv``): each run's gain, its mean balance rate from
+    :data:`~pkpaper.experiments.recipe_selection.SCORED_FROM` on minus its prior's (step 0), and in how many pairs
+    `choice`'s is above, below and level with `reference`'s (to 1e-9)."""
+    pendulum = rows[(rows["env"] == DOUBLE_PENDULUM) & rows["candidate"].isin([reference, choice])]
+    gains = pendulum.groupby(["candidate", "algo", "seed"]).apply(
+        lambda run: run.loc[run["step"] >= recipe_selection.SCORED_FROM, "completed"].mean()
+        - run.loc[run["step"] == 0, "completed"].iloc[0], include_groups=False).unstack("candidate").dropna()
+    difference = (gains[choice] - gains[reference]).round(9)
+    return (f"Run by run (each agent and seed on the double pendulum in both rounds, the gain of its mean balance rate "
+            f"from step {thousands(recipe_selection.SCORED_FROM)} on over its prior's), “{choice}” is above “{reference}” "
+            f"in {int((difference > 0).sum())}, below in {int((difference < 0).sum())} and level in "
+            f"{int((difference == 0).sum())} of {len(difference)} pairs.")
+
+
 def refinement_replication_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``recipe_replication``; one sentence where its summary is not stored."""
     head = ("Whether the refinement's choice replicates on fresh seeds (`pkpaper/experiments/recipe_replication.py`, its "
@@ -972,7 +988,11 @@ def refinement_replication_section(tables: dict[str, pd.DataFrame]) -> list[str]
     if "refinement_replication" not in tables:
         return [head.removesuffix(":") + ". Its summary `recipe_replication.csv` is not stored yet (`make studies` "
                 "trains its runs and writes it)."]
-    return [head, refinement_replication_markdown(tables["refinement_replication"])]
+    paragraphs = [head, refinement_replication_markdown(tables["refinement_replication"])]
+    if "refinement_rows" in tables:
+        paragraphs.append(paired_gains_text(pd.concat([tables["refinement_rows"], tables["refinement_replication"]]),
+                                            *recipe_replication.CANDIDATES))
+    return paragraphs
 
 
 def ablation_table(per_run: pd.DataFrame, logs: pd.DataFrame) -> pd.DataFrame:
@@ -1546,9 +1566,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
                                                    load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
-    ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False)  # the replications' runs may be still to come
-                               if job.variant.removeprefix(pk_ablation.PREFIX) not in REPLICATIONS
-                               or job.done(runs_folder(data))], data)
+    # a variant's runs may be still to come (the rerun of a changed recipe's ablation): the page's note counts them
+    ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False) if job.done(runs_folder(data))], data)
     ablation_runs = load_table("pk_ablation.csv", data)
     tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
     tables["penalty_strength"] = keep_improve_table(ablation_logs, ablation_runs)
@@ -1574,7 +1593,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["pendulum"] = pendulum_table(tables["pendulum_runs"])
     tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
     if (Path(data) / "recipe_refinement.csv").exists():  # a study whose runs may be still to come: its section says so
-        tables["refinement"] = refinement_table(load_table("recipe_refinement.csv", data))
+        tables["refinement_rows"] = load_table("recipe_refinement.csv", data)
+        tables["refinement"] = refinement_table(tables["refinement_rows"])
         refined = [job for job in recipe_refinement.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM]
         limits = {job.variant.removeprefix(recipe_refinement.PREFIX):
                   job.hyperparameters().episode_cut or gym.spec(DOUBLE_PENDULUM).max_episode_steps for job in refined}

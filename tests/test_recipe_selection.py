@@ -175,3 +175,19 @@ def test_the_replication_reads_the_choices_score_and_keep_on_the_double_pendulum
     assert {job.seed for job in jobs} == set(replication.SEEDS) and not set(replication.SEEDS) & set(selection.SEEDS)
     assert {job.env_id for job in jobs} == {DOUBLE_PENDULUM}
     assert all(job.config == refinement.CANDIDATES[job.variant.removeprefix(replication.PREFIX)] for job in jobs)
+
+
+def test_the_paired_gains_count_each_agent_and_seed_of_the_two_candidates():
+    from pkpaper import claims
+
+    def run(candidate, algo, seed, balance):
+        return [{"candidate": candidate, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
+                 "return": 0.0, "completed": value} for step, value in balance.items()]
+    keeps, improves = {0: 0.6, 5000: 0.6, 8000: 0.6}, {0: 0.6, 5000: 0.8, 8000: 1.0}
+    rows = pd.DataFrame(run("selected", "pk-sac", 0, keeps) + run("fit-in-warmup", "pk-sac", 0, improves)
+                        + run("selected", "pk-td3", 0, improves) + run("fit-in-warmup", "pk-td3", 0, keeps)
+                        + run("selected", "pk-sac", 1, keeps) + run("fit-in-warmup", "pk-sac", 1, keeps)
+                        + run("selected", "pk-sac", 2, keeps)  # no pair
+                        + [{**row, "env": CARTPOLE} for row in run("fit-in-warmup", "pk-td3", 1, improves)])
+    assert claims.paired_gains_text(rows, "selected", "fit-in-warmup").endswith(
+        "“fit-in-warmup” is above “selected” in 1, below in 1 and level in 1 of 3 pairs.")
