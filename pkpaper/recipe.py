@@ -13,8 +13,7 @@ a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.m
 * ``trust_scaled``, ``q_filter``, ``linear_region`` — how the forces let go where the prior is weak:
   scaled by the calibration's trust in the prior, only where the critic prefers the prior's action,
   or only where the prior acts inside its linear range;
-* ``psi_fit`` — ψ also fitted to the observed transitions (the partial model's one-step error), for its
-  first ``psi_fit_steps`` steps;
+* ``psi_fit`` — ψ also fitted to the observed transitions (the partial model's one-step error);
 * ``critic_warmup`` — critic-only updates before the actor's first step;
 * ``calibrate_exploration`` — before training, the largest exploration scale σ of
   :data:`EXPLORATION_GRID` under which the noisy prior keeps ``exploration_keep`` of its return
@@ -81,11 +80,10 @@ class Recipe:
     calibration's episodes in which the noiseless prior's return beats the uniform-random policy's from
     the same start: 1 for a prior that always does better than chance, 0 for one no better than a coin
     flip. Without a calibration t = 1."""
-    critic_warmup: int = 2000
-    """Gradient updates of the off-policy agents during which only the critics learn (the actor, ψ's RL step and
-    SAC's α wait; the ψ fit runs), so that the actor's first steps follow a critic fitted to the prior's data; ≥ 0.
-    PG and PPO refit their value function on fresh data each epoch and do not use it. The default is the selection's
-    second round's choice (``fit-in-warmup`` of :mod:`pkpaper.experiments.recipe_refinement`)."""
+    critic_warmup: int = 0
+    """Gradient updates of the off-policy agents during which only the critics learn (the actor, ψ and
+    SAC's α wait), so that the actor's first steps follow a critic fitted to the prior's data; ≥ 0.
+    PG and PPO refit their value function on fresh data each epoch and do not use it."""
     q_filter: bool = False
     """Apply the δu penalty only on the states where the critic values the prior's action above the
     actor's (the Q-filter of Nair et al. 2018, "Overcoming exploration in RL with demonstrations"): the
@@ -122,17 +120,11 @@ class Recipe:
     ψ₀ as a Gaussian prior where the data leave ψ undetermined. The RL gradient still reaches ψ
     through the DARE; the fit pulls ψ toward values that explain the data. It runs from the first
     update on, during a critic warm-up too; PG and PPO hand it each epoch's transitions."""
-    psi_fit_steps: int | None = 50
+    psi_fit_steps: int | None = None
     """With ``psi_fit``, the Gauss–Newton steps after which the fit stops, leaving ψ to the RL gradient alone (counted
-    from the actor's construction; a saved actor does not keep the count); ``None``: the fit never stops; ≥ 0. The
-    default, 50, is the steps that the batches of ``critic_warmup``'s 2 000 updates of 100 transitions (Spinning Up's
-    batch) make at :data:`FIT_TRANSITIONS` a step: the fit identifies ψ while the actor waits (``fit-in-warmup`` of
-    :mod:`pkpaper.experiments.recipe_refinement`). PG and PPO hand the fit an epoch a step, so it runs for their first
-    50 epochs."""
-    psi_lr_scale: float = 0.1
-    """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0. Adam moves
-    log ψ by about its learning rate per update whatever the gradient's size, so a weak ψ penalty cannot stop a steady
-    drift; the default is ``fit-in-warmup``'s (:mod:`pkpaper.experiments.recipe_refinement`)."""
+    from the actor's construction; a saved actor does not keep the count); ``None``: the fit never stops; ≥ 0."""
+    psi_lr_scale: float = 1.0
+    """ψ's Adam learning rate as a multiple of the actor's (one rule for every agent's learning rate); > 0."""
     freeze_psi: bool = False
     """Keep ψ at its initial value (ablation "δu only")."""
     freeze_residual: bool = False
@@ -155,8 +147,7 @@ class Recipe:
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": None, "calibrate_exploration": False,
-                    "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit": False, "psi_fit_steps": None,
-                    "prior_within_exploration": False}
+                    "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit": False, "prior_within_exploration": False}
 """Recipe overrides that switch it off: the PK agents with their algorithms' stock settings, as
 the paper prints them (with no force and no trust region, the fields that only shape them do nothing)."""
 

@@ -364,12 +364,10 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     return csv
 
 
-RECIPE_FIELDS_ADDED_OFF = {"psi_fit": False, "linear_region": False, "prior_within_exploration": False,
-                           "critic_warmup": 0, "psi_lr_scale": 1.0, "psi_fit_steps": None}
-"""Recipe fields whose default today is not what the recipe did before the field existed (parts added switched off,
-or whose default changed since): a run whose JSON record lacks one trained before it existed, that is with the value
-named here. A field missing from a record and not named here takes its default, which is what the recipe did before
-it existed."""
+RECIPE_FIELDS_ADDED_OFF = {"psi_fit": False, "linear_region": False, "prior_within_exploration": False}
+"""Recipe fields that are on by default today but were added switched off: a run whose JSON record lacks one
+trained before it existed, that is without it. A field missing from a record and not named here takes its
+default, which is what the recipe did before it existed."""
 
 
 def recorded_job(job: Job, out: Path) -> Job:

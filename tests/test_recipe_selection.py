@@ -91,8 +91,7 @@ def test_rule_5_breaks_a_tie_by_the_weak_prior_gap_on_pendulum():
 
 def test_a_run_is_matched_to_the_candidate_of_its_recorded_recipe():
     """Fields a record lacks (trained before they existed) count as switched off."""
-    assert selection.candidate_of(dataclasses.asdict(Recipe())) == ""  # the defaults are the second round's choice
-    recorded = {**dataclasses.asdict(Recipe()), **refinement.SELECTED}
+    recorded = dataclasses.asdict(Recipe())
     assert selection.candidate_of(recorded) == "fit-fastpsi-linear-bounded"
     before = {k: v for k, v in recorded.items() if k not in ("linear_region", "prior_within_exploration")}
     assert selection.candidate_of(before) == "fit-fastpsi"

@@ -81,22 +81,9 @@ as printed too, made of a few starts with one more swing than their base's. Its 
 by the paired difference to the base (:func:`pkpaper.claims.level_with_base`): below the base on at most 2 of the
 5 seeds, the prior's action makes the as-printed agent's gap; on 4 or 5, the PK actor without it does (its
 zero-initialised last layer); 3 of 5 tells neither."""
-RULE_5 = ("fit-fastpsi-linear-bounded", "fit-fastpsi-linear", "fit-fastpsi")
-"""The selection's candidates whose runs here rule 5 of :mod:`~pkpaper.experiments.recipe_selection` ranked: the
-recipe's defaults of their day, and those less :data:`NO_PRIOR_BOUND`'s part and less :data:`NO_LINEAR_REGION`'s
-parts. Their PK jobs (variant ``rule5-<candidate>``, the candidate's whole recipe) keep those runs, trained under
-these three variants' names, after the defaults changed to ``fit-in-warmup`` (``data/README.md``)."""
-
-
-def rule5_variant(candidate: str) -> str:
-    """The variant of the PK jobs with the selection's `candidate` (one of :data:`RULE_5`)."""
-    return f"rule5-{candidate}"
-
-
 VARIANTS = {NO_RESIDUAL_PENALTY: {"residual_penalty": 0.0}, NO_PRIOR_BOUND: {"prior_within_exploration": False},
             NO_LINEAR_REGION: {"linear_region": False, "prior_within_exploration": False},
-            FROZEN_PSI: {"freeze_psi": True}, NO_PRIOR: {**PAPER_AS_PRINTED, "without_prior": True},
-            **{rule5_variant(candidate): recipe_selection.CANDIDATES[candidate] for candidate in RULE_5}}
+            FROZEN_PSI: {"freeze_psi": True}, NO_PRIOR: {**PAPER_AS_PRINTED, "without_prior": True}}
 """The PK jobs' variants beside the recipe and as printed: their recipe overrides."""
 
 PEER = {"sac": -157.0, "td3": -152.0}

@@ -43,7 +43,6 @@ PARTS = {
     "psi-region": ("trust region", {"action_radius": None}),
     "slow-psi": ("ψ's slow learning rate", {"psi_lr_scale": 1.0}),
     "psi-fit": ("ψ fit", {"psi_fit": False}),
-    "fit-stop": ("the ψ fit's stop after the warm-up", {"psi_fit_steps": None}),
     "linear-region": ("δu penalty × prior's slope", {"linear_region": False}),
     "prior-bound": ("prior σ inside the box", {"prior_within_exploration": False}),
     "trust": ("trust scaling", {"trust_scaled": False}),
@@ -54,9 +53,6 @@ PARTS = {
 
 SQUASHED_ONLY = ("linear-region", "prior-bound")
 """Parts that act on a squashed actor only: PK-PG does not run their variants, which would repeat its recipe's."""
-
-OFF_POLICY_ONLY = ("warmup",)
-"""Parts that act on the off-policy agents only (``Recipe.critic_warmup``): PK-PG does not run their variants either."""
 
 
 PENALTY_WEAKENINGS = (3, 10, 30, 100)
@@ -192,10 +188,10 @@ def seeds(variant: str) -> tuple[int, ...]:
 
 
 def runs_on(env: str, algo: str, variant: str) -> bool:
-    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only and off-policy-only parts, the variants of
+    """Whether `variant` runs for `algo` on `env`: PK-PG skips the squashed-only parts, the variants of
     :data:`DOUBLE_PENDULUM_ONLY` run on the double pendulum only, and the replications of :data:`REPLICATED` for
     PK-SAC only."""
-    if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY + OFF_POLICY_ONLY:
+    if algo == "pk-pg" and variant.removeprefix("recipe-no-") in SQUASHED_ONLY:
         return False
     if variant in REPLICATIONS and algo != "pk-sac":
         return False

@@ -90,9 +90,7 @@ admissible keeping ``selected``.
 Adoption, added after the sixth set's runs, in which the rule chose ``fit-in-warmup``: the rule's choice becomes the
 recipe's defaults once every agent of the package can train it and the stored runs of the paper's artifacts and the
 studies have been retrained on it. Until then :data:`ADOPTED` names the candidate the defaults are, and results.md
-says why the two differ (:data:`ADOPTION_PENDING`). The replication on fresh seeds (:mod:`recipe_replication`) having
-replicated the choice, the defaults became ``fit-in-warmup``'s, and the stored runs trained with the earlier defaults
-are counted as of another recipe (``stored_runs``' ``other_recipe``) until the rerun replaces them.
+says why the two differ (:data:`ADOPTION_PENDING`).
 
 Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``.
 """
@@ -133,7 +131,7 @@ CANDIDATES = {
 """Candidate name → its whole recipe and, for ``cut_at_horizon``, the off-policy agents' setting
 (:class:`~pkpaper.agents.off_policy.OffPolicyConfig`); ``selected`` first, so that it wins ties."""
 
-ADOPTED = "fit-in-warmup"
+ADOPTED = "selected"
 """The candidate whose recipe :class:`~pkpaper.recipe.Recipe`'s defaults are (module docstring, "Adoption")."""
 
 ADOPTION_PENDING = ("every stored run of the paper's artifacts and of the studies was trained on the present defaults, "
