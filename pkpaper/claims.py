@@ -1566,8 +1566,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
                                                    load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
-    # a variant's runs may be still to come (the rerun of a changed recipe's ablation): the page's note counts them
-    ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False) if job.done(runs_folder(data))], data)
+    ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False)  # the replications' runs may be still to come
+                               if job.variant.removeprefix(pk_ablation.PREFIX) not in REPLICATIONS
+                               or job.done(runs_folder(data))], data)
     ablation_runs = load_table("pk_ablation.csv", data)
     tables["ablation"] = ablation_table(ablation_runs, ablation_logs)
     tables["penalty_strength"] = keep_improve_table(ablation_logs, ablation_runs)
