@@ -18,8 +18,8 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 
-from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
-from pkpaper.experiments import (cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
+from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
                                  mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_refinement,
                                  recipe_replication,
                                  recipe_selection, sb3_baselines, stored_runs)
@@ -709,16 +709,18 @@ def mecanum_improvement_intervals(episodes: pd.DataFrame, labels: dict[str, str]
     return pd.DataFrame(rows)
 
 
-def mecanum_parts_table(tracking: pd.DataFrame, parts: pd.DataFrame) -> pd.DataFrame:
+def mecanum_parts_table(tracking: pd.DataFrame, parts: pd.DataFrame, jobs: list[Job] | None = None) -> pd.DataFrame:
     """The held-out Mecanum task's tracking cost on "real" (mean ± std over seeds) per start: the nominal LQR, PK-SAC
     with the recipe (``mecanum_tracking.csv``) and with the recipe less its weak-prior parts (``mecanum_parts.csv``);
     beside them the share of seeds whose cost is at most the LQR's from each start, and whether the mean is at most
-    the LQR's from both (the held-out claim "no worse than the nominal LQR from either start")."""
-    labels = {**mecanum_tracking.LABELS, **{job.name: job.label for job in mecanum_parts.jobs(quick=False)}}
+    the LQR's from both (the held-out claim "no worse than the nominal LQR from either start"). `jobs` are the jobs of
+    `parts`' runs (default :mod:`~pkpaper.experiments.mecanum_parts`')."""
+    jobs = mecanum_parts.jobs(quick=False) if jobs is None else jobs
+    labels = {**mecanum_tracking.LABELS, **{job.name: job.label for job in jobs}}
     episodes = pd.concat([tracking, parts[parts["policy"] != mecanum_tracking.LQR]])
     episodes = episodes.assign(label=episodes["policy"].map(labels))
     costs = mecanum_costs(episodes, labels)
-    rows = ["LQR", "PK-SAC"] + list(dict.fromkeys(job.label for job in mecanum_parts.jobs(quick=False)))
+    rows = ["LQR", "PK-SAC"] + list(dict.fromkeys(job.label for job in jobs))
     starts = ("upper", "lower")
     table = pd.DataFrame({start: {label: f"{costs.loc[(start, label), 'mean']:.2f} ± {costs.loc[(start, label), 'std']:.2f}"
                                   for label in rows} for start in starts})
@@ -933,7 +935,7 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     adopted = recipe_refinement.ADOPTED
     verdict = (": the selected recipe stays the defaults." if chosen == adopted == "selected"
                else ", which is now the recipe's defaults." if chosen == adopted
-               else f", which is not yet the recipe's defaults (they stay `{adopted}`'s): {recipe_refinement.ADOPTION_PENDING}.")
+               else f", which is not the recipe's defaults (they stay `{adopted}`'s): " + trial_verdict(tables))
     return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + verdict
         + f" Rerun on this code and its evaluation starts, the selected recipe (`{selected}`) scores "
         f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}.",
@@ -943,7 +945,97 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
         "How far training moved ψ: each component's value at the double-pendulum runs' last evaluation over its value "
         "at step 0, IQM [95 %] over seeds, beside the true ψ (the environment's) over the ψ₀ the runs start from:",
         refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"]),
-        *refinement_replication_section(tables)]
+        *refinement_replication_section(tables), *adoption_trial_section(tables)]
+
+
+TRIAL_LABELS = {"recipe": f"the recipe ({recipe_refinement.ADOPTED})", "trial": f"{adoption_trial.CANDIDATE} (the trial)"}
+"""The trial table's names for the stored recipe's runs of the artifacts' jobs and the trial's runs of the same jobs."""
+
+
+def adoption_trial_tables(trial: pd.DataFrame, cartpole_logs: pd.DataFrame, idp_logs: pd.DataFrame,
+                          ) -> dict[str, pd.DataFrame]:
+    """The trial of the second round's choice on the paper's artifacts (rows of ``adoption_trial.csv``) beside the
+    stored recipe's runs of the same jobs (the artifacts' logs, run names without a variant): ``cartpole``, per agent and
+    recipe, the seeds that reach 475 with their median step and the lowest IQM evaluation over the prior's
+    (:func:`cartpole_outcomes`); ``pendulum``, per agent and recipe on the double pendulum, the IQM balance rate at step
+    0 (the prior's), its lowest after step 0 and its highest (each with its step), the final one, whether it stays within
+    :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` of the prior's at every evaluation, and the IQM over seeds
+    of the prior's action rms at the first and the last evaluation (ψ's effect on the gain; δu is not in it) and the
+    largest IQM of δu's rms over the evaluations."""
+    names = [job.algo for job in adoption_trial.jobs(quick=False) if job.env_id in (CARTPOLE, DOUBLE_PENDULUM)]
+    trial = trial.assign(kind="eval")
+    tables = {}
+    for env, logs, key in ((CARTPOLE, cartpole_logs, "cartpole"), (DOUBLE_PENDULUM, idp_logs, "pendulum")):
+        agents = list(dict.fromkeys(algo for algo, job in zip(names, adoption_trial.jobs(quick=False)) if job.env_id == env))
+        both = pd.concat([logs[logs["algo"].isin(agents) & (logs["kind"] == "eval")].assign(recipe="recipe"),
+                          trial[trial["env"] == env].assign(recipe="trial")])
+        both = both.assign(label=both["algo"].str.upper() + ", " + both["recipe"].map(TRIAL_LABELS),
+                           algo=both["algo"] + "|" + both["recipe"])
+        if env == CARTPOLE:
+            outcomes = cartpole_outcomes(both)
+            tables[key] = pd.DataFrame({"reached 475": outcomes.apply(
+                lambda row: f"{row['reached']}/{row['seeds']}" + (f" (median {row['median_steps']:.0f} steps)"
+                                                                  if row["reached"] else ""), axis=1),
+                "lowest IQM evaluation / prior's": outcomes["min_over_prior"].map(lambda v: f"{v:.2f}")}
+            ).set_index(outcomes["label"].rename(None))
+            continue
+        rows = {}
+        for name, runs in both.groupby("algo", sort=False):
+            curve = runs.groupby("step")["completed"].apply(iqm)
+            rms = runs.groupby("step")["prior_rms"].apply(iqm)
+            residual = runs.groupby("step")["residual_rms"].apply(iqm)
+            later = curve.iloc[1:]
+            rows[runs["label"].iloc[0]] = {
+                "prior": share(curve.iloc[0]), "lowest (step)": f"{share(later.min())} ({thousands(later.idxmin())})",
+                "highest (step)": f"{share(later.max())} ({thousands(later.idxmax())})", "final": share(curve.iloc[-1]),
+                "kept": "yes" if later.min() >= curve.iloc[0] - recipe_selection.BALANCE_SLACK else "no",
+                "prior's action rms, first → last": f"{rms.iloc[0]:.3f} → {rms.iloc[-1]:.3f}",
+                "δu's rms, largest": f"{residual.max():.3f}"}
+        tables[key] = pd.DataFrame(rows).T
+    return tables
+
+
+def trial_verdict(tables: dict[str, pd.DataFrame]) -> str:
+    """Why the refinement's choice is not the defaults, from the trial's double-pendulum table (:func:`adoption_trial_tables`):
+    the agents whose balance rate fell more than the slack below the prior's; a sentence saying the trial is not stored
+    where it is not."""
+    if "trial_pendulum" not in tables:
+        return "its trial on the paper's artifacts is not stored yet (`make studies`)."
+    table = tables["trial_pendulum"]
+    fell = [f"{label.split(',')[0]} to {row['lowest (step)'].replace(' (', ' at step ').rstrip(')')}"
+            for label, row in table.iterrows() if TRIAL_LABELS["trial"] in label and row["kept"] == "no"]
+    if not fell:
+        return "its trial on the paper's artifacts (below) kept the double pendulum's prior."
+    return ("trained on the paper's artifacts, it lost the double pendulum's prior within their "
+            f"{thousands(idp_curves.STEPS['pk-sac'])} steps, its IQM balance rate falling more than "
+            f"{recipe_selection.BALANCE_SLACK:.1f} below the prior's ({', '.join(fell)}; the trial below).")
+
+
+def trial_reading(table: pd.DataFrame) -> str:
+    """What changed the trial's double-pendulum policies, from :func:`adoption_trial_tables`' ``pendulum`` table: the
+    prior's action rms first → last and δu's largest rms, per trial agent."""
+    trial = table[table.index.str.contains(TRIAL_LABELS["trial"], regex=False)]
+    rms, residual = trial["prior's action rms, first → last"], trial["δu's rms, largest"]
+    parts = [f"{label.split(',')[0]} {rms[label]} with δu's at most {residual[label]}" for label in trial.index]
+    return ("Under the trial the prior's action rms on the evaluations' states changes " + ", ".join(parts)
+            + ": what moved the policy is ψ, whose RL step acts alone once the fit stops (after the batches of the "
+            "critic warm-up). Which of the candidate's three changes to the selected recipe (the warm-up, ψ's slowed "
+            "RL step, the fit's stop) lets ψ drift no run here isolates.")
+
+
+def adoption_trial_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``adoption_trial``; one sentence where its summary is not stored."""
+    head = ("The second round's choice trained on the paper's artifacts (`pkpaper/experiments/adoption_trial.py`): the "
+            "first group of the rerun that adopting it began, the artifacts' PK jobs with their own budgets, seeds and "
+            "evaluations (the double pendulum's 20 000 steps, where the rounds ran 8 000), beside the stored recipe's runs "
+            "of the same jobs")
+    if "trial_pendulum" not in tables:
+        return [head + ". Its summary `adoption_trial.csv` is not stored yet (`make studies` writes it)."]
+    return [head + ". CartPole:", markdown(tables["trial_cartpole"]),
+            "The double pendulum (IQM over seeds of each evaluation's balance rate; the prior's action rms is the size "
+            "of the LQR's action on the states the evaluations visit, which ψ sets):", markdown(tables["trial_pendulum"]),
+            trial_reading(tables["trial_pendulum"]),
+            "The held-out Mecanum task, tracking cost on \"real\", mean ± std over seeds:", markdown(tables["trial_mecanum"])]
 
 
 def refinement_replication_markdown(table: pd.DataFrame) -> str:
@@ -1606,6 +1698,12 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["refinement_true_psi"] = {name: task.true_psi[name] / task.initial_psi[name] for name in task.initial_psi}
     if (Path(data) / "recipe_replication.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["refinement_replication"] = load_table("recipe_replication.csv", data)
+    if (Path(data) / "adoption_trial.csv").exists():  # a study whose runs may be still to come: its section says so
+        trial = adoption_trial_tables(load_table("adoption_trial.csv", data), cartpole_logs, idp_logs)
+        tables["trial_cartpole"], tables["trial_pendulum"] = trial["cartpole"], trial["pendulum"]
+        tables["trial_mecanum"] = mecanum_parts_table(
+            load_table("mecanum_tracking.csv", data), load_table("adoption_trial_mecanum.csv", data),
+            [job for job in adoption_trial.jobs(quick=False) if job.env_id == MECANUM])
     sb3 = load_table("sb3_comparison.csv", data)
     tables["sb3"], tables["sb3_agreement"] = sb3_table(sb3), sb3_agreement(sb3)
     if (Path(data) / "sb3_baselines.csv").exists():  # a study whose runs may be still to come: its section says so

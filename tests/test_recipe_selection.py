@@ -142,8 +142,9 @@ def chosen_recipe() -> dict:
         if len(rows.groupby(["candidate", "env", "algo", "seed"])) == len(refinement.jobs(quick=False)):
             chosen = refinement.choose(rows)
             if chosen != refinement.ADOPTED:
-                assert (f"The refinement's rule chose `{chosen}`, which is not yet the recipe's defaults (they stay "
-                        f"`{refinement.ADOPTED}`'s): {refinement.ADOPTION_PENDING}.") in (DOCS / "results.md").read_text()
+                assert (f"The refinement's rule chose `{chosen}`, which is not the recipe's defaults (they stay "
+                        f"`{refinement.ADOPTED}`'s): trained on the paper's artifacts, it lost the double pendulum's "
+                        "prior") in (DOCS / "results.md").read_text()
             return refinement.CANDIDATES[refinement.ADOPTED]
     return selection.CANDIDATES[selection.choose(table, pendulum)]
 
@@ -190,3 +191,39 @@ def test_the_paired_gains_count_each_agent_and_seed_of_the_two_candidates():
                         + [{**row, "env": CARTPOLE} for row in run("fit-in-warmup", "pk-td3", 1, improves)])
     assert claims.paired_gains_text(rows, "selected", "fit-in-warmup").endswith(
         "“fit-in-warmup” is above “selected” in 1, below in 1 and level in 1 of 3 pairs.")
+
+
+def test_the_adoption_trial_repeats_the_artifacts_pk_jobs_with_the_choices_whole_recipe():
+    from pkpaper.experiments import adoption_trial
+
+    artifacts, trial = adoption_trial.artifact_jobs(quick=False), adoption_trial.jobs(quick=False)
+    assert len(trial) == len(artifacts) == 30 and {job.variant for job in trial} == {"trial-fit-in-warmup"}
+    for artifact, job in zip(artifacts, trial):
+        assert (job.env_id, job.algo, job.seed, job.steps, job.eval_every, job.eval_episodes) == (
+            artifact.env_id, artifact.algo, artifact.seed, artifact.steps, artifact.eval_every, artifact.eval_episodes)
+        recipe = dataclasses.asdict(job.recipe())
+        assert {field: recipe[field] for field in refinement.CANDIDATES["fit-in-warmup"]} == refinement.CANDIDATES["fit-in-warmup"]
+
+
+def test_the_adoption_trial_tables_read_a_kept_and_a_lost_prior_by_hand():
+    from pkpaper import claims
+
+    def evals(algo, seed, balance, rms, env=DOUBLE_PENDULUM):
+        return [{"env": env, "algo": algo, "seed": seed, "step": step, "kind": "eval", "return": -100.0 * (1 - b),
+                 "completed": b, "prior_rms": r, "residual_rms": 0.001} for step, b, r in zip((0, 500, 1000), balance, rms)]
+    kept, lost = (0.6, 0.6, 0.6), (0.6, 1.0, 0.0)
+    stored = pd.DataFrame([row for algo in ("pk-sac", "pk-td3") for seed in range(3)
+                           for row in evals(algo, seed, kept, (0.3, 0.3, 0.3))])
+    trial = pd.DataFrame([row for algo in ("pk-sac", "pk-td3") for seed in range(3)
+                          for row in evals(algo, seed, kept if algo == "pk-sac" else lost, (0.3, 0.2, 0.1))]).drop(columns="kind")
+    cartpole = pd.DataFrame([{**row, "env": CARTPOLE, "return": 100.0 + 400.0 * (row["step"] > 0)} for row in evals("pk-sac", 0, kept, kept)])
+    tables = claims.adoption_trial_tables(pd.concat([trial, cartpole.drop(columns="kind")]), cartpole, stored)
+    table = tables["pendulum"]
+    assert table.loc["PK-TD3, fit-in-warmup (the trial)"].to_dict() == {
+        "prior": "60 %", "lowest (step)": "0 % (1 000)", "highest (step)": "100 % (500)", "final": "0 %", "kept": "no",
+        "prior's action rms, first → last": "0.300 → 0.100", "δu's rms, largest": "0.001"}
+    assert table.loc["PK-SAC, fit-in-warmup (the trial)", "kept"] == "yes"
+    assert table.loc["PK-SAC, the recipe (selected)", "prior's action rms, first → last"] == "0.300 → 0.300"
+    assert tables["cartpole"].loc["PK-SAC, fit-in-warmup (the trial)", "reached 475"] == "1/1 (median 500 steps)"
+    assert claims.trial_verdict({"trial_pendulum": table}).endswith(
+        "below the prior's (PK-TD3 to 0 % at step 1 000; the trial below).")

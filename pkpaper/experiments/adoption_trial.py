@@ -12,7 +12,7 @@ stopped the adoption (results.md, "Trial of the second round's choice on the pap
 stayed the selected recipe (``recipe_refinement.ADOPTED``).
 
 Summary: ``adoption_trial.csv``, every evaluation of the CartPole and double-pendulum runs (env, algo, seed, step,
-return, balance rate ``completed``, the prior's action rms ``prior_rms``); ``adoption_trial_mecanum.csv``, the
+return, balance rate ``completed``, the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``); ``adoption_trial_mecanum.csv``, the
 Mecanum runs' episodes on "real" as :func:`~pkpaper.experiments.mecanum_tracking.tracking` writes them.
 """
 
@@ -46,9 +46,9 @@ def jobs(quick: bool) -> list[Job]:
 
 def summarise(out: Path, quick: bool) -> None:
     trial = jobs(quick)
-    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[["step", "return", "completed", "prior_rms"]]
+    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[["step", "return", "completed", "prior_rms", "residual_rms"]]
               .assign(env=job.env_id, algo=job.algo, seed=job.seed) for job in trial if job.env_id != MECANUM]
-    pd.concat(frames)[["env", "algo", "seed", "step", "return", "completed", "prior_rms"]].to_csv(
+    pd.concat(frames)[["env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
         Path(out) / "adoption_trial.csv", index=False, float_format="%.6g")
     episodes, _ = mecanum_tracking.tracking([job for job in trial if job.env_id == MECANUM], out)
     episodes.to_csv(Path(out) / "adoption_trial_mecanum.csv", index=False, float_format="%.6g")

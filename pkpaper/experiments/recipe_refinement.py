@@ -89,8 +89,11 @@ admissible keeping ``selected``.
 
 Adoption, added after the sixth set's runs, in which the rule chose ``fit-in-warmup``: the rule's choice becomes the
 recipe's defaults once every agent of the package can train it and the stored runs of the paper's artifacts and the
-studies have been retrained on it. Until then :data:`ADOPTED` names the candidate the defaults are, and results.md
-says why the two differ (:data:`ADOPTION_PENDING`).
+studies have been retrained on it. The choice replicated on fresh seeds (:mod:`recipe_replication`), and commit
+``26d7bdc`` made it the defaults and began that rerun with the paper's artifacts. On their budgets, longer than the
+rounds' 8 000 steps on the double pendulum, it lost the prior there (:mod:`adoption_trial`), so the rerun stopped
+and the defaults stayed ``selected``'s. :data:`ADOPTED` names the candidate the defaults are; results.md says why the
+rule's choice is not it, from the trial's runs.
 
 Summary: ``recipe_refinement.csv``, with the columns of ``recipe_selection.csv``.
 """
@@ -133,10 +136,6 @@ CANDIDATES = {
 
 ADOPTED = "selected"
 """The candidate whose recipe :class:`~pkpaper.recipe.Recipe`'s defaults are (module docstring, "Adoption")."""
-
-ADOPTION_PENDING = ("every stored run of the paper's artifacts and of the studies was trained on the present defaults, "
-                    "and the choice becomes the defaults with the rerun of those runs on it")
-"""Why the rule's choice is not :data:`ADOPTED` yet, for results.md."""
 
 PREFIX = "refine-"
 """Job variants are ``refine-<candidate>``."""

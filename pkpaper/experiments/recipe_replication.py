@@ -3,7 +3,7 @@
 The refinement's rule (:mod:`~pkpaper.experiments.recipe_refinement`) chose ``fit-in-warmup`` over ``selected`` on
 seeds 100–104 by a small margin of its score, all of it from PK-SAC's runs on the double pendulum (results.md,
 "Selection of the recipe's setting"). Making it the recipe's defaults means retraining every stored run of the
-paper's artifacts and of the studies (``recipe_refinement.ADOPTION_PENDING``). The question, stated before these runs:
+paper's artifacts and of the studies. The question, stated before these runs:
 on fresh seeds of the double pendulum, 105–109 (fresh training and evaluation starts, :mod:`pkpaper.seeding`), does
 ``fit-in-warmup`` again score above ``selected`` by rule 2 of the selection, and keep the prior by its rule 1 for both
 agents? The reading (:func:`replicates`) says yes or no. It changes neither the refinement's rule nor its choice, and it
