@@ -20,7 +20,7 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
 from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
-                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_refinement,
+                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_long_runs, recipe_refinement,
                                  recipe_replication,
                                  recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
@@ -945,7 +945,7 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
         "How far training moved ψ: each component's value at the double-pendulum runs' last evaluation over its value "
         "at step 0, IQM [95 %] over seeds, beside the true ψ (the environment's) over the ψ₀ the runs start from:",
         refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"]),
-        *refinement_replication_section(tables), *adoption_trial_section(tables)]
+        *refinement_replication_section(tables), *adoption_trial_section(tables), *long_runs_section(tables)]
 
 
 TRIAL_LABELS = {"recipe": f"the recipe ({recipe_refinement.ADOPTED})", "trial": f"{adoption_trial.CANDIDATE} (the trial)"}
@@ -979,20 +979,40 @@ def adoption_trial_tables(trial: pd.DataFrame, cartpole_logs: pd.DataFrame, idp_
                 "lowest IQM evaluation / prior's": outcomes["min_over_prior"].map(lambda v: f"{v:.2f}")}
             ).set_index(outcomes["label"].rename(None))
             continue
-        rows = {}
-        for name, runs in both.groupby("algo", sort=False):
-            curve = runs.groupby("step")["completed"].apply(iqm)
-            rms = runs.groupby("step")["prior_rms"].apply(iqm)
-            residual = runs.groupby("step")["residual_rms"].apply(iqm)
-            later = curve.iloc[1:]
-            rows[runs["label"].iloc[0]] = {
-                "prior": share(curve.iloc[0]), "lowest (step)": f"{share(later.min())} ({thousands(later.idxmin())})",
-                "highest (step)": f"{share(later.max())} ({thousands(later.idxmax())})", "final": share(curve.iloc[-1]),
-                "kept": "yes" if later.min() >= curve.iloc[0] - recipe_selection.BALANCE_SLACK else "no",
-                "prior's action rms, first → last": f"{rms.iloc[0]:.3f} → {rms.iloc[-1]:.3f}",
-                "δu's rms, largest": f"{residual.max():.3f}"}
-        tables[key] = pd.DataFrame(rows).T
+        tables[key] = pd.DataFrame({runs["label"].iloc[0]: balance_course(runs)
+                                    for _, runs in both.groupby("algo", sort=False)}).T
     return tables
+
+
+def balance_course(runs: pd.DataFrame) -> dict[str, str]:
+    """The course of one agent's double-pendulum runs (evaluation rows with ``step``, ``completed``, ``prior_rms`` and
+    ``residual_rms``, one run per seed): the IQM over seeds of the balance rate at step 0 (the prior's), its lowest and
+    highest after step 0 with their steps, the final one, whether it stays within
+    :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` of the prior's at every evaluation (the selection's rule
+    1), the IQM of the prior's action rms at the first and the last evaluation, and the largest IQM of δu's rms."""
+    curve, rms, residual = (runs.groupby("step")[column].apply(iqm) for column in ("completed", "prior_rms", "residual_rms"))
+    later = curve.iloc[1:]
+    return {"prior": share(curve.iloc[0]), "lowest (step)": f"{share(later.min())} ({thousands(later.idxmin())})",
+            "highest (step)": f"{share(later.max())} ({thousands(later.idxmax())})", "final": share(curve.iloc[-1]),
+            "kept": "yes" if later.min() >= curve.iloc[0] - recipe_selection.BALANCE_SLACK else "no",
+            "prior's action rms, first → last": f"{rms.iloc[0]:.3f} → {rms.iloc[-1]:.3f}",
+            "δu's rms, largest": f"{residual.max():.3f}"}
+
+
+def long_runs_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``recipe_long_runs``; one sentence where its summary is not stored."""
+    head = ("Whether the ψ fit's stop makes the trial's loss (`pkpaper/experiments/recipe_long_runs.py`, its question and "
+            "reading stated before its runs): `fit-in-warmup` and `slowpsi-warmup-fit`, the same with the fit throughout, "
+            f"on the development seeds {recipe_selection.SEEDS[0]}–{recipe_selection.SEEDS[-1]} of the double pendulum for "
+            f"the artifact's {thousands(recipe_long_runs.STEPS)} steps")
+    if "long_runs" not in tables:
+        return [head + ". Its summary `recipe_long_runs.csv` is not stored yet (`make studies` trains its runs and writes it)."]
+    rows = tables["long_runs"]
+    table = pd.DataFrame({f"{algo.upper()}, {name}": balance_course(runs)
+                          for (name, algo), runs in rows.groupby(["candidate", "algo"], sort=False)}).T
+    verdicts = recipe_long_runs.reading(rows)
+    return [head + ":", markdown(table), "Reading: " + "; ".join(f"{algo.upper()}: {verdict}"
+                                                               for algo, verdict in verdicts.items()) + "."]
 
 
 def trial_verdict(tables: dict[str, pd.DataFrame]) -> str:
@@ -1698,6 +1718,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["refinement_true_psi"] = {name: task.true_psi[name] / task.initial_psi[name] for name in task.initial_psi}
     if (Path(data) / "recipe_replication.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["refinement_replication"] = load_table("recipe_replication.csv", data)
+    if (Path(data) / "recipe_long_runs.csv").exists():  # a study whose runs may be still to come: its section says so
+        tables["long_runs"] = load_table("recipe_long_runs.csv", data)
     if (Path(data) / "adoption_trial.csv").exists():  # a study whose runs may be still to come: its section says so
         trial = adoption_trial_tables(load_table("adoption_trial.csv", data), cartpole_logs, idp_logs)
         tables["trial_cartpole"], tables["trial_pendulum"] = trial["cartpole"], trial["pendulum"]

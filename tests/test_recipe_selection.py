@@ -227,3 +227,24 @@ def test_the_adoption_trial_tables_read_a_kept_and_a_lost_prior_by_hand():
     assert tables["cartpole"].loc["PK-SAC, fit-in-warmup (the trial)", "reached 475"] == "1/1 (median 500 steps)"
     assert claims.trial_verdict({"trial_pendulum": table}).endswith(
         "below the prior's (PK-TD3 to 0 % at step 1 000; the trial below).")
+
+
+def test_the_long_runs_read_which_part_makes_the_trials_loss_by_hand():
+    from pkpaper.experiments import recipe_long_runs as long_runs
+
+    jobs = long_runs.jobs(quick=False)
+    assert {(job.env_id, job.steps, job.eval_every, job.eval_episodes) for job in jobs} == {
+        (DOUBLE_PENDULUM, 20_000, selection.EVAL_EVERY[DOUBLE_PENDULUM], selection.EVAL_EPISODES)}
+    assert len(jobs) == 2 * len(selection.ALGORITHMS) * len(selection.SEEDS)
+    kept, lost = {0: 0.6, 500: 0.6, 20000: 0.6}, {0: 0.6, 500: 0.8, 20000: 0.4}
+
+    def rows(candidate, algo, balance):
+        return [{"candidate": candidate, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
+                 "return": 0.0, "completed": value} for seed in selection.SEEDS for step, value in balance.items()]
+    table = pd.DataFrame(rows("fit-in-warmup", "pk-sac", lost) + rows("slowpsi-warmup-fit", "pk-sac", kept)
+                         + rows("fit-in-warmup", "pk-td3", lost) + rows("slowpsi-warmup-fit", "pk-td3", lost))
+    assert long_runs.reading(table) == {"pk-sac": "the fit's stop lets ψ drift",
+                                        "pk-td3": "the warm-up or ψ's slowed step takes part"}
+    table = pd.DataFrame(rows("fit-in-warmup", "pk-sac", kept) + rows("slowpsi-warmup-fit", "pk-sac", lost)
+                         + rows("fit-in-warmup", "pk-td3", kept) + rows("slowpsi-warmup-fit", "pk-td3", kept))
+    assert set(long_runs.reading(table).values()) == {"the trial's loss does not replicate on these seeds"}
