@@ -1040,7 +1040,7 @@ def trial_reading(table: pd.DataFrame) -> str:
     return ("Under the trial the prior's action rms on the evaluations' states changes " + ", ".join(parts)
             + ": what moved the policy is ψ, whose RL step acts alone once the fit stops (after the batches of the "
             "critic warm-up). Which of the candidate's three changes to the selected recipe (the warm-up, ψ's slowed "
-            "RL step, the fit's stop) lets ψ drift no run here isolates.")
+            "RL step, the fit's stop) lets ψ drift is the question of the long runs below.")
 
 
 def adoption_trial_section(tables: dict[str, pd.DataFrame]) -> list[str]:
