@@ -1,8 +1,8 @@
 """Does the ψ fit's stop make ``fit-in-warmup`` lose the double pendulum's prior over a long run?
 
 Trained on the paper's artifacts, the second round's choice ``fit-in-warmup`` rose above the double pendulum's prior
-and then lost it, after 10 000–15 000 of the artifact's 20 000 steps, while ψ shrank the LQR's gain and δu stayed near
-zero (:mod:`~pkpaper.experiments.adoption_trial`). Its recipe differs from the selected one in three parts: a critic
+and then lost it before the end of the artifact's budget, while ψ shrank the LQR's gain and δu stayed near zero
+(:mod:`~pkpaper.experiments.adoption_trial`, whose section on results.md gives the numbers). Its recipe differs from the selected one in three parts: a critic
 warm-up of 2 000 updates, ψ's RL step at a tenth of the actor's learning rate, and the ψ fit stopped after the
 warm-up's batches (``psi_fit_steps``). The second round's candidate ``slowpsi-warmup-fit`` has the first two and fits
 ψ throughout. The question, stated before these runs: on the development task's seeds (100–104, which the artifacts'
