@@ -150,8 +150,7 @@ def idp_evaluations(logs: pd.DataFrame, lqr: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index(["algo", "step"])
 
 
-IMPROVEMENT_STEP = 5_000
-"""The step by which issue 24's target asks the double pendulum's PK agents to have improved on their prior."""
+IMPROVEMENT_STEP = recipe_selection.IMPROVEMENT_STEP
 KEEP_MARGIN = 0.1
 """How far (as a share) the IQM balance rate may fall below the prior's and the prior still count as kept."""
 

@@ -9,7 +9,7 @@ a field of :class:`Recipe`, all off in :data:`PAPER_AS_PRINTED` (``docs/recipe.m
 * ``psi_penalty`` w — a restoring force on ψ: + w·s·Σ (log ψ − log ψ₀)², a Gaussian prior on
   log ψ around its initial value; ``psi_lr_scale`` slows ψ's learning rate;
 * ``action_radius`` — a trust region on the policy's mean (or the prior's part of it) around the
-  initial prior's, held by a Lagrange multiplier;
+  initial prior's (or, with ``region_anchor``, the prior's at the fitted ψ), held by a Lagrange multiplier;
 * ``trust_scaled``, ``q_filter``, ``linear_region`` — how the forces let go where the prior is weak:
   scaled by the calibration's trust in the prior, only where the critic prefers the prior's action,
   or only where the prior acts inside its linear range;
@@ -112,6 +112,12 @@ class Recipe:
     region_of: str = "policy"
     """What the trust region of ``action_radius`` bounds: ``"policy"``, the whole mean (prior and δu), or
     ``"prior"``, the prior's change only (ψ's effect on the action, beside the δu penalty)."""
+    region_anchor: str = "initial"
+    """What the trust region of ``action_radius`` measures the change from: ``"initial"``, the initial prior's mean
+    (the LQR at ψ₀); or ``"fit"``, with ``psi_fit`` and ``region_of="prior"``, the prior's mean at the fitted ψ̂. The
+    fit then identifies ψ̂ on its own (its Gauss–Newton steps taken at ψ̂, which the RL gradient never moves) and moves
+    ψ by the same steps, so that log ψ is log ψ̂ plus the RL gradient's offset, and the region bounds that offset's
+    effect on the action while the fit still corrects a wrong ψ₀."""
     psi_fit: bool = True
     """Fit ψ to the transitions the agent trains on as well (:meth:`RecipeHooks.fit_model`): every
     :data:`FIT_TRANSITIONS` transitions of its updates' batches, one damped Gauss–Newton step of
@@ -144,6 +150,12 @@ class Recipe:
             validate(self, psi_fit_steps=STEPS)
         if self.region_of not in ("policy", "prior"):
             raise ValueError(f"Recipe.region_of must be 'policy' or 'prior', got {self.region_of!r}")
+        if self.region_anchor not in ("initial", "fit"):
+            raise ValueError(f"Recipe.region_anchor must be 'initial' or 'fit', got {self.region_anchor!r}")
+        if self.region_anchor == "fit" and not (self.psi_fit and self.action_radius and self.region_of == "prior"):
+            raise ValueError("Recipe.region_anchor='fit' anchors the trust region of the prior at the fitted ψ: it needs "
+                             f"psi_fit=True, an action_radius and region_of='prior', got psi_fit={self.psi_fit}, "
+                             f"action_radius={self.action_radius}, region_of={self.region_of!r}")
 
 
 PAPER_AS_PRINTED = {"residual_penalty": 0.0, "psi_penalty": 0.0, "action_radius": None, "calibrate_exploration": False,
@@ -207,13 +219,17 @@ class RecipeHooks:
         self.register_buffer("recipe_unit", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_trust", torch.ones((), dtype=torch.float64))
         self.register_buffer("recipe_multiplier", torch.ones((), dtype=torch.float64))
+        # the trust region's anchor: the initial gain, or with region_anchor="fit" the gain at the fitted ψ̂
         self.register_buffer("recipe_gain0", self.prior.gain().detach().clone())
         # the anchor of the ψ penalty and of the fit's prior, kept with the actor's state
         self.register_buffer("recipe_log_psi0", self.prior.model.log_psi.detach().clone())
+        # the fitted ψ̂ of region_anchor="fit" (else unused)
+        self.register_buffer("recipe_log_psi_fit", self.prior.model.log_psi.detach().clone())
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # actors saved before the calibration's measurements and the anchor were kept: the defaults
-        for name in ("recipe_unit", "recipe_trust", "recipe_multiplier", "recipe_gain0", "recipe_log_psi0"):
+        for name in ("recipe_unit", "recipe_trust", "recipe_multiplier", "recipe_gain0", "recipe_log_psi0",
+                     "recipe_log_psi_fit"):
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
@@ -355,12 +371,14 @@ class RecipeHooks:
         """log ψ ← log ψ + η·δ with δ = −(JᵀJ + μI)⁻¹(Jᵀr + μ(log ψ − log ψ₀)), the damped Gauss–Newton
         (Levenberg–Marquardt) step of the maximum a posteriori fit: r the prediction residuals, J their
         Jacobian in log ψ (:func:`_residuals_and_jacobian`), μ = :data:`FIT_DAMPING`·tr(JᵀJ)/p, η = :data:`FIT_STEP`;
-        no step where J = 0 (transitions whose prediction does not depend on ψ)."""
+        no step where J = 0 (transitions whose prediction does not depend on ψ). With ``region_anchor="fit"`` the step
+        is taken at the fitted ψ̂ instead of ψ, and moves both ψ̂ and ψ, then the trust region's anchor to K(ψ̂)."""
         log_psi = self.prior.model.log_psi
+        anchored = self.recipe.region_anchor == "fit"
 
         def residuals(value: torch.Tensor) -> torch.Tensor:
             return self.prior.prediction_residuals(obs, act, next_obs, value).reshape(-1)
-        current = log_psi.detach().clone()
+        current = (self.recipe_log_psi_fit if anchored else log_psi).detach().clone()
         r, J = _residuals_and_jacobian(residuals, current)
         curvature = J.mT @ J
         if not bool(torch.trace(curvature) > 0):  # these transitions say nothing about ψ
@@ -372,7 +390,21 @@ class RecipeHooks:
             raise FloatingPointError(f"the fit of ψ to the transitions gave a non-finite step {step.tolist()} "
                                      f"(ψ = {self.prior.model.psi()})")
         log_psi.add_(FIT_STEP * step)
+        if anchored:
+            self.recipe_log_psi_fit.add_(FIT_STEP * step)
+            self.recipe_gain0.copy_(self._gain_at(self.recipe_log_psi_fit))
         return float(r.pow(2).mean())
+
+    @torch.no_grad()
+    def _gain_at(self, log_psi: torch.Tensor) -> torch.Tensor:
+        """K at log ψ = `log_psi`, without autograd, leaving the model's ψ as it was."""
+        parameter = self.prior.model.log_psi
+        current = parameter.detach().clone()
+        parameter.copy_(log_psi)
+        try:
+            return self.prior.gain().detach().clone()
+        finally:
+            parameter.copy_(current)
 
     def parameter_groups(self, lr: float) -> list[dict]:
         """Adam's parameter groups: the parameters in their usual order minus those the recipe

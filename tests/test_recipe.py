@@ -385,6 +385,48 @@ def test_the_trust_region_of_the_prior_ignores_the_residual():
         Recipe(region_of="residual")
 
 
+def test_the_fit_anchored_region_bounds_the_rl_offset_of_psi_from_the_fitted_psi_only():
+    """With ``region_anchor="fit"`` a fit step is the plain fit's (taken at ψ̂, here ψ₀) and moves ψ by it, keeping ψ's
+    RL offset; the region's anchor becomes python-control's LQR at ψ̂, so that the penalty is zero at ψ = ψ̂ however far
+    the fit moved it from ψ₀, and grows with the offset."""
+    batch = gymnasium_cartpole_transitions(FIT_TRANSITIONS)
+    region = dict(residual_penalty=0.0, psi_penalty=0.0, action_radius=1.0, region_of="prior", psi_fit=True)
+    anchored = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(**region, region_anchor="fit"))
+    plain = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(psi_fit=True))
+    log_psi = anchored.prior.model.log_psi
+    offset = torch.zeros_like(log_psi)
+    offset[anchored.prior.model.unknown_names.index("length")] = 0.1
+    with torch.no_grad():
+        log_psi += offset  # as if the RL gradient had moved ψ
+    anchored.fit_model(batch)
+    plain.fit_model(batch)
+    fitted = plain.prior.model.log_psi.detach()
+    assert not torch.allclose(fitted, anchored.recipe_log_psi0, atol=0.05)  # the fit moved ψ̂ far from ψ₀
+    torch.testing.assert_close(anchored.recipe_log_psi_fit, fitted, rtol=0, atol=1e-12)
+    torch.testing.assert_close(log_psi.detach(), fitted + offset, rtol=0, atol=1e-12)
+    names = anchored.prior.model.unknown_names
+    reference = LQRPolicy(TASKS[CARTPOLE].controller(dict(zip(names, fitted.exp().tolist()))), -1, 1)
+    np.testing.assert_allclose(anchored.recipe_gain0.numpy(), reference.K, rtol=1e-6)
+    assert float(anchored.regularizer(OBS, torch.tensor(2.0)).detach()) > 0  # the offset
+    with torch.no_grad():
+        log_psi -= offset
+    assert float(anchored.regularizer(OBS, torch.tensor(2.0)).detach()) == pytest.approx(0.0, abs=1e-10)
+    initial = PKDeterministicActor(TASKS[CARTPOLE].controller(), 4, 1, 1.0, Recipe(**region))
+    initial.fit_model(batch)  # anchored at the initial prior, the fit's own move is bounded
+    assert float(initial.regularizer(OBS, torch.tensor(2.0)).detach()) > 0
+
+
+@pytest.mark.parametrize("recipe, message", [
+    (dict(region_anchor="ψ"), "region_anchor must be 'initial' or 'fit'"),
+    (dict(region_anchor="fit", psi_fit=False, action_radius=1.0, region_of="prior"), "needs psi_fit=True"),
+    (dict(region_anchor="fit", psi_fit=True, action_radius=None, region_of="prior"), "needs psi_fit=True"),
+    (dict(region_anchor="fit", psi_fit=True, action_radius=1.0, region_of="policy"), "region_of='prior'"),
+])
+def test_a_fit_anchor_without_the_fit_or_the_region_of_the_prior_is_refused(recipe, message):
+    with pytest.raises(ValueError, match=message):
+        Recipe(**recipe)
+
+
 def gymnasium_cartpole_transitions(n: int = 200, seed: int = 0) -> dict[str, torch.Tensor]:
     """Transitions of gymnasium's own CartPole-v1 (±10 N, i.e. actions ±1 in the task's units) under
     random pushes, restarted at each termination."""

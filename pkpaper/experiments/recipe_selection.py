@@ -87,7 +87,8 @@ from pkpaper.stats import iqm
 STORED = {"residual_penalty": 1.0, "psi_penalty": 1e-3, "calibrate_exploration": True, "exploration_keep": 0.5,
           "exploration_scale": 1.0, "residual_in_exploration_units": False, "exploration_reference": 1.0,
           "trust_scaled": False,
-          "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy", "psi_fit": False,
+          "critic_warmup": 0, "q_filter": False, "action_radius": None, "region_of": "policy",
+          "region_anchor": "initial", "psi_fit": False,
           "psi_lr_scale": 1.0, "linear_region": False,
           "prior_within_exploration": False, "psi_fit_steps": None}
 """The recipe the stored runs were trained with before this study, every field a candidate changes
@@ -137,6 +138,9 @@ THRESHOLD = 475
 """CartPole's solved return (of 500)."""
 BALANCE_SLACK = 0.1
 """How far below the prior's balance rate the IQM may fall at an evaluation (rule 1)."""
+IMPROVEMENT_STEP = 5_000
+"""The step by which issue 24's target asks the double pendulum's PK agents to have improved on their prior (the
+claims table's improvement test)."""
 SCORED_FROM = 5_000
 """The double pendulum's evaluations from this step on make the score (rule 2)."""
 QUICK_STEPS = 1000

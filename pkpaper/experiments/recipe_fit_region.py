@@ -1,0 +1,102 @@
+"""Can a trust region around the fitted prior let ψ improve on the double pendulum's prior without losing it?
+
+The long runs (:mod:`~pkpaper.experiments.recipe_long_runs`) measured the tension this study asks about, on the
+development seeds over the artifact's 20 000 steps. With the ψ fit throughout (``slowpsi-warmup-fit``, like the selected
+recipe), every fit step pulls ψ back toward the ψ that best predicts the transitions, and the prior is kept but not
+improved. With the fit stopped after the critic warm-up (``fit-in-warmup``), ψ's RL step acts alone: it first lifts
+the balance rate above the prior's, by lowering the LQR's gain, then drives it down to 0. Round 1 of the selection had a
+trust region on the prior's change (``-psiregion``: ``action_radius``, ``region_of="prior"``), which kept the double
+pendulum's prior but held CartPole's wrong ψ₀, since it was anchored at ψ₀ and had no fit.
+
+The candidate here, ``fit-region``, is ``slowpsi-warmup-fit`` with that trust region anchored at the fitted prior
+(``region_anchor="fit"``): the fit identifies ψ̂ on its own and moves ψ by its steps, so that a wrong ψ₀ is still
+corrected, while ψ's RL offset from ψ̂ is bounded through its effect on the action, to one calibrated σ in rms over
+each batch (``action_radius`` 1, the band the replay data span around the prior; no radius was tuned). The question,
+stated before these runs: on the development seeds, does it keep the double pendulum's prior over the artifact's
+20 000 steps and improve on it by 5 000, and does CartPole still reach 475 in every seed?
+
+Runs: PK-SAC and PK-TD3, seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS`, the double pendulum for
+:data:`STEPS` steps (evaluated every 500, 5 episodes, as the long runs, beside which the results page shows them) and
+CartPole as in the selection (5 000 steps, evaluated every 250); no ``.pt``, as for the other studies.
+
+The reading (:func:`reading`), per agent, with the long runs' rule 1 (:func:`~pkpaper.experiments.recipe_long_runs.kept`)
+and the claims table's improvement test (:func:`improves`):
+
+* CartPole short of 475 in a seed: the region holds back the fit's correction of a wrong ψ₀;
+* the double pendulum's prior lost: a radius of one σ does not stop ψ's drift;
+* kept, and improved by 5 000 steps: the region keeps the prior and lets ψ improve on it;
+* kept, not improved: the region keeps the prior but, like the fit throughout, does not improve on it by 5 000 steps.
+
+It chooses nothing and changes no default; a candidate that keeps and improves would next face the weak-prior task
+(the selection's rule 5) before any adoption.
+
+Summary: ``recipe_fit_region.csv``, every evaluation of every run: candidate, env, algo, seed, step, return, balance
+rate ``completed``, and the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import recipe_long_runs, recipe_refinement, recipe_selection
+from pkpaper.paths import runs_folder
+from pkpaper.runner import Job, load_log
+from pkpaper.stats import iqm_interval
+
+CANDIDATE = "fit-region"
+RECIPE = {**recipe_refinement.CANDIDATES["slowpsi-warmup-fit"], "action_radius": 1.0, "region_of": "prior",
+          "region_anchor": "fit"}
+"""The candidate's whole recipe: ``slowpsi-warmup-fit`` with the trust region on the prior's change from the fitted
+prior, of one calibrated σ."""
+
+STEPS = {DOUBLE_PENDULUM: recipe_long_runs.STEPS, CARTPOLE: recipe_selection.STEPS[CARTPOLE]}
+"""The double pendulum's artifact budget (as the long runs); CartPole's selection budget."""
+
+PREFIX = "anchored-"
+"""Job variants are ``anchored-<candidate>``."""
+
+
+def jobs(quick: bool) -> list[Job]:
+    if quick:
+        return []
+    return [replace(job, steps=STEPS[job.env_id], config=RECIPE, variant=PREFIX + CANDIDATE)
+            for job in recipe_selection.jobs(quick=False) if job.variant == recipe_selection.PREFIX + "stored"]
+
+
+def summarise(out: Path, quick: bool) -> None:
+    if quick:
+        return
+    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[
+        ["step", "return", "completed", "prior_rms", "residual_rms"]].assign(
+        candidate=CANDIDATE, env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
+    pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
+        Path(out) / "recipe_fit_region.csv", index=False, float_format="%.6g")
+
+
+def improves(runs: pd.DataFrame, by: int = recipe_selection.IMPROVEMENT_STEP) -> bool:
+    """The claims table's improvement test on one agent's double-pendulum evaluations (one run per seed): the IQM over
+    seeds of the return and of the balance rate at step `by` both above the upper end of the prior's (step 0) 95 %
+    interval."""
+    prior, at = runs[runs["step"] == 0], runs[runs["step"] == by]
+    return bool(iqm_interval(at["return"])[0] > iqm_interval(prior["return"])[2]
+                and iqm_interval(at["completed"])[0] > iqm_interval(prior["completed"])[2])
+
+
+def reading(table: pd.DataFrame) -> dict[str, str]:
+    """Per agent, the module docstring's reading of the rows of ``recipe_fit_region.csv``."""
+    verdicts = {}
+    for algo in recipe_selection.ALGORITHMS:
+        runs = table[table["algo"] == algo]
+        cartpole, pendulum = runs[runs["env"] == CARTPOLE], runs[runs["env"] == DOUBLE_PENDULUM]
+        reached = cartpole.groupby("seed")["return"].max() >= recipe_selection.THRESHOLD
+        verdicts[algo] = (
+            "the region holds back the fit's correction of a wrong ψ₀" if not (reached.all() and len(reached))
+            else "a radius of one σ does not stop ψ's drift" if not recipe_long_runs.kept(pendulum, CANDIDATE, algo)
+            else "the region keeps the prior and lets ψ improve on it" if improves(pendulum)
+            else "the region keeps the prior but, like the fit throughout, does not improve on it by "
+                 f"step {recipe_selection.IMPROVEMENT_STEP}")
+    return verdicts
