@@ -20,9 +20,9 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
 from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
-                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_long_runs, recipe_refinement,
-                                 recipe_replication,
-                                 recipe_selection, sb3_baselines, stored_runs)
+                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_fit_region,
+                                 recipe_long_runs, recipe_refinement, recipe_replication, recipe_selection, sb3_baselines,
+                                 stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS, runs_folder
@@ -944,7 +944,8 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
         "How far training moved ψ: each component's value at the double-pendulum runs' last evaluation over its value "
         "at step 0, IQM [95 %] over seeds, beside the true ψ (the environment's) over the ψ₀ the runs start from:",
         refinement_psi_markdown(tables["refinement_psi"], tables["refinement_true_psi"]),
-        *refinement_replication_section(tables), *adoption_trial_section(tables), *long_runs_section(tables)]
+        *refinement_replication_section(tables), *adoption_trial_section(tables), *long_runs_section(tables),
+        *fit_region_section(tables)]
 
 
 TRIAL_LABELS = {"recipe": f"the recipe ({recipe_refinement.ADOPTED})", "trial": f"{adoption_trial.CANDIDATE} (the trial)"}
@@ -1012,6 +1013,66 @@ def long_runs_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     verdicts = recipe_long_runs.reading(rows)
     return [head + ":", markdown(table), "Reading: " + "; ".join(f"{algo.upper()}: {verdict}"
                                                                for algo, verdict in verdicts.items()) + "."]
+
+
+def improvement_cell(runs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
+    """One agent's double-pendulum evaluations (one run per seed) at step `by` against the prior's (step 0), by the
+    claims table's improvement test: the IQM balance rate and return at `by`, whether both lie above the upper ends of
+    the prior's 95 % intervals, and those ends."""
+    prior, at = runs[runs["step"] == 0], runs[runs["step"] == by]
+    balance, score = iqm_interval(at["completed"])[0], iqm_interval(at["return"])[0]
+    prior_balance, prior_score = iqm_interval(prior["completed"])[2], iqm_interval(prior["return"])[2]
+    above = balance > prior_balance and score > prior_score
+    return (f"{share(balance)}, {score:.0f} ({'above' if above else 'not above'} the prior's {share(prior_balance)}, "
+            f"{prior_score:.0f})")
+
+
+def fit_region_offsets(psi: pd.DataFrame) -> str:
+    """One sentence from ``recipe_fit_region_psi.csv`` (the double-pendulum runs' final actors): the range of the trust
+    region's final multiplier, and the largest RL offset |log ψ − log ψ̂| of a component from the fitted ψ̂, with its
+    run, beside the median over runs and components."""
+    names = [column.removeprefix("psi_") for column in psi.columns if column.startswith("psi_")]
+    offsets = pd.DataFrame({name: np.log(psi[f"psi_{name}"] / psi[f"fitted_{name}"]) for name in names})
+    row, name = np.unravel_index(np.abs(offsets.to_numpy()).argmax(), offsets.shape)
+    largest = offsets.iloc[row, name]
+    return (f"From the runs' final actors: the region's multiplier ended between {psi['multiplier'].min():.1e} and "
+            f"{psi['multiplier'].max():.1e} (it starts at 1 and shrinks only while a batch lies inside the radius, so "
+            "on the replay batches the prior's change stayed within one σ on average), while ψ's RL offset from the "
+            f"fitted ψ̂ reached log ψ − log ψ̂ = {largest:.2f} ({names[name]}, {psi['algo'].iloc[row].upper()} seed "
+            f"{psi['seed'].iloc[row]}; the median |offset| over runs and components is "
+            f"{float(np.median(np.abs(offsets.to_numpy()))):.2f}).")
+
+
+def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``recipe_fit_region``, its double-pendulum runs beside the long runs'; one
+    sentence where its summary is not stored."""
+    head = ("A trust region around the fitted prior (`pkpaper/experiments/recipe_fit_region.py`, its question and reading "
+            "stated before its runs): `slowpsi-warmup-fit` with ψ's RL offset from the fitted ψ̂ bounded through the "
+            "prior's action to one calibrated σ in rms (`region_anchor=\"fit\"`), while the fit moves ψ with ψ̂, on the "
+            f"development seeds {recipe_selection.SEEDS[0]}–{recipe_selection.SEEDS[-1]}: the double pendulum for "
+            f"{thousands(recipe_fit_region.STEPS[DOUBLE_PENDULUM])} steps, beside the long runs' two candidates, and "
+            f"CartPole for {thousands(recipe_fit_region.STEPS[CARTPOLE])}")
+    if "fit_region" not in tables:
+        return [head + ". Its summary `recipe_fit_region.csv` is not stored yet (`make studies` trains its runs and "
+                "writes it)."]
+    rows = tables["fit_region"]
+    pendulum = pd.concat([tables["long_runs"], rows[rows["env"] == DOUBLE_PENDULUM]]) if "long_runs" in tables \
+        else rows[rows["env"] == DOUBLE_PENDULUM]
+    course = pd.DataFrame({f"{algo.upper()}, {name}": {**balance_course(runs),
+                                                        f"at {thousands(IMPROVEMENT_STEP)}: balance, return":
+                                                        improvement_cell(runs)}
+                           for (name, algo), runs in pendulum.groupby(["candidate", "algo"], sort=False)}).T
+    cartpole = rows[rows["env"] == CARTPOLE].assign(kind="eval", label=lambda t: t["algo"].str.upper())
+    outcomes = cartpole_outcomes(cartpole, recipe_selection.THRESHOLD)
+    solved = "; ".join(f"{row['label']} {row['reached']}/{row['seeds']}"
+                       + (f" (median {row['median_steps']:.0f} steps)" if row["reached"] else "")
+                       for _, row in outcomes.iterrows())
+    verdicts = recipe_fit_region.reading(rows)
+    return [head + ". The double pendulum (IQM over seeds of each evaluation's balance rate; the prior's action rms as "
+            "in the trial above):", markdown(course),
+            f"CartPole, seeds reaching {recipe_selection.THRESHOLD}: {solved}.",
+            *([fit_region_offsets(tables["fit_region_psi"])] if "fit_region_psi" in tables else []),
+            "Reading: " + "; ".join(f"{algo.upper()}: {verdict}" for algo, verdict in verdicts.items()) + "."]
 
 
 def trial_verdict(tables: dict[str, pd.DataFrame]) -> str:
@@ -1719,6 +1780,9 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["refinement_replication"] = load_table("recipe_replication.csv", data)
     if (Path(data) / "recipe_long_runs.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["long_runs"] = load_table("recipe_long_runs.csv", data)
+    if (Path(data) / "recipe_fit_region.csv").exists():  # a study whose runs may be still to come: its section says so
+        tables["fit_region"] = load_table("recipe_fit_region.csv", data)
+        tables["fit_region_psi"] = load_table("recipe_fit_region_psi.csv", data)
     if (Path(data) / "adoption_trial.csv").exists():  # a study whose runs may be still to come: its section says so
         trial = adoption_trial_tables(load_table("adoption_trial.csv", data), cartpole_logs, idp_logs)
         tables["trial_cartpole"], tables["trial_pendulum"] = trial["cartpole"], trial["pendulum"]

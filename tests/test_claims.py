@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import trim_mean
 
 from pkpaper import claims, performance
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
@@ -719,3 +720,19 @@ def test_psi_drift_is_each_components_last_over_first_evaluation_by_hand():
     assert "| true ψ / ψ₀ |  | 1.10 | 0.90 |" in text
     assert "| slowpsi-warmup | PK-SAC | 1.00 [1.00, 1.00] | 0.50 [0.50, 0.50] |" in text
     assert text.endswith("for every agent: under “slowpsi-warmup”, length.")
+
+
+def test_the_improvement_cell_tests_both_measures_against_the_upper_ends_of_the_priors_intervals_by_hand():
+    """Five seeds whose prior balances 0.6 each (interval [0.6, 0.6]) with returns −6 000 … −5 600: at step 5 000 a
+    balance of 0.8 with every return 1 000 higher is above both upper ends (the bootstrap's, of :mod:`pkpaper.stats`);
+    the same balance with the prior's returns is not, nor are those returns with the prior's balance."""
+    from pkpaper.stats import iqm_interval
+    prior = [{"step": 0, "seed": seed, "completed": 0.6, "return": -6000.0 + 100 * seed} for seed in range(5)]
+    better = [{**row, "step": 5000, "completed": 0.8, "return": row["return"] + 1000} for row in prior]
+    high = iqm_interval([row["return"] for row in prior])[2]
+    iqm = float(trim_mean(np.array([row["return"] for row in better]), 0.25))
+    assert claims.improvement_cell(pd.DataFrame(prior + better)) == f"80 %, {iqm:.0f} (above the prior's 60 %, {high:.0f})"
+    level = [{**row, "return": row["return"] - 1000} for row in better]
+    assert "(not above" in claims.improvement_cell(pd.DataFrame(prior + level))
+    steady = [{**row, "completed": 0.6} for row in better]
+    assert "(not above" in claims.improvement_cell(pd.DataFrame(prior + steady))

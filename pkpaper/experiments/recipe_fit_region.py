@@ -31,7 +31,9 @@ It chooses nothing and changes no default; a candidate that keeps and improves w
 (the selection's rule 5) before any adoption.
 
 Summary: ``recipe_fit_region.csv``, every evaluation of every run: candidate, env, algo, seed, step, return, balance
-rate ``completed``, and the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``.
+rate ``completed``, and the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``;
+``recipe_fit_region_psi.csv``, per double-pendulum run, from its final actor (the ``.pt``, kept for this): each
+component's ψ and fitted ψ̂ (``psi_<name>``, ``fitted_<name>``) and the region's multiplier ``multiplier``.
 """
 
 from __future__ import annotations
@@ -40,12 +42,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
+import torch
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_long_runs, recipe_refinement, recipe_selection
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_log
 from pkpaper.stats import iqm_interval
+from pkpaper.tasks import TASKS
 
 CANDIDATE = "fit-region"
 RECIPE = {**recipe_refinement.CANDIDATES["slowpsi-warmup-fit"], "action_radius": 1.0, "region_of": "prior",
@@ -75,6 +79,26 @@ def summarise(out: Path, quick: bool) -> None:
         candidate=CANDIDATE, env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
     pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
         Path(out) / "recipe_fit_region.csv", index=False, float_format="%.6g")
+    final_actors(out).to_csv(Path(out) / "recipe_fit_region_psi.csv", index=False, float_format="%.6g")
+
+
+def final_actors(out: Path) -> pd.DataFrame:
+    """Per double-pendulum run under `out`, from its saved final actor: algo, seed, each component of ψ and of the
+    fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), and the trust region's multiplier."""
+    names = TASKS[DOUBLE_PENDULUM].controller().model.unknown_names
+    rows = []
+    for job in jobs(quick=False):
+        if job.env_id != DOUBLE_PENDULUM:
+            continue
+        weights = job.stem(runs_folder(out)).with_suffix(".pt")
+        if not weights.exists():
+            raise FileNotFoundError(f"no saved actor {weights}: the summary reads ψ̂ from it (rerun the job)")
+        state = torch.load(weights, weights_only=True)
+        psi, fitted = (state[key].exp().tolist() for key in ("prior.model.log_psi", "recipe_log_psi_fit"))
+        rows.append({"algo": job.algo, "seed": job.seed, **{f"psi_{name}": value for name, value in zip(names, psi)},
+                     **{f"fitted_{name}": value for name, value in zip(names, fitted)},
+                     "multiplier": float(state["recipe_multiplier"])})
+    return pd.DataFrame(rows)
 
 
 def improves(runs: pd.DataFrame, by: int = recipe_selection.IMPROVEMENT_STEP) -> bool:
