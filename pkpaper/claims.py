@@ -1043,6 +1043,23 @@ def fit_region_offsets(psi: pd.DataFrame) -> str:
             f"{float(np.median(np.abs(offsets.to_numpy()))):.2f}).")
 
 
+def fit_region_parts(psi: pd.DataFrame) -> str:
+    """One sentence from ``recipe_fit_region_psi.csv``: per agent, the IQM over seeds of the share of the final actors'
+    evaluation episodes balanced as trained, with ψ set to the fitted ψ̂, and by the prior of step 0, and whether removing
+    ψ's RL offset is what restores the balance (as trained more than
+    :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the step-0 prior, at ψ̂ within it)."""
+    parts = []
+    for algo, runs in psi.groupby("algo", sort=False):
+        trained, fitted, initial = (iqm(runs[column]) for column in ("balanced", "balanced_at_fitted", "balanced_initial"))
+        slack = recipe_selection.BALANCE_SLACK
+        verdict = ("the offset is what lost the balance" if trained < initial - slack <= fitted
+                   else "the offset does not account for the change")
+        parts.append(f"{algo.upper()} {share(trained)} as trained, {share(fitted)} with ψ set to ψ̂, {share(initial)} "
+                     f"by the prior of step 0 ({verdict})")
+    return (f"The final actors over {recipe_fit_region.FINAL_EPISODES} episodes from each run's evaluation starts, a "
+            "question asked after the runs (IQM over seeds of the share balanced): " + "; ".join(parts) + ".")
+
+
 def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``recipe_fit_region``, its double-pendulum runs beside the long runs'; one
     sentence where its summary is not stored."""
@@ -1071,7 +1088,8 @@ def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     return [head + ". The double pendulum (IQM over seeds of each evaluation's balance rate; the prior's action rms as "
             "in the trial above):", markdown(course),
             f"CartPole, seeds reaching {recipe_selection.THRESHOLD}: {solved}.",
-            *([fit_region_offsets(tables["fit_region_psi"])] if "fit_region_psi" in tables else []),
+            *([fit_region_offsets(tables["fit_region_psi"]), fit_region_parts(tables["fit_region_psi"])]
+              if "fit_region_psi" in tables else []),
             "Reading: " + "; ".join(f"{algo.upper()}: {verdict}" for algo, verdict in verdicts.items()) + "."]
 
 

@@ -33,7 +33,11 @@ It chooses nothing and changes no default; a candidate that keeps and improves w
 Summary: ``recipe_fit_region.csv``, every evaluation of every run: candidate, env, algo, seed, step, return, balance
 rate ``completed``, and the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``;
 ``recipe_fit_region_psi.csv``, per double-pendulum run, from its final actor (the ``.pt``, kept for this): each
-component's ψ and fitted ψ̂ (``psi_<name>``, ``fitted_<name>``) and the region's multiplier ``multiplier``.
+component's ψ and fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), the region's multiplier ``multiplier``, and, a question
+asked after the runs (is ψ's RL offset what the balance rate lost?), the share of :data:`FINAL_EPISODES` evaluation
+episodes (the run's evaluation starts, its first five those of its evaluations) that the final actor balances as it
+is (``balanced``), with ψ set to ψ̂ (``balanced_at_fitted``, δu kept), and as the prior of step 0 (``balanced_initial``:
+δu removed, ψ at ψ₀).
 """
 
 from __future__ import annotations
@@ -44,10 +48,12 @@ from pathlib import Path
 import pandas as pd
 import torch
 
+from pkpaper import seeding
+from pkpaper.agents.common import evaluate_in_lockstep
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_long_runs, recipe_refinement, recipe_selection
 from pkpaper.paths import runs_folder
-from pkpaper.runner import Job, load_log
+from pkpaper.runner import Job, load_agent, load_log
 from pkpaper.stats import iqm_interval
 from pkpaper.tasks import TASKS
 
@@ -82,9 +88,26 @@ def summarise(out: Path, quick: bool) -> None:
     final_actors(out).to_csv(Path(out) / "recipe_fit_region_psi.csv", index=False, float_format="%.6g")
 
 
+FINAL_EPISODES = 20
+"""Evaluation episodes of each final actor in ``recipe_fit_region_psi.csv``."""
+
+
+def balanced_share(agent, job: Job) -> float:
+    """The share of :data:`FINAL_EPISODES` episodes from `job`'s evaluation starts that `agent`'s deterministic policy
+    balances for the whole horizon (episodes in lockstep, one policy call per step)."""
+    envs = [job.make_env() for _ in range(FINAL_EPISODES)]
+    try:
+        first = seeding.episode_seeds(seeding.EVALUATION, job.seed, FINAL_EPISODES).start
+        return evaluate_in_lockstep(lambda obs, running: agent.act(obs, deterministic=True), envs, first)["completed"]
+    finally:
+        for env in envs:
+            env.close()
+
+
 def final_actors(out: Path) -> pd.DataFrame:
     """Per double-pendulum run under `out`, from its saved final actor: algo, seed, each component of ψ and of the
-    fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), and the trust region's multiplier."""
+    fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), the trust region's multiplier, and the share of balanced episodes
+    as it is, with ψ set to ψ̂, and as the prior of step 0 (:func:`balanced_share`)."""
     names = TASKS[DOUBLE_PENDULUM].controller().model.unknown_names
     rows = []
     for job in jobs(quick=False):
@@ -93,11 +116,18 @@ def final_actors(out: Path) -> pd.DataFrame:
         weights = job.stem(runs_folder(out)).with_suffix(".pt")
         if not weights.exists():
             raise FileNotFoundError(f"no saved actor {weights}: the summary reads ψ̂ from it (rerun the job)")
-        state = torch.load(weights, weights_only=True)
-        psi, fitted = (state[key].exp().tolist() for key in ("prior.model.log_psi", "recipe_log_psi_fit"))
+        agent = load_agent(job, runs_folder(out))
+        actor = agent.actor
+        psi, fitted = (tensor.exp().tolist() for tensor in (actor.prior.model.log_psi.detach(), actor.recipe_log_psi_fit))
+        balanced = balanced_share(agent, job)
+        with torch.no_grad():
+            actor.prior.model.log_psi.copy_(actor.recipe_log_psi_fit)
         rows.append({"algo": job.algo, "seed": job.seed, **{f"psi_{name}": value for name, value in zip(names, psi)},
                      **{f"fitted_{name}": value for name, value in zip(names, fitted)},
-                     "multiplier": float(state["recipe_multiplier"])})
+                     "multiplier": float(actor.recipe_multiplier), "balanced": balanced,
+                     "balanced_at_fitted": balanced_share(agent, job)})
+        actor.drop_residual(reset_psi=True)
+        rows[-1]["balanced_initial"] = balanced_share(agent, job)
     return pd.DataFrame(rows)
 
 
