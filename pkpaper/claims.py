@@ -1045,15 +1045,16 @@ def fit_region_offsets(psi: pd.DataFrame) -> str:
 
 def fit_region_parts(psi: pd.DataFrame) -> str:
     """One sentence from ``recipe_fit_region_psi.csv``: per agent, the IQM over seeds of the share of the final actors'
-    evaluation episodes balanced as trained, with ψ set to the fitted ψ̂, and by the prior of step 0, and whether removing
-    ψ's RL offset is what restores the balance (as trained more than
-    :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the step-0 prior, at ψ̂ within it)."""
+    evaluation episodes balanced as trained, with ψ set to the fitted ψ̂, and by the prior of step 0, and, where the
+    trained actor is more than :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the step-0 prior,
+    whether removing ψ's RL offset restores the balance (at ψ̂ within the slack)."""
     parts = []
     for algo, runs in psi.groupby("algo", sort=False):
         trained, fitted, initial = (iqm(runs[column]) for column in ("balanced", "balanced_at_fitted", "balanced_initial"))
         slack = recipe_selection.BALANCE_SLACK
-        verdict = ("the offset is what lost the balance" if trained < initial - slack <= fitted
-                   else "the offset does not account for the change")
+        verdict = ("as trained, within the slack of the prior on these episodes" if trained >= initial - slack
+                   else "the offset is what lost the balance" if fitted >= initial - slack
+                   else "the offset does not account for the loss")
         parts.append(f"{algo.upper()} {share(trained)} as trained, {share(fitted)} with ψ set to ψ̂, {share(initial)} "
                      f"by the prior of step 0 ({verdict})")
     return (f"The final actors over {recipe_fit_region.FINAL_EPISODES} episodes from each run's evaluation starts, a "

@@ -736,3 +736,13 @@ def test_the_improvement_cell_tests_both_measures_against_the_upper_ends_of_the_
     assert "(not above" in claims.improvement_cell(pd.DataFrame(prior + level))
     steady = [{**row, "completed": 0.6} for row in better]
     assert "(not above" in claims.improvement_cell(pd.DataFrame(prior + steady))
+
+
+def test_the_fit_region_parts_tell_whether_psis_offset_lost_the_balance_by_hand():
+    runs = pd.DataFrame({"algo": ["pk-sac"] * 4 + ["pk-td3"] * 4 + ["pk-ppo"] * 4, "seed": list(range(4)) * 3,
+                         "balanced": [0.2] * 4 + [0.2] * 4 + [0.5] * 4,
+                         "balanced_at_fitted": [0.6] * 4 + [0.3] * 4 + [0.5] * 4, "balanced_initial": [0.6] * 12})
+    text = claims.fit_region_parts(runs)
+    assert "PK-SAC 20 % as trained, 60 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset is what lost" in text
+    assert "PK-TD3 20 % as trained, 30 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset does not account" in text
+    assert "PK-PPO 50 % as trained, 50 % with ψ set to ψ̂, 60 % by the prior of step 0 (as trained, within the slack" in text
