@@ -68,6 +68,8 @@ class ActorHooks:
     * ``parameter_groups(lr)`` — the parameter groups of the actor's Adam optimiser;
     * ``calibrate_exploration(policy, env, seed)`` — a dict whose ``"sigma"`` (action units) is the
       exploration scale to start from, or ``None`` to keep the algorithm's own;
+    * ``initial_policy()`` — while the actor acts as at its construction, a cheaper function with the same
+      deterministic actions as the agent's (batch of observations → actions), or ``None``;
     * ``trains(updates)`` — whether an off-policy agent's update number `updates` (from 0) steps
       the actor (else only the critics learn);
     * ``fit_model(batch)`` — hands the actor the transitions of an update's batch (``obs``, ``act``
@@ -82,6 +84,9 @@ class ActorHooks:
         return [{"params": list(self.parameters()), "lr": lr}]
 
     def calibrate_exploration(self, policy, env, seed: int) -> dict | None:
+        return None
+
+    def initial_policy(self):
         return None
 
     def trains(self, updates: int) -> bool:
@@ -101,7 +106,7 @@ class ActorHooks:
         same batch can reuse them instead of a second pass; a plain actor ignores it."""
 
 
-def _check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
+def check_finite(act: torch.Tensor, who: str) -> torch.Tensor:
     if not bool(torch.isfinite(act).all()):
         raise FloatingPointError(f"{who} produced a non-finite action {act.detach().flatten()[:8].tolist()}")
     return act
@@ -122,7 +127,7 @@ class DeterministicActor(ActorHooks, nn.Module):
         self.act_limit = float(act_limit)
         self.prior = prior
         if prior is not None:
-            _zero_(self.net[-2])
+            _zero_(self.residual_head())
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.net(obs)
@@ -130,11 +135,15 @@ class DeterministicActor(ActorHooks, nn.Module):
             prior = self.prior(obs) / self.act_limit
             self._saw_residual(obs, z, prior)
             z = z + self._bound_prior(prior)
-        return _check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
+        return check_finite(self.act_limit * torch.tanh(z), type(self).__name__)
 
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
         """δu in pre-tanh units (multiples of a_max)."""
         return self.net(obs)
+
+    def residual_head(self) -> nn.Linear:
+        """The residual's last layer, zero at the start beside a prior."""
+        return self.net[-2]
 
     def residual_parameters(self) -> list[nn.Parameter]:
         return list(self.net.parameters())
@@ -159,7 +168,7 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
         self.log_std_max = LOG_STD_MAX
         self.prior = prior
         if prior is not None:
-            _zero_(self.mu_layer)
+            _zero_(self.residual_head())
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False, with_logprob: bool = True):
         features = self.trunk(obs)
@@ -177,12 +186,16 @@ class SquashedGaussianActor(ActorHooks, nn.Module):
             logp = Normal(mu, std).log_prob(u).sum(-1)
             logp = logp - (2 * (math.log(2) - u - nn.functional.softplus(-2 * u))).sum(-1)
             logp = logp - u.shape[-1] * math.log(self.act_limit)
-        act = _check_finite(self.act_limit * torch.tanh(u), type(self).__name__)
+        act = check_finite(self.act_limit * torch.tanh(u), type(self).__name__)
         return act, logp
 
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
         """δμ in pre-tanh units (multiples of a_max)."""
         return self.mu_layer(self.trunk(obs))
+
+    def residual_head(self) -> nn.Linear:
+        """The mean head, zero at the start beside a prior."""
+        return self.mu_layer
 
     def residual_parameters(self) -> list[nn.Parameter]:
         """The mean head's last layer: with it fixed at zero δμ is zero, while the trunk still
@@ -217,7 +230,7 @@ class GaussianActor(ActorHooks, nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         self.prior = prior
         if prior is not None:
-            _zero_(self.net[-2])
+            _zero_(self.residual_head())
 
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         mu = self.net(obs)
@@ -225,7 +238,7 @@ class GaussianActor(ActorHooks, nn.Module):
             prior = self.prior(obs)
             self._saw_residual(obs, mu, prior)
             mu = mu + self._bound_prior(prior)
-        return _check_finite(mu, type(self).__name__)
+        return check_finite(mu, type(self).__name__)
 
     def distribution(self, obs: torch.Tensor) -> Normal:
         return Normal(self.mean(obs), self.log_std.exp())
@@ -237,6 +250,10 @@ class GaussianActor(ActorHooks, nn.Module):
     def residual(self, obs: torch.Tensor) -> torch.Tensor:
         """δμ in environment action units."""
         return self.net(obs)
+
+    def residual_head(self) -> nn.Linear:
+        """The residual's last layer, zero at the start beside a prior."""
+        return self.net[-2]
 
     def residual_parameters(self) -> list[nn.Parameter]:
         return list(self.net.parameters())

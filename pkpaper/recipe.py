@@ -27,7 +27,7 @@ action units for PG/PPO).
 
 The recipe belongs to the PK actor (:mod:`pkpaper.pk`), not to the algorithm: an actor offers
 ``regularizer(obs, scale, critic)``, ``parameter_groups(lr)``, ``calibrate_exploration(policy, env,
-seed)``, ``trains(updates)`` and ``fit_model(batch)`` (see :mod:`pkpaper.networks`), which a plain MLP
+seed)``, ``initial_policy()``, ``trains(updates)`` and ``fit_model(batch)`` (see :mod:`pkpaper.networks`), which a plain MLP
 actor answers with "nothing to add", so the agents in :mod:`pkpaper.agents` train any actor without
 knowing of the recipe.
 """
@@ -45,6 +45,7 @@ import torch
 
 from pkpaper import seeding
 from pkpaper.agents.common import NON_NEGATIVE, OPEN_UNIT, POSITIVE, STEPS, evaluate_in_lockstep, validate
+from pkpaper.networks import check_finite
 
 
 @dataclass
@@ -307,6 +308,22 @@ class RecipeHooks:
     def _prior_mean(self, obs: torch.Tensor, K: torch.Tensor | None = None) -> torch.Tensor:
         """The prior's contribution to the mean as the actor applies it (:meth:`_unbounded_prior_mean`, bounded)."""
         return self._bound_prior(self._unbounded_prior_mean(obs, K))
+
+    def initial_policy(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """While δu is zero (its last layer zero, as before training), a squashed actor's deterministic action from the
+        prior alone (:meth:`_prior_policy`), which SAC's and TD3's deterministic action then equals, without the
+        residual network's forward pass; else ``None``, and always for PG's and PPO's actors, whose agents clip the
+        mean to the box."""
+        head = self.residual_head()
+        if self._MEAN_IN_ACTION_UNITS or head.weight.any() or head.bias.any():
+            return None
+        return self._prior_policy
+
+    @torch.no_grad()
+    def _prior_policy(self, obs: np.ndarray) -> np.ndarray:
+        """a_max·tanh of the prior's bounded pre-tanh mean, in float32 as the agents act."""
+        mean = self._prior_mean(torch.as_tensor(obs, dtype=torch.float32))
+        return check_finite(self.act_limit * torch.tanh(mean), type(self).__name__).numpy()
 
     def _trust_region(self, obs, residual, prior) -> torch.Tensor:
         """λ·mean(((μ − μ₀)/f)²), after stepping λ by the batch's deviation (``action_radius``); μ the

@@ -710,3 +710,24 @@ def test_drop_residual_leaves_the_prior_at_the_learned_psi_and_with_reset_psi_th
     assert np.abs(without_residual - untrained).max() > 1e-3  # and so had ψ
     actor.drop_residual(reset_psi=True)
     np.testing.assert_array_equal(act(actor), untrained)
+
+
+@pytest.mark.parametrize("task, algo", [(CARTPOLE, "pk-sac"), (CARTPOLE, "pk-td3"), (DOUBLE_PENDULUM, "pk-td3")])
+def test_the_prior_stands_in_for_the_untrained_agents_policy_with_the_same_calibration(task, algo):
+    """Before training a squashed PK actor's ``initial_policy`` gives the agent's own deterministic actions, so the
+    calibration of the training loop (which takes it) equals the calibration of the agent's policy, exactly; a residual
+    that is not zero, or an actor whose agent clips its mean, offers none."""
+    from pkpaper.runner import Job, build_agent
+    job = Job(task, algo, 0, 10)
+    agent, _ = build_agent(job, job.make_env())
+    stand_in = agent.actor.initial_policy()
+    obs = np.stack([job.make_env().reset(seed=seed)[0] for seed in range(8)])
+    np.testing.assert_array_equal(stand_in(obs), agent.act(obs, deterministic=True))
+    first = seeding.episode_seeds(seeding.CALIBRATION, job.seed, CALIBRATION_EPISODES).start
+    own = calibrate_exploration(lambda o: agent.act(o, deterministic=True), job.make_env(), Recipe().exploration_keep, first)
+    assert initial_exploration(agent, job.make_env(), job.seed) == own
+    with torch.no_grad():
+        agent.actor.residual_head().bias.add_(1e-3)
+    assert agent.actor.initial_policy() is None
+    assert PKGaussianActor(TASKS[CARTPOLE].controller(), 4, 1).initial_policy() is None
+    assert DeterministicActor(4, 1, 1.0).initial_policy() is None

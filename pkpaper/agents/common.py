@@ -95,12 +95,16 @@ def evaluate_in_lockstep(act: Callable[[np.ndarray, np.ndarray], np.ndarray], en
 
 def initial_exploration(agent, env: gym.Env, seed: int) -> dict | None:
     """Ask `agent`'s actor for its initial exploration scale before training
-    (``actor.calibrate_exploration(policy, env, seed)``: ``None`` for a plain MLP actor, and for an
+    (``actor.calibrate_exploration(policy, env, seed)``, `policy` the agent's deterministic one or the actor's
+    ``initial_policy()`` where it offers one: ``None`` for a plain MLP actor, and for an
     agent or actor without that hook); if it
     gives one, hand σ to ``agent.set_exploration`` and keep the result as
     ``agent.exploration_calibration``. Returns the result."""
-    calibrate = getattr(getattr(agent, "actor", None), "calibrate_exploration", None)
-    result = calibrate(lambda obs: agent.act(obs, deterministic=True), env, seed) if calibrate else None
+    actor = getattr(agent, "actor", None)
+    calibrate = getattr(actor, "calibrate_exploration", None)
+    # an actor that acts as at its construction may offer the same deterministic actions for less
+    stand_in = actor.initial_policy() if hasattr(actor, "initial_policy") else None
+    result = calibrate(stand_in or (lambda obs: agent.act(obs, deterministic=True)), env, seed) if calibrate else None
     if result is not None:
         agent.set_exploration(result["sigma"])
         agent.exploration_calibration = result
