@@ -276,3 +276,18 @@ def test_the_fit_anchored_region_is_read_from_cartpole_and_the_double_pendulum_b
     assert fit_region.reading(pd.DataFrame(rows("pk-sac", lost) + rows("pk-td3", better, solved=False))) == {
         "pk-sac": "a radius of one σ does not stop ψ's drift",
         "pk-td3": "the region holds back the fit's correction of a wrong ψ₀"}
+
+
+def test_the_final_actors_are_read_against_their_step_0_prior_by_hand():
+    from pkpaper.experiments import idp_final_actors
+
+    def rows(policy, final, initial):
+        return [{"policy": policy, "seed": seed, "part": part, "completed": value}
+                for seed in range(5) for part, value in (("final", final[seed]), ("initial", initial[seed]),
+                                                          ("learned-psi", initial[seed]))]
+    prior = [0.5, 0.5, 0.6, 0.6, 0.5]
+    table = pd.DataFrame(rows("pk-sac", [0.9, 0.8, 0.9, 0.8, 0.9], prior) + rows("pk-td3", [0.5, 0.5, 0.5, 0.5, 0.5], prior)
+                         + rows("pk-sac-paper", [0.0] * 5, prior))
+    assert idp_final_actors.reading(table) == {"pk-sac": "improves on its prior", "pk-td3": "keeps its prior",
+                                               "pk-sac-paper": "loses its prior"}
+    assert idp_final_actors.jobs(quick=False) == []  # it trains nothing

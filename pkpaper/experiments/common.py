@@ -7,6 +7,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from pkpaper import seeding
+from pkpaper.agents.common import evaluate_in_lockstep
 from pkpaper.recipe import PAPER_AS_PRINTED
 from pkpaper.runner import Job
 
@@ -34,3 +36,18 @@ def with_paper_variants(jobs: list[Job]) -> list[Job]:
     :data:`~pkpaper.recipe.PAPER_AS_PRINTED`)."""
     return jobs + [replace(job, config={**job.config, **PAPER_AS_PRINTED}, variant=PAPER_VARIANT)
                    for job in jobs if job.is_pk]
+
+
+def final_actor_evaluation(agent, job: Job, episodes: int) -> dict:
+    """`agent`'s deterministic policy over `episodes` episodes from `job`'s own evaluation starts
+    (:data:`~pkpaper.seeding.EVALUATION`, so that the first ones are those of its run's evaluations), in lockstep on
+    copies of `job`'s environment: the mean ``return`` and ``length`` and the share ``completed`` that balanced the
+    whole horizon (:func:`~pkpaper.agents.common.evaluate_in_lockstep`)."""
+    envs = [job.make_env() for _ in range(episodes)]
+    try:
+        first = seeding.episode_seeds(seeding.EVALUATION, job.seed, episodes).start
+        result = evaluate_in_lockstep(lambda obs, running: agent.act(obs, deterministic=True), envs, first)
+    finally:
+        for env in envs:
+            env.close()
+    return {key: result[key] for key in ("return", "length", "completed")}

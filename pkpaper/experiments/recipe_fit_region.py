@@ -48,10 +48,9 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from pkpaper import seeding
-from pkpaper.agents.common import evaluate_in_lockstep
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_long_runs, recipe_refinement, recipe_selection
+from pkpaper.experiments.common import final_actor_evaluation
 from pkpaper.paths import runs_folder
 from pkpaper.runner import Job, load_agent, load_log
 from pkpaper.stats import iqm_interval
@@ -94,14 +93,8 @@ FINAL_EPISODES = 20
 
 def balanced_share(agent, job: Job) -> float:
     """The share of :data:`FINAL_EPISODES` episodes from `job`'s evaluation starts that `agent`'s deterministic policy
-    balances for the whole horizon (episodes in lockstep, one policy call per step)."""
-    envs = [job.make_env() for _ in range(FINAL_EPISODES)]
-    try:
-        first = seeding.episode_seeds(seeding.EVALUATION, job.seed, FINAL_EPISODES).start
-        return evaluate_in_lockstep(lambda obs, running: agent.act(obs, deterministic=True), envs, first)["completed"]
-    finally:
-        for env in envs:
-            env.close()
+    balances for the whole horizon (:func:`~pkpaper.experiments.common.final_actor_evaluation`)."""
+    return final_actor_evaluation(agent, job, FINAL_EPISODES)["completed"]
 
 
 def final_actors(out: Path) -> pd.DataFrame:
