@@ -19,10 +19,10 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
-from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, lqr_baselines, mecanum_parts,
-                                 mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_fit_region,
-                                 recipe_long_runs, recipe_refinement, recipe_replication, recipe_selection, sb3_baselines,
-                                 stored_runs)
+from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, idp_final_actors,
+                                 lqr_baselines, mecanum_parts, mecanum_tracking, model_knowledge, pendulum_validation,
+                                 pk_ablation, recipe_fit_region, recipe_long_runs, recipe_refinement, recipe_replication,
+                                 recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS, runs_folder
@@ -187,6 +187,40 @@ def idp_headroom(priors: pd.DataFrame, lqr: pd.DataFrame) -> str:
             f"{int((falls['rail_hits'] > 0).sum())} of the exact LQR's {len(falls)} falls hit the rail. So identifying ψ "
             "exactly would raise the prior's balance rate by that difference only; improving further takes a policy "
             "other than the exact LQR, learned by δu or by a ψ away from the true one.")
+
+
+FINAL_PARTS = {"final": "as trained", "learned-psi": "δu removed", "initial": "the prior of step 0"}
+"""``idp_final_actors.csv``'s parts as the results page names them."""
+
+IDP_LABELS = idp_cost_table.LABELS | {job.name: job.label for job in idp_curves.jobs(quick=False)}
+"""Display name of each policy of the double pendulum's curves and cost table."""
+
+
+def final_actors_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per policy of ``idp_final_actors.csv`` (its label), the IQM [95 %] over seeds of the share of balanced episodes
+    and of the mean return, for each part it has."""
+    rows = {}
+    for (policy, part), runs in table.groupby(["policy", "part"], sort=False):
+        balance, score = iqm_interval(runs["completed"]), iqm_interval(runs["return"])
+        rows.setdefault(IDP_LABELS[policy], {})[f"{FINAL_PARTS[part]}: balanced, return"] = (
+            f"{share(balance[0])} [{share(balance[1])}, {share(balance[2])}], {interval(*score)}")
+    return pd.DataFrame(rows).T.fillna("")
+
+
+def final_actors_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``idp_final_actors``; one sentence where its summary is not stored."""
+    head = ("The final actors over many starts (`pkpaper/experiments/idp_final_actors.py`, a question asked after the "
+            "curves' runs and stated before this evaluation): the curves evaluate 3 episodes per seed, so each seed's "
+            "balance rate moves in thirds. Each run's final actor plays "
+            f"{idp_final_actors.EPISODES} episodes from its own evaluation starts, the PK actors also with δu removed "
+            "and as the prior of step 0 (δu removed, ψ at ψ₀); IQM [95 %] over seeds")
+    if "final_actors" not in tables:
+        return [head + ". Its summary `idp_final_actors.csv` is not stored yet (`make studies` writes it)."]
+    table = tables["final_actors"]
+    verdicts = idp_final_actors.reading(table)
+    return [head + ":", markdown(final_actors_table(table)),
+            "Reading, per PK agent against its prior of step 0: "
+            + "; ".join(f"{IDP_LABELS[policy]}: {verdict}" for policy, verdict in verdicts.items()) + "."]
 
 
 EXACT_START = model_knowledge.PREFIX + "eps-0"
@@ -1799,6 +1833,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["refinement_replication"] = load_table("recipe_replication.csv", data)
     if (Path(data) / "recipe_long_runs.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["long_runs"] = load_table("recipe_long_runs.csv", data)
+    if (Path(data) / "idp_final_actors.csv").exists():  # a study whose summary may be still to come: its section says so
+        tables["final_actors"] = load_table("idp_final_actors.csv", data)
     if (Path(data) / "recipe_fit_region.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["fit_region"] = load_table("recipe_fit_region.csv", data)
         tables["fit_region_psi"] = load_table("recipe_fit_region_psi.csv", data)
@@ -1900,6 +1936,7 @@ def render_results(data: Path = DATA) -> str:
         residual_share_markdown(t["idp_residual_share"]),
         t["idp_headroom"],
         t["idp_exact_start"],
+        *final_actors_section(t),
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "

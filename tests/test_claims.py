@@ -746,3 +746,13 @@ def test_the_fit_region_parts_tell_whether_psis_offset_lost_the_balance_by_hand(
     assert "PK-SAC 20 % as trained, 60 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset is what lost" in text
     assert "PK-TD3 20 % as trained, 30 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset does not account" in text
     assert "PK-PPO 50 % as trained, 50 % with ψ set to ψ̂, 60 % by the prior of step 0 (as trained, within the slack" in text
+
+
+def test_the_final_actors_table_gives_each_policy_its_parts_by_hand():
+    rows = [{"policy": policy, "seed": seed, "part": part, "completed": 0.5, "return": -1000.0}
+            for policy, parts in (("pk-td3", ("final", "learned-psi", "initial")), ("sac", ("final",)))
+            for part in parts for seed in range(5)]
+    table = claims.final_actors_table(pd.DataFrame(rows))
+    assert list(table.index) == ["PK-TD3", "SAC"]
+    assert table.loc["PK-TD3", "the prior of step 0: balanced, return"] == "50 % [50 %, 50 %], -1000 [-1000, -1000]"
+    assert table.loc["SAC", "δu removed: balanced, return"] == ""
