@@ -207,11 +207,17 @@ def final_actors_table(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).T.fillna("")
 
 
+def _curve_episodes() -> int:
+    """The evaluation episodes per seed of the double pendulum's PK curves (:mod:`~pkpaper.experiments.idp_curves`)."""
+    return next(job.eval_episodes for job in idp_curves.jobs(quick=False) if job.is_pk)
+
+
 def final_actors_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``idp_final_actors``; one sentence where its summary is not stored."""
     head = ("The final actors over many starts (`pkpaper/experiments/idp_final_actors.py`, a question asked after the "
-            "curves' runs and stated before this evaluation): the curves evaluate 3 episodes per seed, so each seed's "
-            "balance rate moves in thirds. Each run's final actor plays "
+            "curves' runs and stated before this evaluation): the curves evaluate "
+            f"{_curve_episodes()} episodes per seed, so each seed's balance rate moves in steps of 1/{_curve_episodes()}. "
+            "Each run's final actor plays "
             f"{idp_final_actors.EPISODES} episodes from its own evaluation starts, the PK actors also with δu removed "
             "and as the prior of step 0 (δu removed, ψ at ψ₀); IQM [95 %] over seeds")
     if "final_actors" not in tables:
@@ -1056,7 +1062,7 @@ def improvement_cell(runs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
     prior, at = runs[runs["step"] == 0], runs[runs["step"] == by]
     balance, score = iqm_interval(at["completed"])[0], iqm_interval(at["return"])[0]
     prior_balance, prior_score = iqm_interval(prior["completed"])[2], iqm_interval(prior["return"])[2]
-    above = balance > prior_balance and score > prior_score
+    above = recipe_fit_region.improves(runs, by)
     return (f"{share(balance)}, {score:.0f} ({'above' if above else 'not above'} the prior's {share(prior_balance)}, "
             f"{prior_score:.0f})")
 
@@ -1100,7 +1106,8 @@ def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     sentence where its summary is not stored."""
     head = ("A trust region around the fitted prior (`pkpaper/experiments/recipe_fit_region.py`, its question and reading "
             "stated before its runs): `slowpsi-warmup-fit` with ψ's RL offset from the fitted ψ̂ bounded through the "
-            "prior's action to one calibrated σ in rms (`region_anchor=\"fit\"`), while the fit moves ψ with ψ̂, on the "
+            f"prior's action to {recipe_fit_region.RECIPE['action_radius']:g} calibrated σ in rms "
+            "(`region_anchor=\"fit\"`), while the fit moves ψ with ψ̂, on the "
             f"development seeds {recipe_selection.SEEDS[0]}–{recipe_selection.SEEDS[-1]}: the double pendulum for "
             f"{thousands(recipe_fit_region.STEPS[DOUBLE_PENDULUM])} steps, beside the long runs' two candidates, and "
             f"CartPole for {thousands(recipe_fit_region.STEPS[CARTPOLE])}")

@@ -1,11 +1,12 @@
 """The double pendulum's final actors over many starts: does a PK agent's final policy balance more often than its prior?
 
 A question asked after the runs of :mod:`~pkpaper.experiments.idp_curves`, and stated before this evaluation. The
-curves' evaluations hold 3 episodes per seed, so a seed's balance rate moves in steps of a third, and the claims table's
-improvement test compares IQMs over 5 seeds of such steps. Here every final actor of those runs (their ``.pt``: PK-SAC
-and PK-TD3 with the recipe and as printed after 20 000 steps, SAC and TD3 after 80 000) plays :data:`EPISODES` episodes
-from its run's own evaluation starts (:func:`~pkpaper.experiments.common.final_actor_evaluation`; the first 3 are those
-of the curve's evaluations), and each PK actor also as its parts (:data:`~pkpaper.experiments.idp_cost_table.PARTS`):
+curves' evaluations hold a few episodes per seed (their jobs' ``eval_episodes``), so a seed's balance rate moves in
+coarse steps, and the claims table's improvement test compares IQMs over the seeds of such steps. Here every final actor
+of those runs (their ``.pt``: PK-SAC and PK-TD3 with the recipe and as printed, SAC and TD3, each after its budget of
+:data:`~pkpaper.experiments.idp_curves.STEPS`) plays :data:`EPISODES` episodes from its run's own evaluation starts
+(:func:`~pkpaper.experiments.common.final_actor_evaluation`; the first ones are those of the curve's evaluations), and
+each PK actor also as its parts (:data:`~pkpaper.experiments.idp_cost_table.PARTS`):
 δu removed at its learned ψ, and the prior of step 0 (δu removed, ψ back at ψ₀).
 
 The reading (:func:`reading`), per PK agent, on the IQM over seeds of the share of balanced episodes and its 95 %
