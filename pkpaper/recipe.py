@@ -471,7 +471,8 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
 
     Returns ``{"sigma": σ in action units, "fraction": σ / half-width, "prior_return", "random_return",
     "prior_wins": share of the episodes whose noiseless return beats the random policy's from the same
-    start, "returns": {fraction: mean return}}``.
+    start, "returns": {fraction: mean return}, "steps": the environment steps all its episodes took}``; those steps
+    are taken before training, and no transition of them enters the agent's data or its count of training steps.
     """
     if not 0 < keep <= 1:
         raise ValueError(f"exploration_keep must be in (0, 1], got {keep}")
@@ -482,6 +483,7 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
     # copies without the order and API checks, which cost per step and check nothing new here
     spec = dataclasses.replace(env.spec, order_enforce=False, disable_env_checker=True)
     envs = [gym.make(spec) for _ in range(episodes)]
+    steps = 0
 
     def evaluate(noise_key: int | None, scale: float = 0.0, uniform: bool = False) -> np.ndarray:
         """Each episode's return under the policy plus seeded noise (`noise_key` picks the
@@ -495,7 +497,10 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
             if scale:
                 actions = actions + scale * np.stack([rngs[i].standard_normal(space.shape) for i in running])
             return np.clip(actions, space.low, space.high).astype(space.dtype)
-        return evaluate_in_lockstep(policy, envs, seed)["returns"]
+        nonlocal steps
+        result = evaluate_in_lockstep(policy, envs, seed)
+        steps += int(result["lengths"].sum())
+        return result["returns"]
 
     try:
         prior, uniform = evaluate(None), evaluate(len(EXPLORATION_GRID), uniform=True)
@@ -511,5 +516,5 @@ def calibrate_exploration(act, env: gym.Env, keep: float, seed: int, episodes: i
         for copy in envs:
             copy.close()
     return {"sigma": chosen * half_width, "fraction": chosen, "prior_return": reference, "random_return": floor,
-            "prior_wins": float(np.mean(prior > uniform)), "returns": returns}
+            "prior_wins": float(np.mean(prior > uniform)), "returns": returns, "steps": steps}
 

@@ -126,3 +126,20 @@ def test_sb3s_own_agents_are_of_the_final_code_from_their_own_root(tmp_path):
         stem.with_suffix(".json").write_text(json.dumps({"job": dataclasses.asdict(job), "commit": commit}))
     older = older_code_runs([job for job, _ in stored], tmp_path)
     assert older == [stored[1][0], pk_sb3_sac, pk_sac]
+
+
+def test_the_calibration_cost_study_recomputes_the_calibration_a_run_recorded(tmp_path):
+    """The study's recalibration of a job is the one its training recorded (a run trained here through the runner), and a
+    record it does not reproduce is refused; the study trains nothing."""
+    from pkpaper.experiments import calibration_cost
+    from pkpaper.runner import run
+
+    job = Job(CARTPOLE, "pk-td3", 3, 20, eval_every=20, eval_episodes=1)
+    run(job, tmp_path, progress=False)
+    recorded = json.loads(job.stem(tmp_path).with_suffix(".json").read_text())["exploration_calibration"]
+    result = calibration_cost.calibration_of(job)
+    calibration_cost.check_reproduced(recorded, result, "run")
+    assert result["steps"] > 0 and calibration_cost.calibration_of(Job(CARTPOLE, "td3", 3, 20)) is None
+    with pytest.raises(ValueError, match="does not reproduce the stored run's"):
+        calibration_cost.check_reproduced({**recorded, "prior_return": recorded["prior_return"] + 1}, result, "run")
+    assert calibration_cost.jobs(quick=False) == []

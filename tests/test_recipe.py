@@ -126,6 +126,9 @@ def test_calibration_picks_the_largest_scale_that_keeps_the_return():
     assert tried == list(EXPLORATION_GRID[:len(tried)]) and tried[-1] == result["fraction"]
     assert result["returns"][result["fraction"]] - floor >= 0.9 * gap
     assert all(result["returns"][f] - floor < 0.9 * gap for f in tried[:-1])
+    # gymnasium's CartPole pays 1 per step: the steps of every episode the calibration played are its returns' sum
+    played = [result["prior_return"], result["random_return"], *result["returns"].values()]
+    assert result["steps"] == round(CALIBRATION_EPISODES * sum(played))
     # a policy no better than random tolerates the largest noise
     assert calibrate_exploration(lambda obs: np.ones(1, np.float32), env, 0.9, seed=7)["fraction"] == EXPLORATION_GRID[0]
     with pytest.raises(ValueError, match="exploration_keep"):

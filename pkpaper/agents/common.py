@@ -73,8 +73,8 @@ def evaluate_in_lockstep(act: Callable[[np.ndarray, np.ndarray], np.ndarray], en
     """One episode in each of `envs` (reset with seeds seed, seed + 1, …), run in lockstep so
     that the policy is called once per step on the batch of episodes still running:
     ``act(obs, episodes)`` maps observations (k, d) and those episodes' indices (k,) to actions
-    (k, a). The statistics of :func:`evaluate_policy` over the episodes, and ``"returns"``, each
-    episode's return in seed order."""
+    (k, a). The statistics of :func:`evaluate_policy` over the episodes, and ``"returns"`` and ``"lengths"``, each
+    episode's return and number of steps in seed order."""
     obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(envs)]
     returns, lengths = np.zeros(len(envs)), np.zeros(len(envs))
     terminated = np.zeros(len(envs), dtype=bool)
@@ -90,7 +90,7 @@ def evaluate_in_lockstep(act: Callable[[np.ndarray, np.ndarray], np.ndarray], en
                 still.append(i)
         running = still
     return {"return": float(np.mean(returns)), "length": float(np.mean(lengths)),
-            "completed": float(np.mean(~terminated)), "returns": returns}
+            "completed": float(np.mean(~terminated)), "returns": returns, "lengths": lengths.astype(int)}
 
 
 def initial_exploration(agent, env: gym.Env, seed: int) -> dict | None:
