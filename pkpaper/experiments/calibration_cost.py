@@ -72,8 +72,8 @@ def check_reproduced(recorded: dict, result: dict, run: str) -> None:
 def calibration_rows(out: Path) -> list[dict]:
     """One row per artifact run under `out` whose record holds a calibration, checked by :func:`check_reproduced`."""
     rows = []
-    for job in sorted({job for module in ARTIFACTS for job in module.jobs(quick=False) if job.is_pk},
-                      key=lambda job: (job.env_id, job.name, job.seed)):
+    unique = {job.stem(Path()): job for module in ARTIFACTS for job in module.jobs(quick=False) if job.is_pk}
+    for job in sorted(unique.values(), key=lambda job: (job.env_id, job.name, job.seed)):
         record = job.stem(runs_folder(out)).with_suffix(".json")
         if not record.exists():
             raise FileNotFoundError(f"no stored run {record}: the study recalibrates the artifacts' runs (make reproduce)")
