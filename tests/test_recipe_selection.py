@@ -257,25 +257,29 @@ def test_the_fit_anchored_region_is_read_from_cartpole_and_the_double_pendulum_b
     assert {(job.env_id, job.steps, job.eval_every) for job in jobs} == {
         (DOUBLE_PENDULUM, 20_000, selection.EVAL_EVERY[DOUBLE_PENDULUM]),
         (CARTPOLE, selection.STEPS[CARTPOLE], selection.EVAL_EVERY[CARTPOLE])}
-    assert len(jobs) == 2 * len(selection.ALGORITHMS) * len(selection.SEEDS)
+    assert len(jobs) == len(fit_region.RADII) * 2 * len(selection.ALGORITHMS) * len(selection.SEEDS)
     assert all(job.recipe().region_anchor == "fit" and job.recipe().psi_fit for job in jobs)
+    assert {job.recipe().action_radius for job in jobs} == {1.0, 0.5, 0.25}
     flat, better = {0: (0.6, -6000.0), 5000: (0.6, -6000.0), 20000: (0.6, -6000.0)}, \
         {0: (0.6, -6000.0), 5000: (0.8, -3000.0), 20000: (0.8, -3000.0)}
     lost = {0: (0.6, -6000.0), 5000: (0.8, -3000.0), 20000: (0.4, -9000.0)}
 
-    def rows(algo, balance, solved=True):
-        pendulum = [{"candidate": fit_region.CANDIDATE, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
+    def rows(algo, balance, solved=True, candidate="fit-region"):
+        pendulum = [{"candidate": candidate, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
                      "return": value[1], "completed": value[0]} for seed in selection.SEEDS for step, value in balance.items()]
-        cartpole = [{"candidate": fit_region.CANDIDATE, "env": CARTPOLE, "algo": algo, "seed": seed, "step": 5000,
+        cartpole = [{"candidate": candidate, "env": CARTPOLE, "algo": algo, "seed": seed, "step": 5000,
                      "return": 500.0 if solved or seed != selection.SEEDS[-1] else 300.0, "completed": 1.0}
                     for seed in selection.SEEDS]
         return pendulum + cartpole
     assert fit_region.reading(pd.DataFrame(rows("pk-sac", better) + rows("pk-td3", flat))) == {
-        "pk-sac": "the region keeps the prior and lets ψ improve on it",
-        "pk-td3": "the region keeps the prior but, like the fit throughout, does not improve on it by step 5000"}
-    assert fit_region.reading(pd.DataFrame(rows("pk-sac", lost) + rows("pk-td3", better, solved=False))) == {
-        "pk-sac": "a radius of one σ does not stop ψ's drift",
-        "pk-td3": "the region holds back the fit's correction of a wrong ψ₀"}
+        ("fit-region", "pk-sac"): "the region keeps the prior and lets ψ improve on it",
+        ("fit-region", "pk-td3"): "the region keeps the prior but, like the fit throughout, does not improve on it by "
+                                  "step 5000"}
+    assert fit_region.reading(pd.DataFrame(rows("pk-sac", lost) + rows("pk-td3", better, solved=False)
+                                           + rows("pk-sac", lost, candidate="fit-region-quarter"))) == {
+        ("fit-region", "pk-sac"): "a radius of one σ does not stop ψ's drift",
+        ("fit-region", "pk-td3"): "the region holds back the fit's correction of a wrong ψ₀",
+        ("fit-region-quarter", "pk-sac"): "a radius of 0.25 σ does not stop ψ's drift"}
 
 
 def test_the_final_actors_are_read_against_their_step_0_prior_by_hand():

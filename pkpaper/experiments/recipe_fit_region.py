@@ -27,12 +27,18 @@ and the claims table's improvement test (:func:`improves`):
 * kept, and improved by 5 000 steps: the region keeps the prior and lets ψ improve on it;
 * kept, not improved: the region keeps the prior but, like the fit throughout, does not improve on it by 5 000 steps.
 
+The radius ladder, a question asked after those runs read "a radius of one σ does not stop ψ's drift", and stated
+before its runs: the same candidate with the radius at a half and a quarter of σ (:data:`RADII`; a ladder of the
+package's own unit, not a tuning to one value), on the same seeds, budgets and reading (its drift sentence names each
+candidate's radius). Does a smaller radius stop ψ's drift, and does it still let ψ improve on the prior by 5 000 steps?
+
 It chooses nothing and changes no default; a candidate that keeps and improves would next face the weak-prior task
 (the selection's rule 5) before any adoption.
 
 Summary: ``recipe_fit_region.csv``, every evaluation of every run: candidate, env, algo, seed, step, return, balance
 rate ``completed``, and the rms of the prior's action ``prior_rms`` and of δu ``residual_rms``;
-``recipe_fit_region_psi.csv``, per double-pendulum run, from its final actor (the ``.pt``, kept for this): each
+``recipe_fit_region_psi.csv``, per double-pendulum run (candidate, algo, seed), from its final actor (the ``.pt``, kept
+for this): each
 component's ψ and fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), the region's multiplier ``multiplier``, and, a question
 asked after the runs (is ψ's RL offset what the balance rate lost?), the share of :data:`FINAL_EPISODES` evaluation
 episodes (the run's evaluation starts, its first five those of its evaluations) that the final actor balances as it
@@ -56,11 +62,13 @@ from pkpaper.runner import Job, load_agent, load_log
 from pkpaper.stats import iqm_interval
 from pkpaper.tasks import TASKS
 
-CANDIDATE = "fit-region"
-RECIPE = {**recipe_refinement.CANDIDATES["slowpsi-warmup-fit"], "action_radius": 1.0, "region_of": "prior",
-          "region_anchor": "fit"}
-"""The candidate's whole recipe: ``slowpsi-warmup-fit`` with the trust region on the prior's change from the fitted
-prior, of one calibrated σ."""
+RADII = {"fit-region": 1.0, "fit-region-half": 0.5, "fit-region-quarter": 0.25}
+"""Each candidate's trust-region radius, in calibrated σ (``action_radius``): the first round's, then the ladder."""
+
+CANDIDATES = {name: {**recipe_refinement.CANDIDATES["slowpsi-warmup-fit"], "action_radius": radius, "region_of": "prior",
+                     "region_anchor": "fit"} for name, radius in RADII.items()}
+"""Each candidate's whole recipe: ``slowpsi-warmup-fit`` with the trust region on the prior's change from the fitted
+prior, of its radius."""
 
 STEPS = {DOUBLE_PENDULUM: recipe_long_runs.STEPS, CARTPOLE: recipe_selection.STEPS[CARTPOLE]}
 """The double pendulum's artifact budget (as the long runs); CartPole's selection budget."""
@@ -72,7 +80,7 @@ PREFIX = "anchored-"
 def jobs(quick: bool) -> list[Job]:
     if quick:
         return []
-    return [replace(job, steps=STEPS[job.env_id], config=RECIPE, variant=PREFIX + CANDIDATE)
+    return [replace(job, steps=STEPS[job.env_id], config=recipe, variant=PREFIX + name) for name, recipe in CANDIDATES.items()
             for job in recipe_selection.jobs(quick=False) if job.variant == recipe_selection.PREFIX + "stored"]
 
 
@@ -81,7 +89,7 @@ def summarise(out: Path, quick: bool) -> None:
         return
     frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[
         ["step", "return", "completed", "prior_rms", "residual_rms"]].assign(
-        candidate=CANDIDATE, env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
+        candidate=job.variant.removeprefix(PREFIX), env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
     pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
         Path(out) / "recipe_fit_region.csv", index=False, float_format="%.6g")
     final_actors(out).to_csv(Path(out) / "recipe_fit_region_psi.csv", index=False, float_format="%.6g")
@@ -98,7 +106,7 @@ def balanced_share(agent, job: Job) -> float:
 
 
 def final_actors(out: Path) -> pd.DataFrame:
-    """Per double-pendulum run under `out`, from its saved final actor: algo, seed, each component of ψ and of the
+    """Per double-pendulum run under `out`, from its saved final actor: candidate, algo, seed, each component of ψ and of the
     fitted ψ̂ (``psi_<name>``, ``fitted_<name>``), the trust region's multiplier, and the share of balanced episodes
     as it is, with ψ set to ψ̂, and as the prior of step 0 (:func:`balanced_share`)."""
     names = TASKS[DOUBLE_PENDULUM].controller().model.unknown_names
@@ -115,7 +123,7 @@ def final_actors(out: Path) -> pd.DataFrame:
         balanced = balanced_share(agent, job)
         with torch.no_grad():
             actor.prior.model.log_psi.copy_(actor.recipe_log_psi_fit)
-        rows.append({"algo": job.algo, "seed": job.seed, **{f"psi_{name}": value for name, value in zip(names, psi)},
+        rows.append({"candidate": job.variant.removeprefix(PREFIX), "algo": job.algo, "seed": job.seed, **{f"psi_{name}": value for name, value in zip(names, psi)},
                      **{f"fitted_{name}": value for name, value in zip(names, fitted)},
                      "multiplier": float(actor.recipe_multiplier), "balanced": balanced,
                      "balanced_at_fitted": balanced_share(agent, job)})
@@ -133,16 +141,20 @@ def improves(runs: pd.DataFrame, by: int = recipe_selection.IMPROVEMENT_STEP) ->
                 and iqm_interval(at["completed"])[0] > iqm_interval(prior["completed"])[2])
 
 
-def reading(table: pd.DataFrame) -> dict[str, str]:
-    """Per agent, the module docstring's reading of the rows of ``recipe_fit_region.csv``."""
+def _sigmas(radius: float) -> str:
+    return "one σ" if radius == 1 else f"{radius:g} σ"
+
+
+def reading(table: pd.DataFrame) -> dict[tuple[str, str], str]:
+    """Per candidate and agent stored in the rows of ``recipe_fit_region.csv``, the module docstring's reading."""
     verdicts = {}
-    for algo in recipe_selection.ALGORITHMS:
-        runs = table[table["algo"] == algo]
+    for (candidate, algo), runs in table.groupby(["candidate", "algo"], sort=False):
         cartpole, pendulum = runs[runs["env"] == CARTPOLE], runs[runs["env"] == DOUBLE_PENDULUM]
         reached = cartpole.groupby("seed")["return"].max() >= recipe_selection.THRESHOLD
-        verdicts[algo] = (
+        verdicts[(candidate, algo)] = (
             "the region holds back the fit's correction of a wrong ψ₀" if not (reached.all() and len(reached))
-            else "a radius of one σ does not stop ψ's drift" if not recipe_long_runs.kept(pendulum, CANDIDATE, algo)
+            else f"a radius of {_sigmas(RADII[candidate])} does not stop ψ's drift"
+            if not recipe_long_runs.kept(pendulum, candidate, algo)
             else "the region keeps the prior and lets ψ improve on it" if improves(pendulum)
             else "the region keeps the prior but, like the fit throughout, does not improve on it by "
                  f"step {recipe_selection.IMPROVEMENT_STEP}")
