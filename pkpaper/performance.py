@@ -114,15 +114,80 @@ def segments_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     return table
 
 
+RUN_STEPS = 5000
+"""The run length against which the calibration's share is measured (the target's)."""
+
+
+def calibration_allowance_s(step_ms, share: float = TARGETS["exploration calibration, % of a 5 000-step run"][1] / 100):
+    """The longest calibration whose share of a :data:`RUN_STEPS`-step run of training steps of `step_ms` is `share`:
+    c / (c + N·t) = share ⇔ c = share / (1 − share) · N·t."""
+    return share / (1 - share) * RUN_STEPS * np.asarray(step_ms) / 1e3
+
+
 def calibration_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
     """The exploration calibration per task and PK agent: seconds, the σ it chose, the agent's time
-    per training step, and the calibration's share of a 5 000-step run."""
+    per training step, the calibration's share of a 5 000-step run and the longest calibration the target allows; and
+    where its time goes, from the second calibration ``calibration_bench.py`` times per policy call: the environment
+    steps, the policy's calls and seconds, and the rest of that calibration's time per environment step."""
     table = _read(results, "calibration.csv")
+    rest_us = 1e6 * (table["split_calibration_s"] - table["policy_s"]) / table["env_steps"]
     return pd.DataFrame({"task": table["env"].map(TASKS), "agent": table["algo"].str.upper(),
                          "calibration (s)": table["calibration_s"].map(lambda x: f"{x:.2f}"),
                          "σ / a_max": table["sigma_fraction"].map(lambda x: f"{x:g}"),
                          "training step (ms)": table["step_ms"].map(lambda x: f"{x:.2f}"),
-                         "share of 5 000 steps": table["share_of_5000_step_run"].map(lambda x: f"{100 * x:.1f} %")})
+                         "share of 5 000 steps": table["share_of_5000_step_run"].map(lambda x: f"{100 * x:.1f} %"),
+                         "target's longest (s)": calibration_allowance_s(table["step_ms"]).round(2),
+                         "environment steps": table["env_steps"], "policy calls": table["policy_calls"],
+                         "policy (s)": table["policy_s"].map(lambda x: f"{x:.2f}"),
+                         "the rest per environment step (µs)": rest_us.map(lambda x: f"{x:.0f}")})
+
+
+def allowance_reading(table: pd.DataFrame) -> str:
+    """One sentence from :func:`step_allowance_table`: which PK variants fit the 1.1 target's allowance, and the share
+    of the allowance that K(ψ) alone takes."""
+    def fitting(column):
+        rows = [f"{task} {agent}" for (task, agent), row in table.iterrows() if row[column] <= row["allowed extra (10 %)"]]
+        return ", ".join(rows) if rows else "none"
+    gain_share = 100 * table["K(ψ) forward + backward in training"] / table["allowed extra (10 %)"]
+    constant = fitting("prior's law, constant K")
+    left = table["PK as printed"] - table["K(ψ) forward + backward in training"]
+    law = table["prior's law, constant K"]
+    return (f"Within the allowance: the prior's law with a constant K on {constant}; PK as "
+            f"printed on {fitting('PK as printed')}; PK with the recipe on {fitting('PK with the recipe')}. K(ψ)'s "
+            f"forward and backward alone, within its own target, take {gain_share.min():.0f}–{gain_share.max():.0f} % "
+            f"of the allowance. PK as printed less them leaves {left.min():.2f}–{left.max():.2f} ms per step, of which "
+            f"the prior's law with a constant K takes {law.min():.2f}–{law.max():.2f} ms; no timer splits the rest.")
+
+
+def calibration_reading(results: Path = BENCHMARK_RESULTS) -> str:
+    """One sentence from ``calibration.csv``: the calibrations longer than the target allows, and the share of the timed
+    calibration's time that its policy calls took, the rest being the environment's steps and the calibration's loop."""
+    table = _read(results, "calibration.csv")
+    over = [f"{TASKS[row.env]} {row.algo.upper()}" for row in table.itertuples()
+            if row.calibration_s > calibration_allowance_s(row.step_ms)]
+    policy_share = 100 * table["policy_s"] / table["split_calibration_s"]
+    return (f"Longer than the target allows: {', '.join(over) if over else 'none'}. In the timed calibrations the "
+            f"policy's calls took {policy_share.min():.0f}–{policy_share.max():.0f} % of the time, the environment's "
+            "steps and the calibration's loop the rest.")
+
+
+def step_allowance_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
+    """Per task and agent (ms per training step, ``step_profile.py``'s medians): the base algorithm's step, the extra
+    time the 1.1 target allows (a tenth of it), and PK's extra time over the base in three of its variants, the prior's
+    law with a constant K, PK as printed (K(ψ) in the graph, no recipe) and PK with the recipe, beside the K(ψ) forward
+    and backward timed inside the recipe's training."""
+    step = _read(results, "step_profile.csv").set_index(["env", "variant"])["step_ms"]
+    rows = {}
+    for part in _read(results, "step_parts.csv").itertuples():
+        base = step[(part.env, part.base)]
+
+        def extra(variant):
+            return step[(part.env, f"pk-{part.base}{variant}")] - base
+        rows[(TASKS[part.env], part.base.upper())] = {
+            "base step": base, "allowed extra (10 %)": 0.1 * base, "prior's law, constant K": extra("-fixed-gain"),
+            "PK as printed": extra("-paper"), "PK with the recipe": extra(""),
+            "K(ψ) forward + backward in training": part.gain_forward + part.gain_backward}
+    return pd.DataFrame(rows).T.rename_axis(["task", "agent"])
 
 
 def gain_table(results: Path = BENCHMARK_RESULTS) -> pd.DataFrame:
@@ -218,10 +283,16 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         markdown(step_parts_table(results).map(lambda x: f"{x:.2f}")),
         "K(ψ) outside training, per call (ms; the Mecanum task's gain table is 64 DAREs in one batch):",
         markdown(gain_table(results)),
+        "Against the 1.1 target's allowance (ms per training step; the base's step and the variants as "
+        "`step_profile.py` measures them above, K(ψ) as timed inside the recipe's training):",
+        markdown(step_allowance_table(results).map(lambda x: f"{x:.2f}")),
+        allowance_reading(step_allowance_table(results)),
         "## The exploration calibration",
         "The recipe's calibration runs once before training; its episodes run in lockstep, one policy call per "
-        "step for all of them:",
+        "step for all of them. \"Target's longest\" is the calibration that would be 5 % of a 5 000-step run of the "
+        "agent's training steps:",
         markdown(calibration_table(results), index=False),
+        calibration_reading(results),
         "## The differentiable LQR layer",
         "`benchmarks/dlqr_bench.py`: forward + backward per call (ms, median) of `pkpaper.dlqr` against the paper's "
         "recipe (SciPy's solver looped over the batch, Proposition 1's Kronecker backward) and autograd through 200 "
