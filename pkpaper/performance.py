@@ -159,6 +159,18 @@ def allowance_reading(table: pd.DataFrame) -> str:
             f"the prior's law with a constant K takes {law.min():.2f}–{law.max():.2f} ms; no timer splits the rest.")
 
 
+def reproduce_reading(results: Path = BENCHMARK_RESULTS) -> str:
+    """One sentence from ``reproduce_budget_totals.csv``: how much of ``make reproduce``'s replayed time over the 2-hour
+    target the PK module's cost accounts for (the replay with a free PK module)."""
+    row = _read(results, "reproduce_budget_totals.csv").set_index("suite").loc["make reproduce"]
+    replayed, free = row["replayed_wall_s_2_workers"] / 3600, row["free_pk_wall_s_2_workers"] / 3600
+    bound = TARGETS["make reproduce on 2 workers, replayed (h)"][1]
+    return (f"`make reproduce` replays to {replayed:.2f} h against the target's {bound:g} h; with a free PK module it "
+            f"would take {free:.2f} h, so the PK module's cost accounts for {replayed - free:.2f} h of the "
+            f"{max(replayed - bound, 0):.2f} h over the target and the rest is the runs' other work, as the stored runs "
+            "timed it (`data/README.md` says under which load they trained).")
+
+
 def calibration_reading(results: Path = BENCHMARK_RESULTS) -> str:
     """One sentence from ``calibration.csv``: the calibrations longer than the target allows, and the share of the timed
     calibration's time that its policy calls took, the rest being the environment's steps and the calibration's loop."""
@@ -310,6 +322,7 @@ def render_performance(results: Path = BENCHMARK_RESULTS) -> str:
         "measures it above; the other PK runs, whose cost is not profiled, keep their times). The times are those "
         "of the machine that trained each suite's runs, which `data/README.md` names:",
         markdown(totals),
+        reproduce_reading(results),
     ]
     return "\n\n".join(sections) + "\n"
 
