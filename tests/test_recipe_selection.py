@@ -259,7 +259,7 @@ def test_the_fit_anchored_region_is_read_from_cartpole_and_the_double_pendulum_b
         (CARTPOLE, selection.STEPS[CARTPOLE], selection.EVAL_EVERY[CARTPOLE])}
     assert len(jobs) == len(fit_region.RADII) * 2 * len(selection.ALGORITHMS) * len(selection.SEEDS)
     assert all(job.recipe().region_anchor == "fit" and job.recipe().psi_fit for job in jobs)
-    assert {job.recipe().action_radius for job in jobs} == {1.0, 0.5, 0.25}
+    assert {job.recipe().action_radius for job in jobs} == {1.0, 0.25}
     flat, better = {0: (0.6, -6000.0), 5000: (0.6, -6000.0), 20000: (0.6, -6000.0)}, \
         {0: (0.6, -6000.0), 5000: (0.8, -3000.0), 20000: (0.8, -3000.0)}
     lost = {0: (0.6, -6000.0), 5000: (0.8, -3000.0), 20000: (0.4, -9000.0)}

@@ -28,9 +28,10 @@ and the claims table's improvement test (:func:`improves`):
 * kept, not improved: the region keeps the prior but, like the fit throughout, does not improve on it by 5 000 steps.
 
 The radius ladder, a question asked after those runs read "a radius of one σ does not stop ψ's drift", and stated
-before its runs: the same candidate with the radius at a half and a quarter of σ (:data:`RADII`; a ladder of the
-package's own unit, not a tuning to one value), on the same seeds, budgets and reading (its drift sentence names each
-candidate's radius). Does a smaller radius stop ψ's drift, and does it still let ψ improve on the prior by 5 000 steps?
+before its runs: the same candidate with the radius at a quarter of σ (:data:`RADII`; a step of the package's own unit,
+not a tuning to one value; the half between them is left for when the quarter's answer asks for it), on the same seeds,
+budgets and reading (its drift sentence names each candidate's radius). Does a smaller radius stop ψ's drift, and does
+it still let ψ improve on the prior by 5 000 steps?
 
 It chooses nothing and changes no default; a candidate that keeps and improves would next face the weak-prior task
 (the selection's rule 5) before any adoption.
@@ -62,7 +63,7 @@ from pkpaper.runner import Job, load_agent, load_log
 from pkpaper.stats import iqm_interval
 from pkpaper.tasks import TASKS
 
-RADII = {"fit-region": 1.0, "fit-region-half": 0.5, "fit-region-quarter": 0.25}
+RADII = {"fit-region": 1.0, "fit-region-quarter": 0.25}
 """Each candidate's trust-region radius, in calibrated σ (``action_radius``): the first round's, then the ladder."""
 
 CANDIDATES = {name: {**recipe_refinement.CANDIDATES["slowpsi-warmup-fit"], "action_radius": radius, "region_of": "prior",
