@@ -26,6 +26,7 @@ from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table
 from pkpaper.experiments.common import PAPER_VARIANT
 from pkpaper.lqr import closed_loop_radius
 from pkpaper.paths import DATA, DOCS, runs_folder
+from pkpaper.recipe import CALIBRATION_EPISODES
 from pkpaper.results import load_runs, load_table
 from pkpaper.runner import Job
 from pkpaper.stats import (first_step_reaching, improvement, improvement_interval, iqm, iqm_curves, iqm_interval, steps_to_threshold,
@@ -83,22 +84,67 @@ CARTPOLE_PAPER = {"pk-sac": "improves on SAC", "pk-td3": "improves on TD3", "pk-
 """The paper's reading of Fig. 3 (left) per agent."""
 
 
-def cartpole_outcomes(logs: pd.DataFrame, threshold: float = cartpole_curves.THRESHOLD) -> pd.DataFrame:
+def cartpole_outcomes(logs: pd.DataFrame, threshold: float = cartpole_curves.THRESHOLD,
+                      calibration: pd.DataFrame | None = None) -> pd.DataFrame:
     """Per run name of the CartPole logs: seeds that reached `threshold`, the median step at which
     they did, the final evaluation return (IQM [95 %]), and for PK runs the lowest point of the IQM
-    curve after step 0 over its value at step 0 (the prior's)."""
+    curve after step 0 over its value at step 0 (the prior's). With `calibration` (rows of ``calibration_cost.csv``),
+    also ``median_counted``: the median over the seeds that reached it of that step plus the environment steps of the
+    run's exploration calibration (none for a run without a row)."""
     per_run = steps_to_threshold(logs, threshold)
+    if calibration is not None:
+        before = calibration[calibration["env"] == CARTPOLE].set_index(["algo", "seed"])["steps"]
+        per_run["counted"] = per_run["steps"] + [before.get((name, seed), 0) for name, seed in zip(per_run["algo"], per_run["seed"])]
     curves = iqm_curves(logs)
     rows = {}
     for name, runs in per_run.groupby("algo"):
         reached = runs["steps"].dropna()
         final = iqm_interval(runs["final_return"])
         curve = curves[curves["algo"] == name].set_index("step")["iqm"]
+        counted = {"median_counted": runs["counted"].dropna().median() if len(reached) else np.nan} if calibration is not None else {}
         rows[name] = {"label": logs.loc[logs["algo"] == name, "label"].iloc[0], "reached": len(reached),
-                      "seeds": len(runs), "median_steps": reached.median() if len(reached) else np.nan,
+                      "seeds": len(runs), "median_steps": reached.median() if len(reached) else np.nan, **counted,
                       "final": final[0], "final_low": final[1], "final_high": final[2],
                       "min_over_prior": curve.iloc[1:].min() / curve.iloc[0] if name.startswith("pk-") else np.nan}
     return pd.DataFrame(rows).T.rename_axis("algo")
+
+
+def calibration_cost_table(calibration: pd.DataFrame) -> pd.DataFrame:
+    """Per task and agent of ``calibration_cost.csv``: the σ the calibrations chose (as fractions of a_max, each with
+    its count of seeds) and the environment steps they took, median and range over seeds."""
+    rows = {}
+    for (env, algo), runs in calibration.groupby(["env", "algo"], sort=False):
+        chosen = runs["fraction"].value_counts().sort_index(ascending=False)
+        rows[({**TASK_NAMES, MECANUM: "Mecanum"}.get(env, env), algo.upper())] = {
+            "σ / a_max (seeds)": ", ".join(f"{fraction:g} ({count})" for fraction, count in chosen.items()),
+            "environment steps, median": f"{runs['steps'].median():.0f}",
+            "range": f"{runs['steps'].min():.0f}–{runs['steps'].max():.0f}", "seeds": len(runs)}
+    return pd.DataFrame(rows).T.rename_axis(["task", "agent"])
+
+
+def calibration_cost_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraph on the calibration's environment steps, if ``calibration_cost.csv`` is stored."""
+    if "calibration_cost" not in tables:
+        return ["The environment steps of the recipe's exploration calibration are not stored yet "
+                "(`python -m pkpaper reproduce calibration_cost`)."]
+    outcomes, calibration = tables["cartpole"], tables["calibration_cost"]
+    pendulum = calibration.loc[calibration["env"] == DOUBLE_PENDULUM, "steps"].median()
+    counted = "; ".join(f"{outcomes.loc[pk, 'label']} {outcomes.loc[pk, 'median_counted']:.0f} "
+                        f"(training steps alone {outcomes.loc[pk, 'median_steps']:.0f})" for pk in ("pk-sac", "pk-td3"))
+    return [
+        "Before its first training step, each PK agent with the recipe calibrates its exploration on episodes of its "
+        f"prior (noiseless, uniform-random and noisy, {CALIBRATION_EPISODES} each; [recipe.md](recipe.md)). No "
+        "transition of them enters "
+        "the agent's data, and no curve's step counts them. `pkpaper/experiments/calibration_cost.py` recomputes the "
+        "calibration of every artifact run that made one, checked against the run's record, and counts its "
+        "environment steps:",
+        markdown(calibration_cost_table(tables["calibration_cost"])),
+        f"Counted with them, the median environment steps to {cartpole_curves.THRESHOLD:g} on CartPole are: {counted}. "
+        "The claims table checks the CartPole speed claim both ways. On the double pendulum the median calibration "
+        f"takes {pendulum:.0f} environment steps, {pendulum / IMPROVEMENT_STEP:.1f} times the "
+        f"{thousands(IMPROVEMENT_STEP)} training steps by which the claims table asks the PK agents to improve on "
+        "their prior.",
+    ]
 
 
 def cartpole_table(outcomes: pd.DataFrame) -> pd.DataFrame:
@@ -1068,19 +1114,22 @@ def improvement_cell(runs: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> str:
 
 
 def fit_region_offsets(psi: pd.DataFrame) -> str:
-    """One sentence from ``recipe_fit_region_psi.csv`` (the double-pendulum runs' final actors): the range of the trust
-    region's final multiplier, and the largest RL offset |log ψ − log ψ̂| of a component from the fitted ψ̂, with its
-    run, beside the median over runs and components."""
+    """One sentence from ``recipe_fit_region_psi.csv`` (the double-pendulum runs' final actors): per candidate, the range
+    of the trust region's final multiplier, and the largest RL offset |log ψ − log ψ̂| of a component from the fitted ψ̂,
+    with its run, beside the median over runs and components."""
     names = [column.removeprefix("psi_") for column in psi.columns if column.startswith("psi_")]
-    offsets = pd.DataFrame({name: np.log(psi[f"psi_{name}"] / psi[f"fitted_{name}"]) for name in names})
-    row, name = np.unravel_index(np.abs(offsets.to_numpy()).argmax(), offsets.shape)
-    largest = offsets.iloc[row, name]
-    return (f"From the runs' final actors: the region's multiplier ended between {psi['multiplier'].min():.1e} and "
-            f"{psi['multiplier'].max():.1e} (it starts at 1 and shrinks only while a batch lies inside the radius, so "
-            "on the replay batches the prior's change stayed within one σ on average), while ψ's RL offset from the "
-            f"fitted ψ̂ reached log ψ − log ψ̂ = {largest:.2f} ({names[name]}, {psi['algo'].iloc[row].upper()} seed "
-            f"{psi['seed'].iloc[row]}; the median |offset| over runs and components is "
-            f"{float(np.median(np.abs(offsets.to_numpy()))):.2f}).")
+    parts = []
+    for candidate, runs in psi.groupby("candidate", sort=False):
+        offsets = pd.DataFrame({name: np.log(runs[f"psi_{name}"] / runs[f"fitted_{name}"]) for name in names})
+        row, name = np.unravel_index(np.abs(offsets.to_numpy()).argmax(), offsets.shape)
+        parts.append(f"{candidate}: the multiplier ended between {runs['multiplier'].min():.1e} and "
+                     f"{runs['multiplier'].max():.1e}, the offset reached {offsets.iloc[row, name]:.2f} ({names[name]}, "
+                     f"{runs['algo'].iloc[row].upper()} seed {runs['seed'].iloc[row]}; median |offset| "
+                     f"{float(np.median(np.abs(offsets.to_numpy()))):.2f})")
+    return ("From the runs' final actors, the region's multiplier (it starts at 1 and shrinks only while a batch lies "
+            "inside the radius, so a small one means the prior's change stayed within the radius on the replay batches "
+            "on average) and ψ's RL offset log ψ − log ψ̂ from the fitted ψ̂, over runs and components: "
+            + "; ".join(parts) + ".")
 
 
 def fit_region_parts(psi: pd.DataFrame) -> str:
@@ -1089,13 +1138,13 @@ def fit_region_parts(psi: pd.DataFrame) -> str:
     trained actor is more than :data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the step-0 prior,
     whether removing ψ's RL offset restores the balance (at ψ̂ within the slack)."""
     parts = []
-    for algo, runs in psi.groupby("algo", sort=False):
+    for (candidate, algo), runs in psi.groupby(["candidate", "algo"], sort=False):
         trained, fitted, initial = (iqm(runs[column]) for column in ("balanced", "balanced_at_fitted", "balanced_initial"))
         slack = recipe_selection.BALANCE_SLACK
         verdict = ("as trained, within the slack of the prior on these episodes" if trained >= initial - slack
                    else "the offset is what lost the balance" if fitted >= initial - slack
                    else "the offset does not account for the loss")
-        parts.append(f"{algo.upper()} {share(trained)} as trained, {share(fitted)} with ψ set to ψ̂, {share(initial)} "
+        parts.append(f"{algo.upper()}, {candidate}: {share(trained)} as trained, {share(fitted)} with ψ set to ψ̂, {share(initial)} "
                      f"by the prior of step 0 ({verdict})")
     return (f"The final actors over {recipe_fit_region.FINAL_EPISODES} episodes from each run's evaluation starts, a "
             "question asked after the runs (IQM over seeds of the share balanced): " + "; ".join(parts) + ".")
@@ -1106,8 +1155,9 @@ def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     sentence where its summary is not stored."""
     head = ("A trust region around the fitted prior (`pkpaper/experiments/recipe_fit_region.py`, its question and reading "
             "stated before its runs): `slowpsi-warmup-fit` with ψ's RL offset from the fitted ψ̂ bounded through the "
-            f"prior's action to {recipe_fit_region.RECIPE['action_radius']:g} calibrated σ in rms "
-            "(`region_anchor=\"fit\"`), while the fit moves ψ with ψ̂, on the "
+            "prior's action to a radius in calibrated σ, in rms (`region_anchor=\"fit\"`; "
+            + ", ".join(f"{name} {radius:g} σ" for name, radius in recipe_fit_region.RADII.items())
+            + "), while the fit moves ψ with ψ̂, on the "
             f"development seeds {recipe_selection.SEEDS[0]}–{recipe_selection.SEEDS[-1]}: the double pendulum for "
             f"{thousands(recipe_fit_region.STEPS[DOUBLE_PENDULUM])} steps, beside the long runs' two candidates, and "
             f"CartPole for {thousands(recipe_fit_region.STEPS[CARTPOLE])}")
@@ -1121,7 +1171,8 @@ def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
                                                         f"at {thousands(IMPROVEMENT_STEP)}: balance, return":
                                                         improvement_cell(runs)}
                            for (name, algo), runs in pendulum.groupby(["candidate", "algo"], sort=False)}).T
-    cartpole = rows[rows["env"] == CARTPOLE].assign(kind="eval", label=lambda t: t["algo"].str.upper())
+    cartpole = rows[rows["env"] == CARTPOLE].assign(kind="eval", label=lambda t: t["algo"].str.upper() + ", " + t["candidate"],
+                                                     algo=lambda t: t["label"])
     outcomes = cartpole_outcomes(cartpole, recipe_selection.THRESHOLD)
     solved = "; ".join(f"{row['label']} {row['reached']}/{row['seeds']}"
                        + (f" (median {row['median_steps']:.0f} steps)" if row["reached"] else "")
@@ -1132,7 +1183,8 @@ def fit_region_section(tables: dict[str, pd.DataFrame]) -> list[str]:
             f"CartPole, seeds reaching {recipe_selection.THRESHOLD}: {solved}.",
             *([fit_region_offsets(tables["fit_region_psi"]), fit_region_parts(tables["fit_region_psi"])]
               if "fit_region_psi" in tables else []),
-            "Reading: " + "; ".join(f"{algo.upper()}: {verdict}" for algo, verdict in verdicts.items()) + "."]
+            "Reading: " + "; ".join(f"{algo.upper()}, {candidate}: {verdict}"
+                                    for (candidate, algo), verdict in verdicts.items()) + "."]
 
 
 def trial_verdict(tables: dict[str, pd.DataFrame]) -> str:
@@ -1656,18 +1708,21 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
     def named(algo, variant):
         return f"{algo}-{variant}" if variant else algo
 
-    def cartpole_speed(variant):
+    def cartpole_speed(variant, column="median_steps"):
         texts, holds = [], True
         for pk, base in (("pk-sac", "sac"), ("pk-td3", "td3")):
             row, ref = cartpole.loc[named(pk, variant)], cartpole.loc[base]
             all_reached = row["reached"] == row["seeds"]
-            fast = all_reached and (not ref["reached"] or row["median_steps"] <= 0.5 * ref["median_steps"])
+            fast = all_reached and (not ref["reached"] or row[column] <= 0.5 * ref["median_steps"])
             holds &= bool(fast)
-            median = f"median {row['median_steps']:.0f}" if row["reached"] else "never"
+            median = f"median {row[column]:.0f}" if row["reached"] else "never"
             texts.append(f"{row['label']} {row['reached']}/{row['seeds']} ({median} vs {ref['median_steps']:.0f})")
         return holds, "; ".join(texts)
     add("CartPole: PK-SAC and PK-TD3 reach 475 in every seed, in at most half the median steps of SAC / TD3",
         "faster than SAC / TD3 (Fig. 3a)", cartpole_speed)
+    if "median_counted" in cartpole:
+        add("CartPole: the same, the environment steps of the recipe's exploration calibration counted",
+            "(our check; the paper has no calibration)", lambda variant: cartpole_speed(variant, "median_counted"))
 
     def cartpole_floor(variant):
         ratios = {cartpole.loc[named(pk, variant), "label"]: cartpole.loc[named(pk, variant), "min_over_prior"]
@@ -1780,7 +1835,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     cartpole_logs = load_runs(cartpole_curves.jobs(quick=False), data)
     idp_logs = load_runs(idp_curves.jobs(quick=False), data)
     table_one = load_table("idp_cost_table.csv", data)
-    tables = {"cartpole": cartpole_outcomes(cartpole_logs),
+    calibration = load_table("calibration_cost.csv", data) if (Path(data) / "calibration_cost.csv").exists() else None
+    tables = {"cartpole": cartpole_outcomes(cartpole_logs, calibration=calibration),
               "idp": idp_evaluations(idp_logs, load_table("idp_lqr.csv", data)),
               "idp_improvement": idp_improvement(idp_logs),
               "idp_prior_phase": prior_phase(idp_logs, idp_curves.jobs(quick=False)),
@@ -1798,6 +1854,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
               "mecanum_parts": mecanum_parts_table(load_table("mecanum_tracking.csv", data),
                                                    load_table("mecanum_parts.csv", data)),
               "cartpole_lqr": load_table("cartpole_lqr.csv", data)}
+    if calibration is not None:  # a study whose summary may be still to come: its section says so
+        tables["calibration_cost"] = calibration
     ablation_logs = load_runs([job for job in pk_ablation.jobs(quick=False)  # the replications' runs may be still to come
                                if job.variant.removeprefix(pk_ablation.PREFIX) not in REPLICATIONS
                                or job.done(runs_folder(data))], data)
@@ -1917,6 +1975,7 @@ def render_results(data: Path = DATA) -> str:
         markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"],
                               t["pendulum_runs"]),
                  index=False),
+        *calibration_cost_section(t),
         "## CartPole from the wrong ψ (Fig. 3a)",
         "`notebooks/01_cartpole_curves.ipynb`, `figures/cartpole_curves.png`; settings in "
         "`pkpaper/experiments/cartpole_curves.py`. Seeds reaching 475, the median step at which they did, the final "

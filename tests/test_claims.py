@@ -56,6 +56,37 @@ def test_segments_sum_to_pk_s_extra_time_by_hand(tmp_path):
     assert row["sum: PK's extra time per step"] == pytest.approx(1.6)
 
 
+def test_the_step_allowance_is_a_tenth_of_the_base_step_and_the_variants_extras_by_hand(tmp_path):
+    """Base 10 ms: 1 ms allowed; the variants 10.4, 11.2 and 11.9 ms are 0.4, 1.2 and 1.9 ms over it; K 0.3 + 0.1."""
+    env = "pkpaper/CartPoleContinuous-v0"
+    pd.DataFrame({"env": [env], "base": ["td3"], "gain_forward": [0.3], "gain_backward": [0.1]}
+                 ).to_csv(tmp_path / "step_parts.csv", index=False)
+    pd.DataFrame({"env": [env] * 4, "variant": ["td3", "pk-td3-fixed-gain", "pk-td3-paper", "pk-td3"],
+                  "step_ms": [10.0, 10.4, 11.2, 11.9]}).to_csv(tmp_path / "step_profile.csv", index=False)
+    table = performance.step_allowance_table(tmp_path)
+    assert table.loc[("CartPole", "TD3")].to_dict() == pytest.approx({
+        "base step": 10.0, "allowed extra (10 %)": 1.0, "prior's law, constant K": 0.4, "PK as printed": 1.2,
+        "PK with the recipe": 1.9, "K(ψ) forward + backward in training": 0.4})
+    assert performance.allowance_reading(table) == (
+        "Within the allowance: the prior's law with a constant K on CartPole TD3; PK as printed on none; PK with the "
+        "recipe on none. K(ψ)'s forward and backward alone, within its own target, take 40–40 % of the allowance. PK as "
+        "printed less them leaves 0.80–0.80 ms per step, of which the prior's law with a constant K takes 0.40–0.40 ms; "
+        "no timer splits the rest.")
+
+
+def test_the_calibrations_longest_allowed_time_makes_its_share_the_targets(tmp_path):
+    """c / (c + 5 000 · t) = 5 % at c = 5/95 · 5 000 · t: 1.3158 s for t = 5 ms; a 1.4 s calibration is over it, and its
+    policy's 0.35 s of a 1.75 s timed calibration are 20 %."""
+    longest = performance.calibration_allowance_s(5.0)
+    assert longest == pytest.approx(5 / 95 * 25.0)
+    assert longest / (longest + 5000 * 5e-3) == pytest.approx(0.05)
+    pd.DataFrame({"env": ["pkpaper/InvertedDoublePendulumQuadratic-v0"], "algo": ["pk-td3"], "calibration_s": [1.4],
+                  "step_ms": [5.0], "policy_s": [0.35], "split_calibration_s": [1.75]}).to_csv(tmp_path / "calibration.csv")
+    assert performance.calibration_reading(tmp_path) == (
+        "Longer than the target allows: double pendulum PK-TD3. In the timed calibrations the policy's calls took 20–20 % "
+        "of the time, the environment's steps and the calibration's loop the rest.")
+
+
 def logs(name, label, returns_by_seed, steps=(0, 500, 1000)):
     rows = [{"algo": name, "label": label, "seed": seed, "kind": "eval", "step": step, "return": value}
             for seed, returns in enumerate(returns_by_seed) for step, value in zip(steps, returns)]
@@ -72,6 +103,10 @@ def test_cartpole_outcomes_by_hand():
     # later point 830/3 at step 500
     assert pk["min_over_prior"] == pytest.approx(830 / 320)
     assert outcomes.loc["sac", "reached"] == 0 and np.isnan(outcomes.loc["sac", "min_over_prior"])
+    # the calibration's steps added per seed: 500 + 2000 and 1000 + 3000 (seed 2, which never reached, has 9000)
+    calibration = pd.DataFrame({"env": CARTPOLE, "algo": "pk-sac", "seed": [0, 1, 2], "steps": [2000, 3000, 9000]})
+    counted = claims.cartpole_outcomes(frame, calibration=calibration)
+    assert counted.loc["pk-sac", "median_counted"] == 3250.0 and np.isnan(counted.loc["sac", "median_counted"])
 
 
 def test_mecanum_improvement_and_variation_by_hand():
@@ -739,13 +774,17 @@ def test_the_improvement_cell_tests_both_measures_against_the_upper_ends_of_the_
 
 
 def test_the_fit_region_parts_tell_whether_psis_offset_lost_the_balance_by_hand():
-    runs = pd.DataFrame({"algo": ["pk-sac"] * 4 + ["pk-td3"] * 4 + ["pk-ppo"] * 4, "seed": list(range(4)) * 3,
+    runs = pd.DataFrame({"candidate": ["fit-region"] * 8 + ["fit-region-quarter"] * 4,
+                         "algo": ["pk-sac"] * 4 + ["pk-td3"] * 4 + ["pk-sac"] * 4, "seed": list(range(4)) * 3,
                          "balanced": [0.2] * 4 + [0.2] * 4 + [0.5] * 4,
                          "balanced_at_fitted": [0.6] * 4 + [0.3] * 4 + [0.5] * 4, "balanced_initial": [0.6] * 12})
     text = claims.fit_region_parts(runs)
-    assert "PK-SAC 20 % as trained, 60 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset is what lost" in text
-    assert "PK-TD3 20 % as trained, 30 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset does not account" in text
-    assert "PK-PPO 50 % as trained, 50 % with ψ set to ψ̂, 60 % by the prior of step 0 (as trained, within the slack" in text
+    assert ("PK-SAC, fit-region: 20 % as trained, 60 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset is what "
+            "lost") in text
+    assert ("PK-TD3, fit-region: 20 % as trained, 30 % with ψ set to ψ̂, 60 % by the prior of step 0 (the offset does not "
+            "account") in text
+    assert ("PK-SAC, fit-region-quarter: 50 % as trained, 50 % with ψ set to ψ̂, 60 % by the prior of step 0 (as trained, "
+            "within the slack") in text
 
 
 def test_the_final_actors_table_gives_each_policy_its_parts_by_hand():
@@ -756,3 +795,33 @@ def test_the_final_actors_table_gives_each_policy_its_parts_by_hand():
     assert list(table.index) == ["PK-TD3", "SAC"]
     assert table.loc["PK-TD3", "the prior of step 0: balanced, return"] == "50 % [50 %, 50 %], -1000 [-1000, -1000]"
     assert table.loc["SAC", "δu removed: balanced, return"] == ""
+
+
+def test_the_calibration_cost_table_counts_the_chosen_sigmas_and_the_steps_by_hand():
+    table = pd.DataFrame({"env": [CARTPOLE] * 3 + [DOUBLE_PENDULUM], "algo": ["pk-sac", "pk-sac", "pk-sac", "pk-td3"],
+                          "seed": [0, 1, 2, 0], "fraction": [0.2, 0.1, 0.2, 0.05], "steps": [2000, 3000, 2500, 14000]})
+    rows = claims.calibration_cost_table(table)
+    assert rows.loc[("CartPole", "PK-SAC")].to_dict() == {"σ / a_max (seeds)": "0.2 (2), 0.1 (1)",
+                                                          "environment steps, median": "2500", "range": "2000–3000",
+                                                          "seeds": 3}
+    assert rows.loc[("double pendulum", "PK-TD3"), "environment steps, median"] == "14000"
+
+
+def test_the_reproduce_reading_splits_the_time_over_the_target_by_hand(tmp_path):
+    """10 800 s = 3 h replayed, 9 000 s = 2.5 h with a free PK module: 0.5 h of the 1 h over the 2-hour target."""
+    pd.DataFrame({"suite": ["make reproduce"], "replayed_wall_s_2_workers": [10800.0], "free_pk_wall_s_2_workers": [9000.0]}
+                 ).to_csv(tmp_path / "reproduce_budget_totals.csv", index=False)
+    assert performance.reproduce_reading(tmp_path).startswith(
+        "`make reproduce` replays to 3.00 h against the target's 2 h; with a free PK module it would take 2.50 h, so the "
+        "PK module's cost accounts for 0.50 h of the 1.00 h over the target")
+
+
+def test_the_fit_region_offsets_are_read_per_candidate_by_hand():
+    """log(e / 1) = 1 is the largest offset of the first candidate, log(1 / e²) = −2 of the second."""
+    psi = pd.DataFrame({"candidate": ["fit-region", "fit-region", "fit-region-quarter"], "algo": ["pk-sac", "pk-td3", "pk-td3"],
+                        "seed": [100, 101, 102], "psi_mass": [np.e, 1.0, 1.0], "fitted_mass": [1.0, 1.0, np.e**2],
+                        "multiplier": [1e-3, 0.5, 2.0]})
+    text = claims.fit_region_offsets(psi)
+    assert ("fit-region: the multiplier ended between 1.0e-03 and 5.0e-01, the offset reached 1.00 (mass, PK-SAC seed 100; "
+            "median |offset| 0.50)") in text
+    assert "fit-region-quarter: the multiplier ended between 2.0e+00 and 2.0e+00, the offset reached -2.00 (mass, PK-TD3 seed 102" in text
