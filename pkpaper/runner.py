@@ -331,15 +331,22 @@ def provenance() -> dict:
             "torch_threads": torch.get_num_threads(), "machine": platform.machine(), **numerics()}
 
 
+def start_training(job: Job):
+    """What `job`'s training starts from: after the run's seeding, its training and evaluation environments and its
+    agent with ψ's logger (:func:`build_agent` on the training environment)."""
+    seed_everything(job.seed)
+    env, eval_env = job.make_env(), job.make_env()
+    agent, psi = build_agent(job, env)
+    return env, eval_env, agent, psi
+
+
 def run(job: Job, out: Path, progress: bool = True) -> Path:
     """Train `job` unless its CSV exists in `out`; return the CSV's path."""
     csv = job.stem(out).with_suffix(".csv")
     if job.done(out):
         return csv
     csv.parent.mkdir(parents=True, exist_ok=True)
-    seed_everything(job.seed)
-    env, eval_env = job.make_env(), job.make_env()
-    agent, psi = build_agent(job, env)
+    env, eval_env, agent, psi = start_training(job)
     train = {"pg": train_on_policy, "ppo": train_on_policy, "sb3-sac": train_sb3, "sb3-td3": train_sb3}.get(
         job.base_algo, train_off_policy)
     origin = provenance()  # the code as it was when the run started

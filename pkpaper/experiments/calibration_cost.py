@@ -6,11 +6,12 @@ environment before the first training step. None of its transitions enters the a
 counts it, so the curves' x-axes leave it out; on a robot those episodes would still have to be run.
 
 This study trains nothing. For every run of the paper's artifacts (:data:`ARTIFACTS`) that calibrated (the PK agents
-with the recipe), it rebuilds the run's agent as its training began (:func:`~pkpaper.runner.build_agent` after the
-run's seeding) and calibrates it again on a new evaluation environment, as the training loop does. The calibration
-depends on the prior at ψ₀ and on the run's seed only: the environments' starts and the noise are seeded apart from the
-global generators. A stored run whose recorded calibration the recomputed one does not reproduce (its σ exactly, its
-references' and candidates' returns to :data:`RTOL`) is refused with a message: its steps would not be its own.
+with the recipe), it rebuilds the run's agent and evaluation environment as its training began
+(:func:`~pkpaper.runner.start_training`, which :func:`~pkpaper.runner.run` trains from) and calibrates it again, as
+the training loop does. The calibration depends on the prior at ψ₀ and on the run's seed only: the environments'
+starts and the noise are seeded apart from the global generators. A stored run whose recorded calibration the
+recomputed one does not reproduce (its σ exactly, its references' and candidates' returns to :data:`RTOL`) is refused
+with a message: its steps would not be its own.
 
 Summary: ``calibration_cost.csv``, one row per run: env, algo (the job's name), seed, the chosen σ as a fraction of the
 box's half-width ``fraction``, and ``steps``, the environment steps of all the calibration's episodes.
@@ -24,11 +25,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pkpaper.agents import seed_everything
 from pkpaper.agents.common import initial_exploration
 from pkpaper.experiments import cartpole_curves, idp_curves, mecanum_tracking
 from pkpaper.paths import runs_folder
-from pkpaper.runner import Job, build_agent
+from pkpaper.runner import Job, start_training
 
 ARTIFACTS = (cartpole_curves, idp_curves, mecanum_tracking)
 """The experiments whose runs are recalibrated (Table I's policies are the double pendulum curves' final actors)."""
@@ -42,12 +42,10 @@ def jobs(quick: bool) -> list[Job]:
 
 
 def calibration_of(job: Job) -> dict | None:
-    """The exploration calibration `job`'s training starts with, recomputed: its agent as built after the run's seeding,
-    calibrated on a new evaluation environment from the run's seed (:func:`~pkpaper.agents.common.initial_exploration`);
-    ``None`` for an agent that does not calibrate."""
-    seed_everything(job.seed)
-    env, eval_env = job.make_env(), job.make_env()
-    agent, _ = build_agent(job, env)
+    """The exploration calibration `job`'s training starts with, recomputed: its agent and evaluation environment as its
+    training starts (:func:`~pkpaper.runner.start_training`), calibrated from the run's seed
+    (:func:`~pkpaper.agents.common.initial_exploration`); ``None`` for an agent that does not calibrate."""
+    env, eval_env, agent, _ = start_training(job)
     try:
         return initial_exploration(agent, eval_env, job.seed)
     finally:

@@ -7,10 +7,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import pandas as pd
+
 from pkpaper import seeding
 from pkpaper.agents.common import evaluate_in_lockstep
 from pkpaper.recipe import PAPER_AS_PRINTED
-from pkpaper.runner import Job
+from pkpaper.paths import runs_folder
+from pkpaper.runner import Job, load_log
 
 
 @dataclass(frozen=True)
@@ -51,3 +54,15 @@ def final_actor_evaluation(agent, job: Job, episodes: int) -> dict:
         for env in envs:
             env.close()
     return {key: result[key] for key in ("return", "length", "completed")}
+
+
+EVALUATION_COLUMNS = ["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]
+"""The columns of a recipe study's evaluation summary (:func:`candidate_evaluations`)."""
+
+
+def candidate_evaluations(jobs: list[Job], out: Path, prefix: str) -> pd.DataFrame:
+    """Every evaluation row of `jobs`' runs stored under `out`, with the candidate (the job's variant less `prefix`),
+    env, algo and seed, in the columns :data:`EVALUATION_COLUMNS`."""
+    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[EVALUATION_COLUMNS[4:]].assign(
+        candidate=job.variant.removeprefix(prefix), env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs]
+    return pd.concat(frames)[EVALUATION_COLUMNS]

@@ -57,9 +57,9 @@ import torch
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import recipe_long_runs, recipe_refinement, recipe_selection
-from pkpaper.experiments.common import final_actor_evaluation
+from pkpaper.experiments.common import candidate_evaluations, final_actor_evaluation
 from pkpaper.paths import runs_folder
-from pkpaper.runner import Job, load_agent, load_log
+from pkpaper.runner import Job, load_agent
 from pkpaper.stats import iqm_interval
 from pkpaper.tasks import TASKS
 
@@ -88,11 +88,7 @@ def jobs(quick: bool) -> list[Job]:
 def summarise(out: Path, quick: bool) -> None:
     if quick:
         return
-    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[
-        ["step", "return", "completed", "prior_rms", "residual_rms"]].assign(
-        candidate=job.variant.removeprefix(PREFIX), env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
-    pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
-        Path(out) / "recipe_fit_region.csv", index=False, float_format="%.6g")
+    candidate_evaluations(jobs(quick), out, PREFIX).to_csv(Path(out) / "recipe_fit_region.csv", index=False, float_format="%.6g")
     final_actors(out).to_csv(Path(out) / "recipe_fit_region_psi.csv", index=False, float_format="%.6g")
 
 

@@ -31,8 +31,8 @@ import pandas as pd
 
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_curves, recipe_refinement, recipe_selection
-from pkpaper.paths import runs_folder
-from pkpaper.runner import Job, load_log
+from pkpaper.experiments.common import candidate_evaluations
+from pkpaper.runner import Job
 from pkpaper.stats import iqm
 
 CANDIDATES = ("fit-in-warmup", "slowpsi-warmup-fit")
@@ -56,11 +56,7 @@ def jobs(quick: bool) -> list[Job]:
 def summarise(out: Path, quick: bool) -> None:
     if quick:
         return
-    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'")[
-        ["step", "return", "completed", "prior_rms", "residual_rms"]].assign(
-        candidate=job.variant.removeprefix(PREFIX), env=job.env_id, algo=job.algo, seed=job.seed) for job in jobs(quick)]
-    pd.concat(frames)[["candidate", "env", "algo", "seed", "step", "return", "completed", "prior_rms", "residual_rms"]].to_csv(
-        Path(out) / "recipe_long_runs.csv", index=False, float_format="%.6g")
+    candidate_evaluations(jobs(quick), out, PREFIX).to_csv(Path(out) / "recipe_long_runs.csv", index=False, float_format="%.6g")
 
 
 def kept(table: pd.DataFrame, candidate: str, algo: str) -> bool:
