@@ -1,0 +1,166 @@
+"""Does the critic see the improvement the double pendulum's PK agents do not make?
+
+On the double pendulum the recipe keeps the prior but does not improve on it by 5 000 steps (docs/results.md).
+A better controller is known and near: the rail-aware LQR (:data:`pkpaper.tasks.IDP_RAIL_AWARE` at the true ψ)
+balances more of the training starts than the prior. This tool asks whether the agent's own critic, after the
+steps in which the claim asks for an improvement, values the move toward that controller, and whether the
+recipe's actor loss would let the actor make it.
+
+For seeds 0–4 of the Fig. 3b PK-SAC and PK-TD3 jobs with the recipe (:mod:`pkpaper.experiments.idp_curves`),
+it retrains the job for :data:`STEPS` steps (the same seeding, calibration and updates as the stored run's first
+:data:`STEPS` steps; the script checks its evaluations against the stored log), then rolls the trained actor
+out, deterministic, from :data:`EPISODES` of the run's evaluation starts and on the states it visits compares
+the actor's action a(s) with the target controller's a*(s) (the rail-aware LQR and the exact-ψ LQR, squashed by
+tanh as a PK actor applies its prior). Along the line of actions a_t(s) = a(s) + t·(a*(s) − a(s)), t ∈ :data:`GRID`,
+with the critic the actor loss uses (TD3: Q1; SAC: min(Q1, Q2)) it records
+
+* ``move_rms_over_sigma``: the rms of a* − a in units of the run's calibrated σ (the scale of the replay data's
+  spread around the prior);
+* ``critic_gain``: mean Q(s, a*) − mean Q(s, a), over the states' mean |Q| (the recipe's scale s);
+* ``t_critic``: the t in the grid where the critic's mean is highest (0: the critic prefers the actor's action);
+* ``t_recipe``: the t where the recipe's actor loss −mean Q + s·β/f²·mean(slope·δu_t²) is lowest, δu_t the residual
+  that makes the actor act a_t and the δu penalty as :meth:`~pkpaper.recipe.RecipeHooks.regularizer` forms it (β, f,
+  the prior's slope; SAC's entropy term and the ψ penalty, which the line does not change, left out);
+* ``sign_agreement``: the share of |a* − a| on states where ∂Q/∂a at the actor's action has the sign of a* − a;
+* the balance rates of the actor and of the target from the same starts (the gain the move would bring).
+
+Usage: ``PYTHONHASHSEED=0 python tools/critic_direction.py [--workers 2]``; each run's rows go to
+``tools/results/critic_direction/`` as it finishes (a rerun skips those present), the table to
+``tools/results/critic_direction.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pkpaper import seeding
+from pkpaper.agents.off_policy import train_off_policy
+from pkpaper.envs import DOUBLE_PENDULUM
+from pkpaper.experiments import idp_curves
+from pkpaper.lqr import LQRPolicy
+from pkpaper.paths import DATA, runs_folder
+from pkpaper.runner import load_log, start_training
+from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
+
+STEPS, EPISODES = 5_000, 20
+GRID = np.linspace(0.0, 1.5, 31)
+RESULTS = Path(__file__).parent / "results"
+PARTS = RESULTS / "critic_direction"
+
+
+def targets() -> dict[str, LQRPolicy]:
+    task = TASKS[DOUBLE_PENDULUM]
+    return {"rail-aware LQR": LQRPolicy(IDP_RAIL_AWARE.controller(task.true_psi), -1, 1, "tanh"),
+            "exact-ψ LQR": LQRPolicy(task.controller(task.true_psi), -1, 1, "tanh")}
+
+
+def rollout(act, env, start: int) -> tuple[list[np.ndarray], bool]:
+    """The observations of one deterministic episode from `start`, and whether it stayed up to the end."""
+    obs, _ = env.reset(seed=start)
+    states, done, fell = [], False, False
+    while not done:
+        states.append(obs)
+        obs, _, terminated, truncated, _ = env.step(act(obs))
+        done, fell = terminated or truncated, fell or terminated
+    return states, not fell
+
+
+def critic_of(agent):
+    if type(agent).__name__ == "SAC":
+        return lambda o, a: torch.min(agent.q1(o, a), agent.q2(o, a))
+    return agent.q1
+
+
+def measure(job) -> list[dict]:
+    torch.set_num_threads(1)
+    short = dataclasses.replace(job, steps=STEPS)
+    env, eval_env, agent, psi = start_training(short)
+    log = train_off_policy(agent, env, eval_env, STEPS, seed=short.seed, eval_every=short.eval_every,
+                           eval_episodes=short.eval_episodes, psi=psi, progress=False)
+    stored = load_log(job, runs_folder(DATA))
+    ours, theirs = (frame[frame["kind"] == "eval"].set_index("step")["return"] for frame in (log, stored))
+    same_as_stored = bool(np.allclose(ours.values, theirs.loc[ours.index].values, rtol=1e-6))
+    actor, critic = agent.actor, critic_of(agent)
+    limit = actor.act_limit
+    pre_tanh = lambda action: torch.atanh((action / limit).clamp(-1 + 1e-6, 1 - 1e-6))
+    starts = seeding.episode_seeds(seeding.EVALUATION, job.seed, EPISODES)
+    act = lambda obs: agent.act(obs, deterministic=True)
+    visited, balanced = [], []
+    for start in starts:
+        states, up = rollout(act, eval_env, start)
+        visited += states
+        balanced.append(up)
+    o = torch.as_tensor(np.array(visited), dtype=torch.float32)
+    recipe = actor.recipe
+    unit = float(actor.recipe_unit) / recipe.exploration_reference if recipe.residual_in_exploration_units else 1.0
+    with torch.no_grad():
+        a = torch.as_tensor(np.array([act(x) for x in visited]), dtype=torch.float32)
+        mean = pre_tanh(a)
+        residual = actor.residual(o)
+        slope = 1 - torch.tanh(actor._unbounded_prior_mean(o).float()).pow(2) if recipe.linear_region else torch.ones_like(a)
+        scale = critic(o, a).abs().mean()
+    a_req = a.clone().requires_grad_(True)
+    gradient = torch.autograd.grad(critic(o, a_req).sum(), a_req)[0]
+    rows = []
+    for name, target in targets().items():
+        target_balanced = [rollout(target, eval_env, start)[1] for start in starts]
+        with torch.no_grad():
+            a_star = torch.as_tensor(np.array([target(x) for x in visited]), dtype=torch.float32)
+            d = a_star - a
+            values, losses = [], []
+            for t in GRID:
+                a_t = a + t * d
+                residual_t = residual + pre_tanh(a_t) - mean  # the δu that would make the actor act a_t
+                q = critic(o, a_t).mean()
+                values.append(float(q))
+                penalty = scale * recipe.residual_penalty / unit**2 * (slope * residual_t.pow(2)).mean()
+                losses.append(float(-q + penalty))
+        agree = ((torch.sign(gradient) == torch.sign(d)).float() * d.abs()).sum() / d.abs().sum()
+        rows.append({"algo": job.name, "seed": job.seed, "steps": STEPS, "same_as_stored": same_as_stored,
+                     "target": name, "states": len(visited), "sigma_fraction": unit * recipe.exploration_reference,
+                     "move_rms_over_sigma": float(d.pow(2).mean().sqrt()) / (unit * limit),
+                     "critic_gain": (values[int(np.argmin(np.abs(GRID - 1)))] - values[0]) / float(scale),
+                     "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
+                     "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
+                     "target_balanced": float(np.mean(target_balanced))})
+    env.close()
+    eval_env.close()
+    return rows
+
+
+def part_path(job) -> Path:
+    return PARTS / f"{job.name}-seed{job.seed}.csv"
+
+
+def run_and_store(job) -> Path:
+    path = part_path(job)
+    pd.DataFrame(measure(job)).to_csv(path, index=False, float_format="%.6g")
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    jobs = [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
+    PARTS.mkdir(parents=True, exist_ok=True)
+    todo = [job for job in jobs if not part_path(job).exists()]
+    with ProcessPoolExecutor(args.workers) as pool:
+        for path in pool.map(run_and_store, todo):
+            print("done", path.name, flush=True)
+    table = pd.concat([pd.read_csv(part_path(job)) for job in jobs], ignore_index=True)
+    table.to_csv(RESULTS / "critic_direction.csv", index=False, float_format="%.6g")
+    print(table.groupby(["algo", "target"])[["critic_gain", "t_critic", "t_recipe", "sign_agreement",
+                                             "actor_balanced", "target_balanced", "move_rms_over_sigma"]]
+          .median().round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()
