@@ -17,6 +17,7 @@ with the critic the actor loss uses (TD3: Q1; SAC: min(Q1, Q2)) it records
 * ``move_rms_over_sigma``: the rms of a* − a in units of the run's calibrated σ (the scale of the replay data's
   spread around the prior);
 * ``critic_gain``: mean Q(s, a*) − mean Q(s, a), over the states' mean |Q| (the recipe's scale s);
+* ``penalty_gain``: the recipe's δu penalty at a* minus at a, over the same scale (the price of the move);
 * ``t_critic``: the t in the grid where the critic's mean is highest (0: the critic prefers the actor's action);
 * ``t_recipe``: the t where the recipe's actor loss −mean Q + s·β/f²·mean(slope·δu_t²) is lowest, δu_t the residual
   that makes the actor act a_t and the δu penalty as :meth:`~pkpaper.recipe.RecipeHooks.regularizer` forms it (β, f,
@@ -108,13 +109,13 @@ def measure(job) -> list[dict]:
         scale = critic(o, a).abs().mean()
     a_req = a.clone().requires_grad_(True)
     gradient = torch.autograd.grad(critic(o, a_req).sum(), a_req)[0]
-    rows = []
+    rows, at_target = [], int(np.argmin(np.abs(GRID - 1)))
     for name, target in targets().items():
         target_balanced = [rollout(target, eval_env, start)[1] for start in starts]
         with torch.no_grad():
             a_star = torch.as_tensor(np.array([target(x) for x in visited]), dtype=torch.float32)
             d = a_star - a
-            values, losses = [], []
+            values, losses, penalties = [], [], []
             for t in GRID:
                 a_t = a + t * d
                 residual_t = residual + pre_tanh(a_t) - mean  # the δu that would make the actor act a_t
@@ -122,11 +123,13 @@ def measure(job) -> list[dict]:
                 values.append(float(q))
                 penalty = scale * recipe.residual_penalty / unit**2 * (slope * residual_t.pow(2)).mean()
                 losses.append(float(-q + penalty))
+                penalties.append(float(penalty))
         agree = ((torch.sign(gradient) == torch.sign(d)).float() * d.abs()).sum() / d.abs().sum()
         rows.append({"algo": job.name, "seed": job.seed, "steps": STEPS, "same_as_stored": same_as_stored,
                      "target": name, "states": len(visited), "sigma_fraction": unit * recipe.exploration_reference,
                      "move_rms_over_sigma": float(d.pow(2).mean().sqrt()) / (unit * limit),
-                     "critic_gain": (values[int(np.argmin(np.abs(GRID - 1)))] - values[0]) / float(scale),
+                     "critic_gain": (values[at_target] - values[0]) / float(scale),
+                     "penalty_gain": (penalties[at_target] - penalties[0]) / float(scale),
                      "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
                      "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
                      "target_balanced": float(np.mean(target_balanced))})
@@ -157,7 +160,7 @@ def main() -> None:
             print("done", path.name, flush=True)
     table = pd.concat([pd.read_csv(part_path(job)) for job in jobs], ignore_index=True)
     table.to_csv(RESULTS / "critic_direction.csv", index=False, float_format="%.6g")
-    print(table.groupby(["algo", "target"])[["critic_gain", "t_critic", "t_recipe", "sign_agreement",
+    print(table.groupby(["algo", "target"])[["critic_gain", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
                                              "actor_balanced", "target_balanced", "move_rms_over_sigma"]]
           .median().round(3).to_string())
 
