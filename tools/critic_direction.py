@@ -7,8 +7,9 @@ steps in which the claim asks for an improvement, values the move toward that co
 recipe's actor loss would let the actor make it.
 
 For seeds 0–4 of the Fig. 3b PK-SAC and PK-TD3 jobs with the recipe (:mod:`pkpaper.experiments.idp_curves`),
-it retrains the job for :data:`STEPS` steps (the same seeding, calibration and updates as the stored run's first
-:data:`STEPS` steps; the script checks its evaluations against the stored log), then rolls the trained actor
+it retrains the job for each budget of :data:`STEPS` (5 000: where the claims table asks for an improvement;
+20 000: the run's end), with the same seeding, calibration and updates as the stored run's first steps (the script
+checks its evaluations against the stored log), then rolls the trained actor
 out, deterministic, from :data:`EPISODES` of the run's evaluation starts and on the states it visits compares
 the actor's action a(s) with the target controller's a*(s) (the rail-aware LQR and the exact-ψ LQR, squashed by
 tanh as a PK actor applies its prior). Along the line of actions a_t(s) = a(s) + t·(a*(s) − a(s)), t ∈ :data:`GRID`,
@@ -50,7 +51,7 @@ from pkpaper.paths import DATA, runs_folder
 from pkpaper.runner import load_log, start_training
 from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 
-STEPS, EPISODES = 5_000, 20
+STEPS, EPISODES = (5_000, 20_000), 20
 GRID = np.linspace(0.0, 1.5, 31)
 RESULTS = Path(__file__).parent / "results"
 PARTS = RESULTS / "critic_direction"
@@ -79,11 +80,11 @@ def critic_of(agent):
     return agent.q1
 
 
-def measure(job) -> list[dict]:
+def measure(job, steps: int) -> list[dict]:
     torch.set_num_threads(1)
-    short = dataclasses.replace(job, steps=STEPS)
+    short = dataclasses.replace(job, steps=steps)
     env, eval_env, agent, psi = start_training(short)
-    log = train_off_policy(agent, env, eval_env, STEPS, seed=short.seed, eval_every=short.eval_every,
+    log = train_off_policy(agent, env, eval_env, steps, seed=short.seed, eval_every=short.eval_every,
                            eval_episodes=short.eval_episodes, psi=psi, progress=False)
     stored = load_log(job, runs_folder(DATA))
     ours, theirs = (frame[frame["kind"] == "eval"].set_index("step")["return"] for frame in (log, stored))
@@ -125,7 +126,7 @@ def measure(job) -> list[dict]:
                 losses.append(float(-q + penalty))
                 penalties.append(float(penalty))
         agree = ((torch.sign(gradient) == torch.sign(d)).float() * d.abs()).sum() / d.abs().sum()
-        rows.append({"algo": job.name, "seed": job.seed, "steps": STEPS, "same_as_stored": same_as_stored,
+        rows.append({"algo": job.name, "seed": job.seed, "steps": steps, "same_as_stored": same_as_stored,
                      "target": name, "states": len(visited), "sigma_fraction": unit * recipe.exploration_reference,
                      "move_rms_over_sigma": float(d.pow(2).mean().sqrt()) / (unit * limit),
                      "critic_gain": (values[at_target] - values[0]) / float(scale),
@@ -138,29 +139,31 @@ def measure(job) -> list[dict]:
     return rows
 
 
-def part_path(job) -> Path:
-    return PARTS / f"{job.name}-seed{job.seed}.csv"
+def part_path(job, steps: int) -> Path:
+    return PARTS / f"{job.name}-seed{job.seed}-steps{steps}.csv"
 
 
-def run_and_store(job) -> Path:
-    path = part_path(job)
-    pd.DataFrame(measure(job)).to_csv(path, index=False, float_format="%.6g")
+def run_and_store(job_and_steps) -> Path:
+    path = part_path(*job_and_steps)
+    pd.DataFrame(measure(*job_and_steps)).to_csv(path, index=False, float_format="%.6g")
     return path
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="training budgets to measure after")
     args = parser.parse_args()
-    jobs = [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
+    jobs = [(job, steps) for steps in args.steps for job in idp_curves.jobs(False)
+            if job.algo in ("pk-sac", "pk-td3") and not job.variant]
     PARTS.mkdir(parents=True, exist_ok=True)
-    todo = [job for job in jobs if not part_path(job).exists()]
+    todo = [job for job in jobs if not part_path(*job).exists()]
     with ProcessPoolExecutor(args.workers) as pool:
         for path in pool.map(run_and_store, todo):
             print("done", path.name, flush=True)
-    table = pd.concat([pd.read_csv(part_path(job)) for job in jobs], ignore_index=True)
+    table = pd.concat([pd.read_csv(part_path(*job)) for job in jobs], ignore_index=True)
     table.to_csv(RESULTS / "critic_direction.csv", index=False, float_format="%.6g")
-    print(table.groupby(["algo", "target"])[["critic_gain", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
+    print(table.groupby(["steps", "algo", "target"])[["critic_gain", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
                                              "actor_balanced", "target_balanced", "move_rms_over_sigma"]]
           .median().round(3).to_string())
 
