@@ -26,9 +26,16 @@ with the critic the actor loss uses (TD3: Q1; SAC: min(Q1, Q2)) it records
 * ``sign_agreement``: the share of |a* − a| on states where ∂Q/∂a at the actor's action has the sign of a* − a;
 * the balance rates of the actor and of the target from the same starts (the gain the move would bring).
 
+Whether the move pays in small steps, as an actor that follows the critic's gradient would make it, is asked of the
+environment, not of the critic, by ``--line``: for each run's initial prior (step 0) and its stored final actor (the
+run's 20 000 steps), the policy a_t = a + t·(a* − a), t ∈ :data:`LINE`, from the same starts: the share balanced and
+the mean return. If they rise from t = 0 on, small steps toward a* pay and a critic that sees no gain along them is
+wrong; if they first fall, the improvement is not reachable by small steps along that line.
+
 Usage: ``PYTHONHASHSEED=0 python tools/critic_direction.py [--workers 2]``; each run's rows go to
 ``tools/results/critic_direction/`` as it finishes (a rerun skips those present), the table to
-``tools/results/critic_direction.csv``.
+``tools/results/critic_direction.csv``. ``--line`` (trains nothing; reads ``data/runs/``) writes
+``tools/results/critic_direction_line.csv``.
 """
 
 from __future__ import annotations
@@ -48,11 +55,12 @@ from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_curves
 from pkpaper.lqr import LQRPolicy
 from pkpaper.paths import DATA, runs_folder
-from pkpaper.runner import load_log, start_training
+from pkpaper.runner import build_agent, load_agent, load_log, start_training
 from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 
 STEPS, EPISODES = (5_000, 20_000), 20
 GRID = np.linspace(0.0, 1.5, 31)
+LINE = (0.0, 0.25, 0.5, 0.75, 1.0)
 RESULTS = Path(__file__).parent / "results"
 PARTS = RESULTS / "critic_direction"
 
@@ -139,6 +147,37 @@ def measure(job, steps: int) -> list[dict]:
     return rows
 
 
+def along_the_line(job) -> list[dict]:
+    """The policies a + t·(a* − a) of the run's initial prior and of its stored final actor, from the run's
+    evaluation starts: per actor, target and t in :data:`LINE`, the share balanced and the mean return."""
+    torch.set_num_threads(1)
+    env = job.make_env()
+    initial, _ = build_agent(job, env)
+    actors = {"initial prior": initial, "final actor": load_agent(job, runs_folder(DATA))}
+    starts = seeding.episode_seeds(seeding.EVALUATION, job.seed, EPISODES)
+    rows = []
+    for actor_name, agent in actors.items():
+        for target_name, target in targets().items():
+            for t in LINE:
+                def act(obs, t=t, target=target):
+                    a = agent.act(obs, deterministic=True)
+                    return (a + t * (target(obs) - a)).astype(np.float32)
+                returns, balanced = [], []
+                for start in starts:
+                    obs, _ = env.reset(seed=start)
+                    total, done, fell = 0.0, False, False
+                    while not done:
+                        obs, reward, terminated, truncated, _ = env.step(act(obs))
+                        total += float(reward)
+                        done, fell = terminated or truncated, fell or terminated
+                    returns.append(total)
+                    balanced.append(not fell)
+                rows.append({"algo": job.name, "seed": job.seed, "actor": actor_name, "target": target_name, "t": t,
+                             "balanced": float(np.mean(balanced)), "return_mean": float(np.mean(returns))})
+    env.close()
+    return rows
+
+
 def part_path(job, steps: int) -> Path:
     return PARTS / f"{job.name}-seed{job.seed}-steps{steps}.csv"
 
@@ -153,7 +192,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="training budgets to measure after")
+    parser.add_argument("--line", action="store_true", help="the policies between each actor and the targets instead")
     args = parser.parse_args()
+    if args.line:
+        runs = [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
+        with ProcessPoolExecutor(args.workers) as pool:
+            table = pd.DataFrame([row for rows in pool.map(along_the_line, runs) for row in rows])
+        table.to_csv(RESULTS / "critic_direction_line.csv", index=False, float_format="%.6g")
+        print(table.groupby(["actor", "algo", "target", "t"])[["balanced", "return_mean"]].median().round(3).to_string())
+        return
     jobs = [(job, steps) for steps in args.steps for job in idp_curves.jobs(False)
             if job.algo in ("pk-sac", "pk-td3") and not job.variant]
     PARTS.mkdir(parents=True, exist_ok=True)
