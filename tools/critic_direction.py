@@ -18,6 +18,8 @@ with the critic the actor loss uses (TD3: Q1; SAC: min(Q1, Q2)) it records
 * ``move_rms_over_sigma``: the rms of a* − a in units of the run's calibrated σ (the scale of the replay data's
   spread around the prior);
 * ``critic_gain``: mean Q(s, a*) − mean Q(s, a), over the states' mean |Q| (the recipe's scale s);
+* ``critic_gain_q1``, ``critic_gain_q2``: the same gain by each of the twin critics alone, trained on the same data
+  from different initial weights (where they disagree in sign, the gain lies within the critics' own spread);
 * ``penalty_gain``: the recipe's δu penalty at a* minus at a, over the same scale (the price of the move);
 * ``t_critic``: the t in the grid where the critic's mean is highest (0: the critic prefers the actor's action);
 * ``t_recipe``: the t where the recipe's actor loss −mean Q + s·β/f²·mean(slope·δu_t²) is lowest, δu_t the residual
@@ -125,6 +127,8 @@ def measure(job, steps: int) -> list[dict]:
             a_star = torch.as_tensor(np.array([target(x) for x in visited]), dtype=torch.float32)
             d = a_star - a
             values, losses, penalties = [], [], []
+            twins = {name: float(q(o, a_star).mean() - q(o, a).mean()) / float(scale) for name, q in
+                     (("q1", agent.q1), ("q2", agent.q2))}
             for t in GRID:
                 a_t = a + t * d
                 residual_t = residual + pre_tanh(a_t) - mean  # the δu that would make the actor act a_t
@@ -139,6 +143,7 @@ def measure(job, steps: int) -> list[dict]:
                      "move_rms_over_sigma": float(d.pow(2).mean().sqrt()) / (unit * limit),
                      "critic_gain": (values[at_target] - values[0]) / float(scale),
                      "penalty_gain": (penalties[at_target] - penalties[0]) / float(scale),
+                     "critic_gain_q1": twins["q1"], "critic_gain_q2": twins["q2"],
                      "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
                      "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
                      "target_balanced": float(np.mean(target_balanced))})
