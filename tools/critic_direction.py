@@ -34,9 +34,17 @@ run's 20 000 steps), the policy a_t = a + t·(a* − a), t ∈ :data:`LINE`, fro
 the mean return. If they rise from t = 0 on, small steps toward a* pay and a critic that sees no gain along them is
 wrong; if they first fall, the improvement is not reachable by small steps along that line.
 
+Whether the critic sees the move when its data hold more falls is asked by ``--variant horizon``
+(:data:`VARIANTS`): the same jobs with their training episodes cut at the discount's horizon
+(:attr:`~pkpaper.agents.off_policy.OffPolicyConfig.cut_at_horizon`), which in the recipe refinement's runs gave the
+double pendulum's agents more falls by 5 000 steps (docs/results.md counts them). Question, stated before its runs:
+does the critic then value the move above the actor's action in most runs at both budgets, where with the full episodes
+(``results/critic_direction.csv``) it did not at 20 000 steps? Reading: if yes, the falls the data lack are what the
+critic misses; if not, more falls alone do not give it the direction.
+
 Usage: ``PYTHONHASHSEED=0 python tools/critic_direction.py [--workers 2]``; each run's rows go to
 ``tools/results/critic_direction/`` as it finishes (a rerun skips those present), the table to
-``tools/results/critic_direction.csv``. ``--line`` (trains nothing; reads ``data/runs/``) writes
+``tools/results/critic_direction.csv`` (with ``--variant``, under the variant's name). ``--line`` (trains nothing; reads ``data/runs/``) writes
 ``tools/results/critic_direction_line.csv``.
 """
 
@@ -63,6 +71,8 @@ from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 STEPS, EPISODES = (5_000, 20_000), 20
 GRID = np.linspace(0.0, 1.5, 31)
 LINE = (0.0, 0.25, 0.5, 0.75, 1.0)
+VARIANTS = {"horizon": {"cut_at_horizon": True}}
+"""``--variant`` name → the settings its jobs train with (its rows in ``results/critic_direction/<name>/``)."""
 RESULTS = Path(__file__).parent / "results"
 PARTS = RESULTS / "critic_direction"
 
@@ -96,9 +106,11 @@ def measure(job, steps: int) -> list[dict]:
     env, eval_env, agent, psi = start_training(short)
     log = train_off_policy(agent, env, eval_env, steps, seed=short.seed, eval_every=short.eval_every,
                            eval_episodes=short.eval_episodes, psi=psi, progress=False)
-    stored = load_log(job, runs_folder(DATA))
-    ours, theirs = (frame[frame["kind"] == "eval"].set_index("step")["return"] for frame in (log, stored))
-    same_as_stored = bool(np.allclose(ours.values, theirs.loc[ours.index].values, rtol=1e-6))
+    same_as_stored = None  # a job with other settings than the stored run's has no log to match
+    if not job.variant:
+        stored = load_log(job, runs_folder(DATA))
+        ours, theirs = (frame[frame["kind"] == "eval"].set_index("step")["return"] for frame in (log, stored))
+        same_as_stored = bool(np.allclose(ours.values, theirs.loc[ours.index].values, rtol=1e-6))
     actor, critic = agent.actor, critic_of(agent)
     limit = actor.act_limit
     pre_tanh = lambda action: torch.atanh((action / limit).clamp(-1 + 1e-6, 1 - 1e-6))
@@ -184,7 +196,7 @@ def along_the_line(job) -> list[dict]:
 
 
 def part_path(job, steps: int) -> Path:
-    return PARTS / f"{job.name}-seed{job.seed}-steps{steps}.csv"
+    return PARTS / job.variant / f"{job.algo}-seed{job.seed}-steps{steps}.csv"
 
 
 def run_and_store(job_and_steps) -> Path:
@@ -198,6 +210,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="training budgets to measure after")
     parser.add_argument("--line", action="store_true", help="the policies between each actor and the targets instead")
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default="", help="train the jobs with these settings")
     args = parser.parse_args()
     if args.line:
         runs = [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
@@ -206,15 +219,16 @@ def main() -> None:
         table.to_csv(RESULTS / "critic_direction_line.csv", index=False, float_format="%.6g")
         print(table.groupby(["actor", "algo", "target", "t"])[["balanced", "return_mean"]].median().round(3).to_string())
         return
-    jobs = [(job, steps) for steps in args.steps for job in idp_curves.jobs(False)
-            if job.algo in ("pk-sac", "pk-td3") and not job.variant]
-    PARTS.mkdir(parents=True, exist_ok=True)
+    jobs = [(dataclasses.replace(job, config={**job.config, **VARIANTS.get(args.variant, {})},
+                                variant=args.variant), steps)
+            for steps in args.steps for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
+    (PARTS / args.variant).mkdir(parents=True, exist_ok=True)
     todo = [job for job in jobs if not part_path(*job).exists()]
     with ProcessPoolExecutor(args.workers) as pool:
         for path in pool.map(run_and_store, todo):
             print("done", path.name, flush=True)
     table = pd.concat([pd.read_csv(part_path(*job)) for job in jobs], ignore_index=True)
-    table.to_csv(RESULTS / "critic_direction.csv", index=False, float_format="%.6g")
+    table.to_csv(RESULTS / f"critic_direction{'_' + args.variant if args.variant else ''}.csv", index=False, float_format="%.6g")
     print(table.groupby(["steps", "algo", "target"])[["critic_gain", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
                                              "actor_balanced", "target_balanced", "move_rms_over_sigma"]]
           .median().round(3).to_string())
