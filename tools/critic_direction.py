@@ -60,6 +60,7 @@ import pandas as pd
 import torch
 
 from pkpaper import seeding
+from pkpaper.agents.common import evaluate_policy
 from pkpaper.agents.off_policy import train_off_policy
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_curves
@@ -75,6 +76,11 @@ VARIANTS = {"horizon": {"cut_at_horizon": True}}
 """``--variant`` name → the settings its jobs train with (its rows in ``results/critic_direction/<name>/``)."""
 RESULTS = Path(__file__).parent / "results"
 PARTS = RESULTS / "critic_direction"
+
+
+def recipe_jobs() -> list:
+    """The Fig. 3b PK-SAC and PK-TD3 jobs with the recipe."""
+    return [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
 
 
 def targets() -> dict[str, LQRPolicy]:
@@ -134,12 +140,12 @@ def measure(job, steps: int) -> list[dict]:
     gradient = torch.autograd.grad(critic(o, a_req).sum(), a_req)[0]
     rows, at_target = [], int(np.argmin(np.abs(GRID - 1)))
     for name, target in targets().items():
-        target_balanced = [rollout(target, eval_env, start)[1] for start in starts]
+        target_balanced = evaluate_policy(target, eval_env, EPISODES, starts.start)["completed"]
         with torch.no_grad():
             a_star = torch.as_tensor(np.array([target(x) for x in visited]), dtype=torch.float32)
             d = a_star - a
             values, losses, penalties = [], [], []
-            twins = {name: float(q(o, a_star).mean() - q(o, a).mean()) / float(scale) for name, q in
+            twins = {twin: float(q(o, a_star).mean() - q(o, a).mean()) / float(scale) for twin, q in
                      (("q1", agent.q1), ("q2", agent.q2))}
             for t in GRID:
                 a_t = a + t * d
@@ -158,7 +164,7 @@ def measure(job, steps: int) -> list[dict]:
                      "critic_gain_q1": twins["q1"], "critic_gain_q2": twins["q2"],
                      "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
                      "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
-                     "target_balanced": float(np.mean(target_balanced))})
+                     "target_balanced": target_balanced})
     env.close()
     eval_env.close()
     return rows
@@ -179,18 +185,9 @@ def along_the_line(job) -> list[dict]:
                 def act(obs, t=t, target=target):
                     a = agent.act(obs, deterministic=True)
                     return (a + t * (target(obs) - a)).astype(np.float32)
-                returns, balanced = [], []
-                for start in starts:
-                    obs, _ = env.reset(seed=start)
-                    total, done, fell = 0.0, False, False
-                    while not done:
-                        obs, reward, terminated, truncated, _ = env.step(act(obs))
-                        total += float(reward)
-                        done, fell = terminated or truncated, fell or terminated
-                    returns.append(total)
-                    balanced.append(not fell)
+                episodes = evaluate_policy(act, env, EPISODES, starts.start)
                 rows.append({"algo": job.name, "seed": job.seed, "actor": actor_name, "target": target_name, "t": t,
-                             "balanced": float(np.mean(balanced)), "return_mean": float(np.mean(returns))})
+                             "balanced": episodes["completed"], "return_mean": episodes["return"]})
     env.close()
     return rows
 
@@ -213,15 +210,14 @@ def main() -> None:
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="", help="train the jobs with these settings")
     args = parser.parse_args()
     if args.line:
-        runs = [job for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
         with ProcessPoolExecutor(args.workers) as pool:
-            table = pd.DataFrame([row for rows in pool.map(along_the_line, runs) for row in rows])
+            table = pd.DataFrame([row for rows in pool.map(along_the_line, recipe_jobs()) for row in rows])
         table.to_csv(RESULTS / "critic_direction_line.csv", index=False, float_format="%.6g")
         print(table.groupby(["actor", "algo", "target", "t"])[["balanced", "return_mean"]].median().round(3).to_string())
         return
     jobs = [(dataclasses.replace(job, config={**job.config, **VARIANTS.get(args.variant, {})},
                                 variant=args.variant), steps)
-            for steps in args.steps for job in idp_curves.jobs(False) if job.algo in ("pk-sac", "pk-td3") and not job.variant]
+            for steps in args.steps for job in recipe_jobs()]
     (PARTS / args.variant).mkdir(parents=True, exist_ok=True)
     todo = [job for job in jobs if not part_path(*job).exists()]
     with ProcessPoolExecutor(args.workers) as pool:
