@@ -25,6 +25,20 @@ with the critic the actor loss uses (TD3: Q1; SAC: min(Q1, Q2)) it records
 * ``t_recipe``: the t where the recipe's actor loss −mean Q + s·β/f²·mean(slope·δu_t²) is lowest, δu_t the residual
   that makes the actor act a_t and the δu penalty as :meth:`~pkpaper.recipe.RecipeHooks.regularizer` forms it (β, f,
   the prior's slope; SAC's entropy term and the ψ penalty, which the line does not change, left out);
+* ``critic_gain_discounted``: the critic's gain with each state weighted by γ^k, k its step in its episode (the
+  discounted state weighting of the policy-gradient theorem, where ``critic_gain`` weighs every visited state alike),
+  over the same scale; question, stated before its runs: is it positive in most runs where ``critic_gain`` is not?
+  Reading: if yes, the critic is right on the early states where the move pays, and its verdict against the move
+  comes from the weighting of the states (see ``--line``'s third reading);
+* ``critic_gain_falling``, ``penalty_gain_falling``: the critic's gain and the penalty's price on the states of the
+  actor's episodes that fall only (empty where none falls), where ``--line`` finds the move paying; question, stated
+  before its runs (5 000 steps, after the other columns had been measured): is the critic's gain there positive in
+  most runs, and above the penalty's price? Reading: if it is positive in most runs where ``critic_gain`` is not, the
+  critic sees the move where it pays and the states of the balanced episodes, where it does not, outweigh them; if
+  not, the critic misjudges the move on the very states where it pays. The same with ``--variant horizon`` (5 000
+  steps, asked after the rows without it): is it positive in at least 8 of the 10 runs? Reading: if yes, more falls in
+  the data let the critic see the move where it pays, and what stops the actor there is the penalty's price; if not,
+  more falls alone do not give it that either;
 * ``sign_agreement``: the share of |a* − a| on states where ∂Q/∂a at the actor's action has the sign of a* − a;
 * the balance rates of the actor and of the target from the same starts (the gain the move would bring).
 
@@ -33,6 +47,29 @@ environment, not of the critic, by ``--line``: for each run's initial prior (ste
 run's 20 000 steps), the policy a_t = a + t·(a* − a), t ∈ :data:`LINE`, from the same starts: the share balanced and
 the mean return. If they rise from t = 0 on, small steps toward a* pay and a critic that sees no gain along them is
 wrong; if they first fall, the improvement is not reachable by small steps along that line.
+
+Whether the move pays in the objective the critic estimates, the γ-discounted return, or only in the undiscounted
+return the evaluations count, is asked by the same ``--line`` rollouts (asked after the runs above had shown the
+critic's sign, and after the horizon variant below): for each policy a_t also the mean γ-discounted return from the start
+(``discounted_from_start``, the objective whose gradient the policy-gradient theorem gives), the mean over every state
+the policy visits of its γ-discounted return-to-go (``discounted_over_visits``, the values a critic trained on that
+policy's data estimates, on average), with γ the job's, and the median step at which its falls happen
+(``fall_step_median``). Question: from t = 0 to t = ¼ (the first small step an actor following the critic's gradient
+would take), does each discounted column rise in most (actor, run) pairs, as the undiscounted return does? Reading,
+by the rail-aware target's 20 pairs:
+
+* both rise in at least 15: the move pays in the critic's own objective, on the states its data hold, and the critic
+  misjudges it;
+* both fall in at least 15: the critic's sign is right for its objective and the improvement lies beyond the
+  discount's horizon;
+* the value from the start rises and the value over the visits falls in at least 15: the move pays on the early states
+  of the episodes that fall and costs on the many states of the balanced ones, so a critic right about its objective,
+  whose actor loss weighs every replayed state alike (not by γ^k, as the policy-gradient theorem weighs them), is
+  asked to trade a gain on few states for a cost on many (``critic_gain_discounted`` below asks the critic itself);
+* otherwise, none of these readings is supported.
+
+The first two readings were stated before these columns were computed; the third was added after a trial of three
+episodes of seed 0's PK-SAC showed its pattern, before the measured runs.
 
 Whether the critic sees the move when its data hold more falls is asked by ``--variant horizon``
 (:data:`VARIANTS`): the same jobs with their training episodes cut at the discount's horizon
@@ -89,15 +126,25 @@ def targets() -> dict[str, LQRPolicy]:
             "exact-ψ LQR": LQRPolicy(task.controller(task.true_psi), -1, 1, "tanh")}
 
 
-def rollout(act, env, start: int) -> tuple[list[np.ndarray], bool]:
-    """The observations of one deterministic episode from `start`, and whether it stayed up to the end."""
+def rollout(act, env, start: int) -> tuple[list[np.ndarray], np.ndarray, bool]:
+    """The observations and rewards of one deterministic episode from `start`, and whether it stayed up to the end."""
     obs, _ = env.reset(seed=start)
-    states, done, fell = [], False, False
+    states, rewards, done, fell = [], [], False, False
     while not done:
         states.append(obs)
-        obs, _, terminated, truncated, _ = env.step(act(obs))
+        obs, reward, terminated, truncated, _ = env.step(act(obs))
+        rewards.append(reward)
         done, fell = terminated or truncated, fell or terminated
-    return states, not fell
+    return states, np.array(rewards), not fell
+
+
+def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """Each step's γ-discounted return to the episode's end."""
+    values, value = np.empty(len(rewards)), 0.0
+    for k in reversed(range(len(rewards))):
+        value = rewards[k] + gamma * value
+        values[k] = value
+    return values
 
 
 def critic_of(agent):
@@ -122,12 +169,16 @@ def measure(job, steps: int) -> list[dict]:
     pre_tanh = lambda action: torch.atanh((action / limit).clamp(-1 + 1e-6, 1 - 1e-6))
     starts = seeding.episode_seeds(seeding.EVALUATION, job.seed, EPISODES)
     act = lambda obs: agent.act(obs, deterministic=True)
-    visited, balanced = [], []
+    visited, balanced, discounting, falling = [], [], [], []
     for start in starts:
-        states, up = rollout(act, eval_env, start)
+        states, _, up = rollout(act, eval_env, start)
         visited += states
         balanced.append(up)
+        discounting.append(agent.config.gamma ** np.arange(len(states)))
+        falling.append(np.full(len(states), not up))
     o = torch.as_tensor(np.array(visited), dtype=torch.float32)
+    weight = torch.as_tensor(np.concatenate(discounting), dtype=torch.float32)
+    fell = torch.as_tensor(np.concatenate(falling))
     recipe = actor.recipe
     unit = float(actor.recipe_unit) / recipe.exploration_reference if recipe.residual_in_exploration_units else 1.0
     with torch.no_grad():
@@ -145,14 +196,19 @@ def measure(job, steps: int) -> list[dict]:
             a_star = torch.as_tensor(np.array([target(x) for x in visited]), dtype=torch.float32)
             d = a_star - a
             values, losses, penalties = [], [], []
+            gain_per_state = critic(o, a_star) - critic(o, a)
+            discounted_gain = float((weight * gain_per_state).sum() / weight.sum())
+            def penalty_per_state(a_t):
+                residual_t = residual + pre_tanh(a_t) - mean  # the δu that would make the actor act a_t
+                return scale * recipe.residual_penalty / unit**2 * (slope * residual_t.pow(2)).mean(-1)
+            falling_price = (penalty_per_state(a_star) - penalty_per_state(a))[fell]
             twins = {twin: float(q(o, a_star).mean() - q(o, a).mean()) / float(scale) for twin, q in
                      (("q1", agent.q1), ("q2", agent.q2))}
             for t in GRID:
                 a_t = a + t * d
-                residual_t = residual + pre_tanh(a_t) - mean  # the δu that would make the actor act a_t
                 q = critic(o, a_t).mean()
                 values.append(float(q))
-                penalty = scale * recipe.residual_penalty / unit**2 * (slope * residual_t.pow(2)).mean()
+                penalty = penalty_per_state(a_t).mean()
                 losses.append(float(-q + penalty))
                 penalties.append(float(penalty))
         agree = ((torch.sign(gradient) == torch.sign(d)).float() * d.abs()).sum() / d.abs().sum()
@@ -161,6 +217,9 @@ def measure(job, steps: int) -> list[dict]:
                      "move_rms_over_sigma": float(d.pow(2).mean().sqrt()) / (unit * limit),
                      "critic_gain": (values[at_target] - values[0]) / float(scale),
                      "penalty_gain": (penalties[at_target] - penalties[0]) / float(scale),
+                     "critic_gain_discounted": discounted_gain / float(scale),
+                     "critic_gain_falling": float(gain_per_state[fell].mean() / scale) if fell.any() else np.nan,
+                     "penalty_gain_falling": float(falling_price.mean() / scale) if fell.any() else np.nan,
                      "critic_gain_q1": twins["q1"], "critic_gain_q2": twins["q2"],
                      "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
                      "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
@@ -172,7 +231,8 @@ def measure(job, steps: int) -> list[dict]:
 
 def along_the_line(job) -> list[dict]:
     """The policies a + t·(a* − a) of the run's initial prior and of its stored final actor, from the run's
-    evaluation starts: per actor, target and t in :data:`LINE`, the share balanced and the mean return."""
+    evaluation starts: per actor, target and t in :data:`LINE`, the share balanced, the mean return, the mean
+    discounted return from the start and over the visited states, and the median step of the falls."""
     torch.set_num_threads(1)
     env = job.make_env()
     initial, _ = build_agent(job, env)
@@ -185,9 +245,15 @@ def along_the_line(job) -> list[dict]:
                 def act(obs, t=t, target=target):
                     a = agent.act(obs, deterministic=True)
                     return (a + t * (target(obs) - a)).astype(np.float32)
-                episodes = evaluate_policy(act, env, EPISODES, starts.start)
+                episodes = [rollout(act, env, start) for start in starts]
+                to_go = [returns_to_go(rewards, agent.config.gamma) for _, rewards, _ in episodes]
+                falls = [len(rewards) for _, rewards, up in episodes if not up]
                 rows.append({"algo": job.name, "seed": job.seed, "actor": actor_name, "target": target_name, "t": t,
-                             "balanced": episodes["completed"], "return_mean": episodes["return"]})
+                             "balanced": np.mean([up for *_, up in episodes]),
+                             "return_mean": np.mean([rewards.sum() for _, rewards, _ in episodes]),
+                             "discounted_from_start": np.mean([values[0] for values in to_go]),
+                             "discounted_over_visits": np.concatenate(to_go).mean(),
+                             "fall_step_median": np.median(falls) if falls else np.nan})
     env.close()
     return rows
 
@@ -213,7 +279,13 @@ def main() -> None:
         with ProcessPoolExecutor(args.workers) as pool:
             table = pd.DataFrame([row for rows in pool.map(along_the_line, recipe_jobs()) for row in rows])
         table.to_csv(RESULTS / "critic_direction_line.csv", index=False, float_format="%.6g")
-        print(table.groupby(["actor", "algo", "target", "t"])[["balanced", "return_mean"]].median().round(3).to_string())
+        columns = ["balanced", "return_mean", "discounted_from_start", "discounted_over_visits", "fall_step_median"]
+        print(table.groupby(["actor", "algo", "target", "t"])[columns].median().round(3).to_string())
+        first_step = table[table["t"].isin([0.0, 0.25])].pivot_table(index=["target", "actor", "algo", "seed"], columns="t",
+                                                                    values=columns[1:4])
+        rises = {column: (first_step[(column, 0.25)] > first_step[(column, 0.0)]).groupby("target").sum()
+                 for column in columns[1:4]}
+        print("pairs (of 20) in which the column rises from t = 0 to ¼:\n" + pd.DataFrame(rises).to_string())
         return
     jobs = [(dataclasses.replace(job, config={**job.config, **VARIANTS.get(args.variant, {})},
                                 variant=args.variant), steps)
@@ -225,7 +297,7 @@ def main() -> None:
             print("done", path.name, flush=True)
     table = pd.concat([pd.read_csv(part_path(*job)) for job in jobs], ignore_index=True)
     table.to_csv(RESULTS / f"critic_direction{'_' + args.variant if args.variant else ''}.csv", index=False, float_format="%.6g")
-    print(table.groupby(["steps", "algo", "target"])[["critic_gain", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
+    print(table.groupby(["steps", "algo", "target"])[["critic_gain", "critic_gain_discounted", "penalty_gain", "t_critic", "t_recipe", "sign_agreement",
                                              "actor_balanced", "target_balanced", "move_rms_over_sigma"]]
           .median().round(3).to_string())
 
