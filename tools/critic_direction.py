@@ -79,15 +79,30 @@ does the critic then value the move above the actor's action in most runs at bot
 (``results/critic_direction.csv``) it did not at 20 000 steps? Reading: if yes, the falls the data lack are what the
 critic misses; if not, more falls alone do not give it the direction.
 
+Whether the critic misjudges the move for want of data on the move's actions is asked by ``--coverage`` (asked after
+every measurement above; question and reading stated before its runs): each job is retrained to
+:data:`COVERAGE_STEPS`, and a copy of its agent refits its critics alone, with the actor and ψ fixed, on new
+transitions from the training starts, in two arms: the actor's own exploring actions (``own``, the control: what a
+refit on fresh data of the same policy does), or those actions moved a share t of the way to the rail-aware LQR's,
+t = ¼, ½, ¾, 1 by episode (``move``: data on the move's actions; a diagnostic, since a* uses the true ψ and the
+rail-aware structure an agent does not know). Question: with the ``move`` arm's data, is the critic's gain toward the
+rail-aware LQR (``critic_gain``, and ``critic_gain_falling``) positive in at least 8 of the 10 runs, where with the
+``own`` arm's it is not? Reading: if yes, the critic misjudges the move for want of data on its actions, and a remedy
+is exploration along the moves a model suggests; if both arms' gains are positive in at least 8, the refit on fresh
+data alone changes the verdict and the arms do not separate coverage from it; if the ``move`` arm's is not, the critic
+misjudges the move even from data on its actions, and more coverage is not the remedy.
+
 Usage: ``PYTHONHASHSEED=0 python tools/critic_direction.py [--workers 2]``; each run's rows go to
 ``tools/results/critic_direction/`` as it finishes (a rerun skips those present), the table to
 ``tools/results/critic_direction.csv`` (with ``--variant``, under the variant's name). ``--line`` (trains nothing; reads ``data/runs/``) writes
-``tools/results/critic_direction_line.csv``.
+``tools/results/critic_direction_line.csv``; ``--coverage`` writes its per-run rows to
+``tools/results/critic_direction/coverage/`` and its table to ``tools/results/critic_direction_coverage.csv``.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -97,8 +112,10 @@ import pandas as pd
 import torch
 
 from pkpaper import seeding
+from pkpaper.agents import seed_everything
 from pkpaper.agents.common import evaluate_policy
 from pkpaper.agents.off_policy import train_off_policy
+from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_curves
 from pkpaper.lqr import LQRPolicy
@@ -109,6 +126,9 @@ from pkpaper.tasks import IDP_RAIL_AWARE, TASKS
 STEPS, EPISODES = (5_000, 20_000), 20
 GRID = np.linspace(0.0, 1.5, 31)
 LINE = (0.0, 0.25, 0.5, 0.75, 1.0)
+COVERAGE_STEPS, COVERAGE_TRANSITIONS, COVERAGE_UPDATES = 5_000, 5_000, 5_000
+"""``--coverage``: the training budget after which the critics are refitted, on how many new transitions, with how
+many updates (as many of each as the run's own first 5 000 steps hold at most)."""
 VARIANTS = {"horizon": {"cut_at_horizon": True}}
 """``--variant`` name → the settings its jobs train with (its rows in ``results/critic_direction/<name>/``)."""
 RESULTS = Path(__file__).parent / "results"
@@ -153,17 +173,32 @@ def critic_of(agent):
     return agent.q1
 
 
-def measure(job, steps: int) -> list[dict]:
+def trained(job, steps: int):
+    """`job` trained for `steps` as its stored run's first steps: its training and evaluation environments, its agent,
+    and whether its evaluations match the stored log's (``None`` for a job with other settings, which has none)."""
     torch.set_num_threads(1)
     short = dataclasses.replace(job, steps=steps)
     env, eval_env, agent, psi = start_training(short)
     log = train_off_policy(agent, env, eval_env, steps, seed=short.seed, eval_every=short.eval_every,
                            eval_episodes=short.eval_episodes, psi=psi, progress=False)
-    same_as_stored = None  # a job with other settings than the stored run's has no log to match
+    same_as_stored = None
     if not job.variant:
         stored = load_log(job, runs_folder(DATA))
         ours, theirs = (frame[frame["kind"] == "eval"].set_index("step")["return"] for frame in (log, stored))
         same_as_stored = bool(np.allclose(ours.values, theirs.loc[ours.index].values, rtol=1e-6))
+    return env, eval_env, agent, same_as_stored
+
+
+def measure(job, steps: int) -> list[dict]:
+    env, eval_env, agent, same_as_stored = trained(job, steps)
+    rows = measured(agent, eval_env, job, steps, same_as_stored)
+    env.close()
+    eval_env.close()
+    return rows
+
+
+def measured(agent, eval_env, job, steps: int, same_as_stored: bool | None) -> list[dict]:
+    """The rows of :func:`measure` for the trained `agent`, one per target."""
     actor, critic = agent.actor, critic_of(agent)
     limit = actor.act_limit
     pre_tanh = lambda action: torch.atanh((action / limit).clamp(-1 + 1e-6, 1 - 1e-6))
@@ -224,6 +259,49 @@ def measure(job, steps: int) -> list[dict]:
                      "t_critic": float(GRID[int(np.argmax(values))]), "t_recipe": float(GRID[int(np.argmin(losses))]),
                      "sign_agreement": float(agree), "actor_balanced": float(np.mean(balanced)),
                      "target_balanced": target_balanced})
+    return rows
+
+
+def refit_critics(agent, env, arm: str, seed: int) -> None:
+    """:data:`COVERAGE_UPDATES` critic-only updates of `agent` on :data:`COVERAGE_TRANSITIONS` new transitions of
+    `env` from the training starts :func:`~pkpaper.seeding.episode_seeds` gives the probes of run `seed`: the agent's
+    own exploring actions (arm ``"own"``) or, in each episode, the line's action a + t·(a* − a) at the episode's t
+    from :data:`LINE`'s nonzero values in turn, a the agent's exploring action and a* the rail-aware LQR's (arm
+    ``"move"``). The actor, ψ included, is left as it is (checked)."""
+    seed_everything(seed)
+    rng = np.random.default_rng(seed)
+    target, steps_of_t = targets()["rail-aware LQR"], [t for t in LINE if t > 0]
+    buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], COVERAGE_TRANSITIONS)
+    for episode, start in enumerate(seeding.episode_seeds(seeding.PROBES, seed, COVERAGE_TRANSITIONS)):
+        if buffer.size == COVERAGE_TRANSITIONS:
+            break
+        t = steps_of_t[episode % len(steps_of_t)] if arm == "move" else 0.0
+        obs, _ = env.reset(seed=start)
+        done = False
+        while not done and buffer.size < COVERAGE_TRANSITIONS:
+            a = agent.act(obs, deterministic=False)
+            action = (a + t * (target(obs) - a)).astype(np.float32)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            buffer.store(obs, action, reward, next_obs, terminated)
+            obs, done = next_obs, terminated or truncated
+    actor_before = {name: value.clone() for name, value in agent.actor.state_dict().items()}
+    agent.actor.recipe = dataclasses.replace(agent.actor.recipe, critic_warmup=agent.updates + COVERAGE_UPDATES + 1,
+                                             psi_fit=False)  # neither the actor's step nor ψ's fit
+    for _ in range(COVERAGE_UPDATES):
+        agent.update(buffer.sample(agent.config.batch_size, rng))
+    changed = [name for name, value in agent.actor.state_dict().items() if not torch.equal(value, actor_before[name])]
+    if changed:
+        raise RuntimeError(f"the critics' refit changed the actor's {changed}")
+
+
+def coverage(job) -> list[dict]:
+    """:func:`measure`'s rows after :data:`COVERAGE_STEPS` steps, for each arm of :func:`refit_critics` (column ``arm``)."""
+    env, eval_env, agent, same_as_stored = trained(job, COVERAGE_STEPS)
+    rows = []
+    for arm in ("own", "move"):
+        refit = copy.deepcopy(agent)
+        refit_critics(refit, env, arm, job.seed)
+        rows += [{**row, "arm": arm} for row in measured(refit, eval_env, job, COVERAGE_STEPS, same_as_stored)]
     env.close()
     eval_env.close()
     return rows
@@ -268,13 +346,35 @@ def run_and_store(job_and_steps) -> Path:
     return path
 
 
+def coverage_path(job) -> Path:
+    return PARTS / "coverage" / f"{job.algo}-seed{job.seed}.csv"
+
+
+def coverage_and_store(job) -> Path:
+    path = coverage_path(job)
+    pd.DataFrame(coverage(job)).to_csv(path, index=False, float_format="%.6g")
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="training budgets to measure after")
     parser.add_argument("--line", action="store_true", help="the policies between each actor and the targets instead")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="", help="train the jobs with these settings")
+    parser.add_argument("--coverage", action="store_true", help="refit the critics on data with and without the move")
     args = parser.parse_args()
+    if args.coverage:
+        (PARTS / "coverage").mkdir(parents=True, exist_ok=True)
+        todo = [job for job in recipe_jobs() if not coverage_path(job).exists()]
+        with ProcessPoolExecutor(args.workers) as pool:
+            for path in pool.map(coverage_and_store, todo):
+                print("done", path.name, flush=True)
+        table = pd.concat([pd.read_csv(coverage_path(job)) for job in recipe_jobs()], ignore_index=True)
+        table.to_csv(RESULTS / "critic_direction_coverage.csv", index=False, float_format="%.6g")
+        rail = table[table["target"] == "rail-aware LQR"]
+        print(rail.groupby("arm")[["critic_gain", "critic_gain_falling"]].agg(lambda gain: int((gain > 0).sum())))
+        return
     if args.line:
         with ProcessPoolExecutor(args.workers) as pool:
             table = pd.DataFrame([row for rows in pool.map(along_the_line, recipe_jobs()) for row in rows])
