@@ -79,6 +79,20 @@ does the critic then value the move above the actor's action in most runs at bot
 (``results/critic_direction.csv``) it did not at 20 000 steps? Reading: if yes, the falls the data lack are what the
 critic misses; if not, more falls alone do not give it the direction.
 
+Whether PK-TD3's critic misjudges the move because its targets average the critics over actions outside the data is
+asked by ``--variant target-noise`` (asked after every measurement above and after ``--coverage``; question and
+reading stated before its runs): the PK-TD3 jobs with TD3's target policy smoothing noise at 0.05 a_max, the calibrated
+σ of every double-pendulum run here (``sigma_fraction``), and its clip in Spinning Up's proportion (0.125 a_max),
+instead of Spinning Up's 0.2 a_max (clip 0.5), which the recipe leaves as it is while it sets the exploration noise to
+σ: the backup then evaluates actions about four σ from the actor's, outside the band the replay data span, where a
+constant offset of one σ already takes the prior to the ground (``benchmarks/offset_check.py``). Question: does the
+critic then value the move toward the rail-aware LQR (``critic_gain`` > 0) in at least 4 of the 5 runs at both budgets,
+as with the stock noise it does not (``results/critic_direction.csv``)? And, second, does the actor then balance more
+of the 20 starts than the same seed's stock run at 20 000 steps in at least 4 of the 5? Reading: if the first holds,
+the smoothing noise's reach outside the data is a cause of PK-TD3's critic's misjudgement (not of PK-SAC's, whose
+backup samples the actor's own σ); if the second holds too, scaling it to σ is a candidate for the recipe's next
+selection round; if neither, it is not what stops PK-TD3.
+
 Whether the critic misjudges the move for want of data on the move's actions is asked by ``--coverage`` (asked after
 every measurement above; question and reading stated before its runs): each job is retrained to
 :data:`COVERAGE_STEPS`, and a copy of its agent refits its critics alone, with the actor and ψ fixed, on new
@@ -129,8 +143,10 @@ LINE = (0.0, 0.25, 0.5, 0.75, 1.0)
 COVERAGE_STEPS, COVERAGE_TRANSITIONS, COVERAGE_UPDATES = 5_000, 5_000, 5_000
 """``--coverage``: the training budget after which the critics are refitted, on how many new transitions, with how
 many updates (as many of each as the run's own first 5 000 steps hold at most)."""
-VARIANTS = {"horizon": {"cut_at_horizon": True}}
+VARIANTS = {"horizon": {"cut_at_horizon": True}, "target-noise": {"target_noise": 0.05, "noise_clip": 0.125}}
 """``--variant`` name → the settings its jobs train with (its rows in ``results/critic_direction/<name>/``)."""
+VARIANT_ALGOS = {"target-noise": ("pk-td3",)}
+"""``--variant`` name → the algorithms it trains, where not all of :func:`recipe_jobs`' (a TD3 setting: TD3 only)."""
 RESULTS = Path(__file__).parent / "results"
 PARTS = RESULTS / "critic_direction"
 
@@ -389,7 +405,7 @@ def main() -> None:
         return
     jobs = [(dataclasses.replace(job, config={**job.config, **VARIANTS.get(args.variant, {})},
                                 variant=args.variant), steps)
-            for steps in args.steps for job in recipe_jobs()]
+            for steps in args.steps for job in recipe_jobs() if job.algo in VARIANT_ALGOS.get(args.variant, (job.algo,))]
     (PARTS / args.variant).mkdir(parents=True, exist_ok=True)
     todo = [job for job in jobs if not part_path(*job).exists()]
     with ProcessPoolExecutor(args.workers) as pool:
