@@ -84,8 +84,8 @@ asked by ``--variant target-noise`` (asked after every measurement above and aft
 reading stated before its runs): the PK-TD3 jobs with TD3's target policy smoothing noise at 0.05 a_max, the calibrated
 σ of every double-pendulum run here (``sigma_fraction``), and its clip in Spinning Up's proportion (0.125 a_max),
 instead of Spinning Up's 0.2 a_max (clip 0.5), which the recipe leaves as it is while it sets the exploration noise to
-σ: the backup then evaluates actions about four σ from the actor's, outside the band the replay data span, where a
-constant offset of one σ already takes the prior to the ground (``benchmarks/offset_check.py``). Question: does the
+σ: the backup then evaluates actions about four σ from the actor's, outside the band the replay data span, where the
+critic extrapolates. Question: does the
 critic then value the move toward the rail-aware LQR (``critic_gain`` > 0) in at least 4 of the 5 runs at both budgets,
 as with the stock noise it does not (``results/critic_direction.csv``)? And, second, does the actor then balance more
 of the 20 starts than the same seed's stock run at 20 000 steps in at least 4 of the 5? Reading: if the first holds,
