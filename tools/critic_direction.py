@@ -93,6 +93,22 @@ the smoothing noise's reach outside the data is a cause of PK-TD3's critic's mis
 backup samples the actor's own σ); if the second holds too, scaling it to σ is a candidate for the recipe's next
 selection round; if neither, it is not what stops PK-TD3.
 
+Whether the critic is wrong about its own policy's values, or right and the move does not pay as a deviation of one
+step, is asked by ``--monte-carlo`` (asked after every measurement above; question and reading stated before its
+runs): for each job retrained to 5 000 steps, on the states of every :data:`MONTE_CARLO_EVERY`-th step before
+:data:`MONTE_CARLO_UNTIL` of the actor's episodes from :data:`MONTE_CARLO_EPISODES` of its evaluation starts, the simulator is restored to the state and played on to the
+episode's end from a (the actor's action), a_¼ and a* (:data:`MONTE_CARLO_T`), then the actor: the true discounted
+return of each, Q^π(s, ·), once with the actor's deterministic action after the first step (the policy the
+evaluations and ``--line`` score) and once with its exploring action (the policy whose data the critic learns
+from; one draw each, seeded). Per run and t, the γ^k-weighted mean of Q^π(s, a_t) − Q^π(s, a) over the recipe's
+scale (``mc_gain_*``), beside the critic's on the same states (``critic_gain_sampled_*``), and the share of states where
+the critic's gain at a* has the sign of the true one (exploring continuation). Question: is the true gain at t = ¼
+positive in at least 8 of the 10 runs, for both continuations? Reading: if yes, the move pays as a small deviation
+of one step (as the first-order link between ``--line``'s rise and the policy gradient says it must), and where the
+critic's gain on the same states is not positive the critic is wrong about Q^π: the remedy is a better estimate of
+Q near the prior; if not, a critic right about Q^π does not give that direction either, and the remedy lies outside
+the critic.
+
 Whether the critic misjudges the move for want of data on the move's actions is asked by ``--coverage`` (asked after
 every measurement above; question and reading stated before its runs): each job is retrained to
 :data:`COVERAGE_STEPS`, and a copy of its agent refits its critics alone, with the actor and ψ fixed, on new
@@ -110,7 +126,8 @@ Usage: ``PYTHONHASHSEED=0 python tools/critic_direction.py [--workers 2]``; each
 ``tools/results/critic_direction/`` as it finishes (a rerun skips those present), the table to
 ``tools/results/critic_direction.csv`` (with ``--variant``, under the variant's name). ``--line`` (trains nothing; reads ``data/runs/``) writes
 ``tools/results/critic_direction_line.csv``; ``--coverage`` writes its per-run rows to
-``tools/results/critic_direction/coverage/`` and its table to ``tools/results/critic_direction_coverage.csv``.
+``tools/results/critic_direction/coverage/`` and its table to ``tools/results/critic_direction_coverage.csv``; ``--monte-carlo``
+likewise to ``.../monte_carlo/`` and ``tools/results/critic_direction_monte_carlo.csv``.
 """
 
 from __future__ import annotations
@@ -121,6 +138,7 @@ import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import torch
@@ -143,6 +161,11 @@ LINE = (0.0, 0.25, 0.5, 0.75, 1.0)
 COVERAGE_STEPS, COVERAGE_TRANSITIONS, COVERAGE_UPDATES = 5_000, 5_000, 5_000
 """``--coverage``: the training budget after which the critics are refitted, on how many new transitions, with how
 many updates (as many of each as the run's own first 5 000 steps hold at most)."""
+MONTE_CARLO_EPISODES, MONTE_CARLO_EVERY, MONTE_CARLO_UNTIL, MONTE_CARLO_T = 10, 10, 100, (0.25, 1.0)
+"""``--monte-carlo``: the visited states it takes (every tenth step before step 100, where γ^k weighs most, of the
+actor's episodes from the first ten of the run's evaluation starts), and the shares t of the way to the rail-aware LQR at which it compares the true and the critic's gain."""
+STRIDE_OF_STATES = 10_000
+"""``--monte-carlo`` seeds the exploring play from a run's state i with (run seed) · this + i."""
 VARIANTS = {"horizon": {"cut_at_horizon": True}, "target-noise": {"target_noise": 0.05, "noise_clip": 0.125}}
 """``--variant`` name → the settings its jobs train with (its rows in ``results/critic_direction/<name>/``)."""
 VARIANT_ALGOS = {"target-noise": ("pk-td3",)}
@@ -362,6 +385,89 @@ def run_and_store(job_and_steps) -> Path:
     return path
 
 
+def restored(env, start: int, qpos: np.ndarray, qvel: np.ndarray, step: int) -> np.ndarray:
+    """`env` (the double pendulum under its time limit) reset to the simulator state (`qpos`, `qvel`) at `step` of the
+    episode from `start`, its step counts set so that the fall charge and the time limit count from `step`."""
+    obs, _ = env.reset(seed=start, options={"initial_position": qpos, "initial_velocity": qvel})
+    layer = env
+    while hasattr(layer, "env"):  # gymnasium keeps the time limit's count in the TimeLimit wrapper only
+        if isinstance(layer, gym.wrappers.TimeLimit):
+            layer._elapsed_steps = step
+        layer = layer.env
+    env.unwrapped._steps = step
+    return obs
+
+
+def true_value(env, start, qpos, qvel, step: int, first_action: np.ndarray, act, gamma: float) -> float:
+    """The discounted return to the episode's end from the restored state after `first_action`, then `act`."""
+    obs = restored(env, start, qpos, qvel, step)
+    value, discount, action, done = 0.0, 1.0, first_action, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(action)
+        value += discount * reward
+        discount *= gamma
+        done = terminated or truncated
+        action = act(obs)
+    return value
+
+
+def monte_carlo(job) -> list[dict]:
+    """The rows of ``--monte-carlo`` for `job` (module docstring), one per t of :data:`MONTE_CARLO_T`."""
+    env, eval_env, agent, same_as_stored = trained(job, 5_000)
+    critic, target, gamma = critic_of(agent), targets()["rail-aware LQR"], agent.config.gamma
+    states, weights = [], []
+    for start in seeding.episode_seeds(seeding.EVALUATION, job.seed, MONTE_CARLO_EPISODES):
+        obs, _ = eval_env.reset(seed=start)
+        done, step = False, 0
+        while not done:
+            if step % MONTE_CARLO_EVERY == 0 and step < MONTE_CARLO_UNTIL:
+                data = eval_env.unwrapped.data
+                states.append((obs, start, data.qpos.copy(), data.qvel.copy(), step))
+                weights.append(gamma ** step)
+            obs, _, terminated, truncated, _ = eval_env.step(agent.act(obs, deterministic=True))
+            done, step = terminated or truncated, step + 1
+    weight = np.array(weights) / np.sum(weights)
+    o = torch.as_tensor(np.array([state[0] for state in states]), dtype=torch.float32)
+    a = np.array([agent.act(state[0], deterministic=True) for state in states])
+    a_star = np.array([target(state[0]) for state in states])
+    continuations = {"deterministic": lambda x: agent.act(x, deterministic=True),
+                     "exploring": lambda x: agent.act(x, deterministic=False)}
+    with torch.no_grad():
+        scale = float(critic(o, torch.as_tensor(a, dtype=torch.float32)).abs().mean())
+        critic_values = {t: critic(o, torch.as_tensor(a + t * (a_star - a), dtype=torch.float32)).squeeze(-1).numpy()
+                         for t in (0.0, *MONTE_CARLO_T)}
+    def values(act, t):
+        result = []
+        for i, ((_, start, qpos, qvel, step), first) in enumerate(zip(states, a + t * (a_star - a))):
+            seed_everything(job.seed * STRIDE_OF_STATES + i)  # the same exploring draws from a state for every t
+            if hasattr(agent, "noise_rng"):  # TD3 draws its noise from a generator of its own
+                agent.noise_rng = np.random.default_rng(job.seed * STRIDE_OF_STATES + i)
+            result.append(true_value(eval_env, start, qpos, qvel, step, first, act, gamma))
+        return np.array(result)
+    true_values = {name: {t: values(act, t) for t in (0.0, *MONTE_CARLO_T)} for name, act in continuations.items()}
+    rows = []
+    for t in MONTE_CARLO_T:
+        critic_gain = critic_values[t] - critic_values[0.0]
+        true_gain = {name: values[t] - values[0.0] for name, values in true_values.items()}
+        rows.append({"algo": job.name, "seed": job.seed, "same_as_stored": same_as_stored, "t": t, "states": len(states),
+                     "critic_gain_sampled": float(weight @ critic_gain) / scale,
+                     **{f"mc_gain_{name}": float(weight @ gain) / scale for name, gain in true_gain.items()},
+                     "sign_match_exploring": float(np.mean(np.sign(critic_gain) == np.sign(true_gain["exploring"])))})
+    env.close()
+    eval_env.close()
+    return rows
+
+
+def monte_carlo_path(job) -> Path:
+    return PARTS / "monte_carlo" / f"{job.algo}-seed{job.seed}.csv"
+
+
+def monte_carlo_and_store(job) -> Path:
+    path = monte_carlo_path(job)
+    pd.DataFrame(monte_carlo(job)).to_csv(path, index=False, float_format="%.6g")
+    return path
+
+
 def coverage_path(job) -> Path:
     return PARTS / "coverage" / f"{job.algo}-seed{job.seed}.csv"
 
@@ -379,7 +485,19 @@ def main() -> None:
     parser.add_argument("--line", action="store_true", help="the policies between each actor and the targets instead")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="", help="train the jobs with these settings")
     parser.add_argument("--coverage", action="store_true", help="refit the critics on data with and without the move")
+    parser.add_argument("--monte-carlo", action="store_true", help="the true gain of the move beside the critic's")
     args = parser.parse_args()
+    if args.monte_carlo:
+        (PARTS / "monte_carlo").mkdir(parents=True, exist_ok=True)
+        todo = [job for job in recipe_jobs() if not monte_carlo_path(job).exists()]
+        with ProcessPoolExecutor(args.workers) as pool:
+            for path in pool.map(monte_carlo_and_store, todo):
+                print("done", path.name, flush=True)
+        table = pd.concat([pd.read_csv(monte_carlo_path(job)) for job in recipe_jobs()], ignore_index=True)
+        table.to_csv(RESULTS / "critic_direction_monte_carlo.csv", index=False, float_format="%.6g")
+        gains = ["critic_gain_sampled", "mc_gain_deterministic", "mc_gain_exploring"]
+        print("runs (of 10) with a positive gain:\n" + table.groupby("t")[gains].agg(lambda g: int((g > 0).sum())).to_string())
+        return
     if args.coverage:
         (PARTS / "coverage").mkdir(parents=True, exist_ok=True)
         todo = [job for job in recipe_jobs() if not coverage_path(job).exists()]
