@@ -458,24 +458,31 @@ def monte_carlo(job) -> list[dict]:
     return rows
 
 
-def monte_carlo_path(job) -> Path:
-    return PARTS / "monte_carlo" / f"{job.algo}-seed{job.seed}.csv"
+PER_RUN_MODES = {"coverage": coverage, "monte_carlo": monte_carlo}
+"""The modes that measure each job once (``--coverage``, ``--monte-carlo``): name → the function giving its rows."""
 
 
-def monte_carlo_and_store(job) -> Path:
-    path = monte_carlo_path(job)
-    pd.DataFrame(monte_carlo(job)).to_csv(path, index=False, float_format="%.6g")
+def per_run_path(mode: str, job) -> Path:
+    return PARTS / mode / f"{job.algo}-seed{job.seed}.csv"
+
+
+def per_run_and_store(mode_and_job) -> Path:
+    mode, job = mode_and_job
+    path = per_run_path(mode, job)
+    pd.DataFrame(PER_RUN_MODES[mode](job)).to_csv(path, index=False, float_format="%.6g")
     return path
 
 
-def coverage_path(job) -> Path:
-    return PARTS / "coverage" / f"{job.algo}-seed{job.seed}.csv"
-
-
-def coverage_and_store(job) -> Path:
-    path = coverage_path(job)
-    pd.DataFrame(coverage(job)).to_csv(path, index=False, float_format="%.6g")
-    return path
+def per_run_table(mode: str, workers: int) -> pd.DataFrame:
+    """The table of `mode` over :func:`recipe_jobs`, measuring the jobs whose rows are missing, each stored as it ends."""
+    (PARTS / mode).mkdir(parents=True, exist_ok=True)
+    todo = [(mode, job) for job in recipe_jobs() if not per_run_path(mode, job).exists()]
+    with ProcessPoolExecutor(workers) as pool:
+        for path in pool.map(per_run_and_store, todo):
+            print("done", path.name, flush=True)
+    table = pd.concat([pd.read_csv(per_run_path(mode, job)) for job in recipe_jobs()], ignore_index=True)
+    table.to_csv(RESULTS / f"critic_direction_{mode}.csv", index=False, float_format="%.6g")
+    return table
 
 
 def main() -> None:
@@ -488,25 +495,12 @@ def main() -> None:
     parser.add_argument("--monte-carlo", action="store_true", help="the true gain of the move beside the critic's")
     args = parser.parse_args()
     if args.monte_carlo:
-        (PARTS / "monte_carlo").mkdir(parents=True, exist_ok=True)
-        todo = [job for job in recipe_jobs() if not monte_carlo_path(job).exists()]
-        with ProcessPoolExecutor(args.workers) as pool:
-            for path in pool.map(monte_carlo_and_store, todo):
-                print("done", path.name, flush=True)
-        table = pd.concat([pd.read_csv(monte_carlo_path(job)) for job in recipe_jobs()], ignore_index=True)
-        table.to_csv(RESULTS / "critic_direction_monte_carlo.csv", index=False, float_format="%.6g")
+        table = per_run_table("monte_carlo", args.workers)
         gains = ["critic_gain_sampled", "mc_gain_deterministic", "mc_gain_exploring"]
         print("runs (of 10) with a positive gain:\n" + table.groupby("t")[gains].agg(lambda g: int((g > 0).sum())).to_string())
         return
     if args.coverage:
-        (PARTS / "coverage").mkdir(parents=True, exist_ok=True)
-        todo = [job for job in recipe_jobs() if not coverage_path(job).exists()]
-        with ProcessPoolExecutor(args.workers) as pool:
-            for path in pool.map(coverage_and_store, todo):
-                print("done", path.name, flush=True)
-        table = pd.concat([pd.read_csv(coverage_path(job)) for job in recipe_jobs()], ignore_index=True)
-        table.to_csv(RESULTS / "critic_direction_coverage.csv", index=False, float_format="%.6g")
-        rail = table[table["target"] == "rail-aware LQR"]
+        rail = per_run_table("coverage", args.workers).query("target == 'rail-aware LQR'")
         print(rail.groupby("arm")[["critic_gain", "critic_gain_falling"]].agg(lambda gain: int((gain > 0).sum())))
         return
     if args.line:
