@@ -102,12 +102,15 @@ return of each, Q^π(s, ·), once with the actor's deterministic action after th
 evaluations and ``--line`` score) and once with its exploring action (the policy whose data the critic learns
 from; one draw each, seeded). Per run and t, the γ^k-weighted mean of Q^π(s, a_t) − Q^π(s, a) over the recipe's
 scale (``mc_gain_*``), beside the critic's on the same states (``critic_gain_sampled_*``), and the share of states where
-the critic's gain at a* has the sign of the true one (exploring continuation). Question: is the true gain at t = ¼
+the critic's gain has the sign of the true one (``sign_match_*``; the deterministic continuation's needs no draw). Question: is the true gain at t = ¼
 positive in at least 8 of the 10 runs, for both continuations? Reading: if yes, the move pays as a small deviation
 of one step (as the first-order link between ``--line``'s rise and the policy gradient says it must), and where the
 critic's gain on the same states is not positive the critic is wrong about Q^π: the remedy is a better estimate of
 Q near the prior; if not, a critic right about Q^π does not give that direction either, and the remedy lies outside
-the critic.
+the critic. Second question, asked after those runs had given ``sign_match_exploring`` near one half (from one draw
+per state): on the deterministic continuation's true gain, which no draw blurs, does the critic's per-state sign match
+it on more than half of the states in at least 15 of the 20 (run, t) rows? Reading: if yes, state by state the
+critic mostly ranks a_t against a rightly; if not, state by state it ranks them no better than a coin would.
 
 Whether the critic misjudges the move for want of data on the move's actions is asked by ``--coverage`` (asked after
 every measurement above; question and reading stated before its runs): each job is retrained to
@@ -452,7 +455,8 @@ def monte_carlo(job) -> list[dict]:
         rows.append({"algo": job.name, "seed": job.seed, "same_as_stored": same_as_stored, "t": t, "states": len(states),
                      "critic_gain_sampled": float(weight @ critic_gain) / scale,
                      **{f"mc_gain_{name}": float(weight @ gain) / scale for name, gain in true_gain.items()},
-                     "sign_match_exploring": float(np.mean(np.sign(critic_gain) == np.sign(true_gain["exploring"])))})
+                     **{f"sign_match_{name}": float(np.mean(np.sign(critic_gain) == np.sign(gain)))
+                        for name, gain in true_gain.items()}})
     env.close()
     eval_env.close()
     return rows
