@@ -101,7 +101,7 @@ episode's end from a (the actor's action), a_¼ and a* (:data:`MONTE_CARLO_T`), 
 return of each, Q^π(s, ·), once with the actor's deterministic action after the first step (the policy the
 evaluations and ``--line`` score) and once with its exploring action (the policy whose data the critic learns
 from; one draw each, seeded). Per run and t, the γ^k-weighted mean of Q^π(s, a_t) − Q^π(s, a) over the recipe's
-scale (``mc_gain_*``), beside the critic's on the same states (``critic_gain_sampled_*``), and the share of states where
+scale (``mc_gain_*``), beside the critic's on the same states (``critic_gain_sampled``), and the share of states where
 the critic's gain has the sign of the true one (``sign_match_*``; the deterministic continuation's needs no draw). Question: is the true gain at t = ¼
 positive in at least 8 of the 10 runs, for both continuations? Reading: if yes, the move pays as a small deviation
 of one step (as the first-order link between ``--line``'s rise and the policy gradient says it must), and where the
@@ -150,6 +150,7 @@ from pkpaper import seeding
 from pkpaper.agents import seed_everything
 from pkpaper.agents.common import evaluate_policy
 from pkpaper.agents.off_policy import train_off_policy
+from pkpaper.agents.on_policy import discounted_cumsum
 from pkpaper.agents.replay import ReplayBuffer
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_curves
@@ -198,15 +199,6 @@ def rollout(act, env, start: int) -> tuple[list[np.ndarray], np.ndarray, bool]:
         rewards.append(reward)
         done, fell = terminated or truncated, fell or terminated
     return states, np.array(rewards), not fell
-
-
-def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    """Each step's γ-discounted return to the episode's end."""
-    values, value = np.empty(len(rewards)), 0.0
-    for k in reversed(range(len(rewards))):
-        value = rewards[k] + gamma * value
-        values[k] = value
-    return values
 
 
 def critic_of(agent):
@@ -366,7 +358,7 @@ def along_the_line(job) -> list[dict]:
                     a = agent.act(obs, deterministic=True)
                     return (a + t * (target(obs) - a)).astype(np.float32)
                 episodes = [rollout(act, env, start) for start in starts]
-                to_go = [returns_to_go(rewards, agent.config.gamma) for _, rewards, _ in episodes]
+                to_go = [discounted_cumsum(rewards, agent.config.gamma) for _, rewards, _ in episodes]
                 falls = [len(rewards) for _, rewards, up in episodes if not up]
                 rows.append({"algo": job.name, "seed": job.seed, "actor": actor_name, "target": target_name, "t": t,
                              "balanced": np.mean([up for *_, up in episodes]),
@@ -388,22 +380,21 @@ def run_and_store(job_and_steps) -> Path:
     return path
 
 
-def restored(env, start: int, qpos: np.ndarray, qvel: np.ndarray, step: int) -> np.ndarray:
+def restore(env, start: int, qpos: np.ndarray, qvel: np.ndarray, step: int) -> None:
     """`env` (the double pendulum under its time limit) reset to the simulator state (`qpos`, `qvel`) at `step` of the
     episode from `start`, its step counts set so that the fall charge and the time limit count from `step`."""
-    obs, _ = env.reset(seed=start, options={"initial_position": qpos, "initial_velocity": qvel})
+    env.reset(seed=start, options={"initial_position": qpos, "initial_velocity": qvel})
     layer = env
     while hasattr(layer, "env"):  # gymnasium keeps the time limit's count in the TimeLimit wrapper only
         if isinstance(layer, gym.wrappers.TimeLimit):
             layer._elapsed_steps = step
         layer = layer.env
     env.unwrapped._steps = step
-    return obs
 
 
 def true_value(env, start, qpos, qvel, step: int, first_action: np.ndarray, act, gamma: float) -> float:
     """The discounted return to the episode's end from the restored state after `first_action`, then `act`."""
-    obs = restored(env, start, qpos, qvel, step)
+    restore(env, start, qpos, qvel, step)
     value, discount, action, done = 0.0, 1.0, first_action, False
     while not done:
         obs, reward, terminated, truncated, _ = env.step(action)
