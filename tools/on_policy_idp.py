@@ -1,0 +1,104 @@
+"""Does an on-policy PK agent keep the double pendulum's prior and improve on it?
+
+On the double pendulum the recipe's PK-SAC and PK-TD3 keep the prior but do not improve on it (docs/results.md), and
+``tools/critic_direction.py`` finds their critics' per-state verdict on the move that pays (toward the rail-aware LQR)
+no better than a coin's, while the environment, asked of the whole policy's change over many states at once
+(``--line``), says the move pays at every step of the way. Its reading names a candidate it did not measure: a signal
+that scores the policy's change over whole rollouts. The package's on-policy agents have one: PPO and VPG score each
+action by its GAE-λ advantage, formed from the returns of the epoch's own rollouts (λ = 0.97, so mostly the observed
+returns), and PPO takes its step only while the new policy stays close to the one that collected them.
+
+The question, stated before these runs: with the recipe (the package's defaults), do PK-PPO and PK-PG keep the double
+pendulum's prior (IQM balance rate over seeds never more than
+:data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the prior's, the selection's rule 1) and, by the end
+of :data:`STEPS`, improve on it (IQM balance rate and return above the upper ends of the prior's 95 % intervals, the
+claims table's test, :func:`~pkpaper.experiments.recipe_fit_region.improves`)? The same agents as printed
+(:data:`~pkpaper.recipe.PAPER_AS_PRINTED`) run beside them, to tell the recipe's restoring forces from the algorithm.
+
+Reading, per agent with the recipe:
+
+* kept and improved: a signal formed from whole rollouts finds the improvement with the recipe's forces in place, so
+  what stops PK-SAC and PK-TD3 lies in their critics' per-state signal, and the candidate earns a test inside them;
+* kept, not improved: the on-policy signal does not find it either within the budget; if the agent as printed
+  improves, the restoring forces hold it, else neither signal finds it at this budget;
+* not kept: the on-policy step, too, takes the prior down with the recipe.
+
+Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
+artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
+epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
+policy once per epoch, so the claims table's 5 000-step test has one update behind it here; the table below gives the
+first evaluation at which each agent passes the improvement test, and the last.
+
+Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]``; the runs go to DIR (default
+``scratch/on_policy_idp``; a rerun skips the finished ones) and every evaluation to ``tools/results/on_policy_idp.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from pkpaper.claims import balance_course, markdown
+from pkpaper.envs import DOUBLE_PENDULUM
+from pkpaper.experiments import recipe_selection
+from pkpaper.experiments.common import with_paper_variants
+from pkpaper.experiments.recipe_fit_region import improves
+from pkpaper.paths import ROOT
+from pkpaper.runner import Job, load_log, sweep
+
+ALGORITHMS = ("pk-ppo", "pk-pg")
+STEPS = 200_000
+"""Environment steps per run: 50 of the on-policy agents' 4 000-step epochs."""
+EVAL_EVERY = 4_000
+"""Steps between evaluations: one per epoch."""
+EVAL_EPISODES = 5
+"""Episodes per evaluation, as in the recipe's selection."""
+RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
+COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
+
+
+def jobs() -> list[Job]:
+    """Each on-policy PK agent with the recipe, then as printed, on every development seed."""
+    return with_paper_variants([Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY,
+                                    eval_episodes=EVAL_EPISODES)
+                                for algo in ALGORITHMS for seed in recipe_selection.SEEDS])
+
+
+def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
+    """Every evaluation row of the runs of `todo` stored under `out`, with ψ's columns."""
+    frames = [load_log(job, out).query("kind == 'eval'") for job in todo]
+    logs = pd.concat(frames, ignore_index=True)
+    return logs[COLUMNS + [c for c in logs.columns if c.startswith("psi_")]]
+
+
+def summary(logs: pd.DataFrame) -> pd.DataFrame:
+    """Per agent (run name): :func:`~pkpaper.claims.balance_course` and the evaluations at which the claims table's
+    improvement test passes (the first and how many of them), over the seeds' IQM."""
+    rows = {}
+    for name, runs in logs.groupby("algo", sort=False):
+        passing = [step for step in sorted(runs["step"].unique()) if step > 0 and improves(runs, step)]
+        rows[name] = {**balance_course(runs), "improves at the end": "yes" if improves(runs, runs["step"].max()) else "no",
+                      "first step it improves": passing[0] if passing else "never",
+                      "evaluations improving": f"{len(passing)}/{runs['step'].nunique() - 1}"}
+    return pd.DataFrame(rows).T
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "on_policy_idp")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    todo = jobs()
+    sweep(todo, args.out, workers=args.workers)
+    logs = evaluations(todo, args.out)
+    RESULTS.parent.mkdir(exist_ok=True)
+    logs.to_csv(RESULTS, index=False, float_format="%.10g")
+    print(markdown(summary(logs)))
+
+
+if __name__ == "__main__":
+    main()
