@@ -23,6 +23,14 @@ Reading, per agent with the recipe:
   improves, the restoring forces hold it, else neither signal finds it at this budget;
 * not kept: the on-policy step, too, takes the prior down with the recipe.
 
+A second question, asked after those runs had kept the prior with the recipe and lost it as printed, neither improving:
+which of the recipe's parts keeps the on-policy agents at the prior? :data:`PARTS_REMOVED` trains each agent with the
+recipe less one part (its removal as :data:`~pkpaper.experiments.pk_ablation.VARIANTS` defines it): the δu penalty
+(``no-residual-penalty``), and the exploration's calibration (``no-calibration``: the algorithm's own initial σ, many
+times the calibrated one here, and δu measured in action units, the unit without a calibration). Reading, per agent and part: kept
+and improved, that part holds the agent at the prior; kept, not improved, it is not what holds it; not kept, it is
+what keeps the prior.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
@@ -36,6 +44,7 @@ Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]``; the runs go 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -43,7 +52,7 @@ import torch
 
 from pkpaper.claims import balance_course, markdown
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.experiments import recipe_selection
+from pkpaper.experiments import pk_ablation, recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.experiments.recipe_fit_region import improves
 from pkpaper.paths import ROOT
@@ -56,15 +65,20 @@ EVAL_EVERY = 4_000
 """Steps between evaluations: one per epoch."""
 EVAL_EPISODES = 5
 """Episodes per evaluation, as in the recipe's selection."""
+PARTS_REMOVED = ("residual-penalty", "calibration")
+"""The recipe's parts the second question removes, one at a time (names of :data:`~pkpaper.experiments.pk_ablation.PARTS`)."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
 COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
 
 
 def jobs() -> list[Job]:
-    """Each on-policy PK agent with the recipe, then as printed, on every development seed."""
-    return with_paper_variants([Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY,
-                                    eval_episodes=EVAL_EPISODES)
-                                for algo in ALGORITHMS for seed in recipe_selection.SEEDS])
+    """Each on-policy PK agent with the recipe, then as printed, then with the recipe less each of
+    :data:`PARTS_REMOVED`, on every development seed."""
+    recipe = [Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
+              for algo in ALGORITHMS for seed in recipe_selection.SEEDS]
+    return with_paper_variants(recipe) + [replace(job, config=pk_ablation.VARIANTS[f"recipe-no-{part}"],
+                                                  variant=f"no-{part}")
+                                          for part in PARTS_REMOVED for job in recipe]
 
 
 def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
