@@ -31,6 +31,12 @@ times the calibrated one here, and δu measured in action units, the unit withou
 and improved, that part holds the agent at the prior; kept, not improved, it is not what holds it; not kept, it is
 what keeps the prior.
 
+A third question, asked after the second's runs, in which PK-PPO less the calibration lost the prior and then, late in
+its runs, rose above it: does the base algorithm, the same agent with its MLP actor and no prior (:data:`BASES`, PPO and
+VPG), reach as much on the same budget? Reading: if PK-PPO less the calibration ends with an IQM balance rate above
+the upper end of PPO's final 95 % interval, the prior (with the recipe's other parts) is what lets it get there within
+the budget; if not, PPO gets there without a prior, and the prior only delays it by the steps it takes to lose it.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
@@ -50,13 +56,14 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from pkpaper.claims import balance_course, markdown
+from pkpaper.claims import balance_course, interval, markdown, share
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import pk_ablation, recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.experiments.recipe_fit_region import improves
 from pkpaper.paths import ROOT
 from pkpaper.runner import Job, load_log, sweep
+from pkpaper.stats import iqm_interval
 
 ALGORITHMS = ("pk-ppo", "pk-pg")
 STEPS = 200_000
@@ -67,18 +74,20 @@ EVAL_EPISODES = 5
 """Episodes per evaluation, as in the recipe's selection."""
 PARTS_REMOVED = ("residual-penalty", "calibration")
 """The recipe's parts the second question removes, one at a time (names of :data:`~pkpaper.experiments.pk_ablation.PARTS`)."""
+BASES = ("ppo", "pg")
+"""The base algorithms of the third question: the agents of :data:`ALGORITHMS` with the MLP actor."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
 COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
 
 
 def jobs() -> list[Job]:
     """Each on-policy PK agent with the recipe, then as printed, then with the recipe less each of
-    :data:`PARTS_REMOVED`, on every development seed."""
-    recipe = [Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
-              for algo in ALGORITHMS for seed in recipe_selection.SEEDS]
+    :data:`PARTS_REMOVED`, then the base algorithms of :data:`BASES`, on every development seed."""
+    recipe, bases = ([Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
+                      for algo in algorithms for seed in recipe_selection.SEEDS] for algorithms in (ALGORITHMS, BASES))
     return with_paper_variants(recipe) + [replace(job, config=pk_ablation.VARIANTS[f"recipe-no-{part}"],
                                                   variant=f"no-{part}")
-                                          for part in PARTS_REMOVED for job in recipe]
+                                          for part in PARTS_REMOVED for job in recipe] + bases
 
 
 def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
@@ -89,14 +98,21 @@ def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
 
 
 def summary(logs: pd.DataFrame) -> pd.DataFrame:
-    """Per agent (run name): :func:`~pkpaper.claims.balance_course` and the evaluations at which the claims table's
-    improvement test passes (the first and how many of them), over the seeds' IQM."""
+    """Per PK agent (run name): :func:`~pkpaper.claims.balance_course` and the evaluations at which the claims table's
+    improvement test passes (the first and how many of them), over the seeds' IQM; per agent, PK or base, the final
+    IQM balance rate and return with their 95 % intervals."""
     rows = {}
     for name, runs in logs.groupby("algo", sort=False):
+        final = runs[runs["step"] == runs["step"].max()]
+        ends = {"final balance [95 %]": "{} [{}, {}]".format(*map(share, iqm_interval(final["completed"]))),
+                "final return [95 %]": interval(*iqm_interval(final["return"]))}
+        if runs["prior_rms"].isna().all():
+            rows[name] = ends
+            continue
         passing = [step for step in sorted(runs["step"].unique()) if step > 0 and improves(runs, step)]
         rows[name] = {**balance_course(runs), "improves at the end": "yes" if improves(runs, runs["step"].max()) else "no",
                       "first step it improves": passing[0] if passing else "never",
-                      "evaluations improving": f"{len(passing)}/{runs['step'].nunique() - 1}"}
+                      "evaluations improving": f"{len(passing)}/{runs['step'].nunique() - 1}", **ends}
     return pd.DataFrame(rows).T
 
 
