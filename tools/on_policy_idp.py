@@ -37,6 +37,15 @@ VPG), reach as much on the same budget? Reading: if PK-PPO less the calibration 
 the upper end of PPO's final 95 % interval, the prior (with the recipe's other parts) is what lets it get there within
 the budget; if not, PPO gets there without a prior, and the prior only delays it by the steps it takes to lose it.
 
+A fourth question, asked after the second's runs, beside the third: removing the calibration changes two things, the
+exploration (the algorithm's own initial σ) and δu's unit in the penalty (action units instead of the calibrated σ).
+Which of them lets PK-PPO rise above the prior? ``wide-exploration`` trains PK-PPO with the recipe exploring at
+:data:`WIDE_EXPLORATION` times the calibrated σ (``exploration_scale``, its fraction of the box capped at 1), δu's unit
+left at the calibrated σ. Reading: if it ends above the prior by the improvement test, the wider exploration finds the
+improvement with the recipe's forces at their calibrated scale; if it keeps the prior and does not improve, the forces
+at that scale hold it there, and the weaker penalty of the action unit is part of what let PK-PPO less the
+calibration rise; if it loses the prior and does not improve, neither alone does it.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
@@ -76,18 +85,24 @@ PARTS_REMOVED = ("residual-penalty", "calibration")
 """The recipe's parts the second question removes, one at a time (names of :data:`~pkpaper.experiments.pk_ablation.PARTS`)."""
 BASES = ("ppo", "pg")
 """The base algorithms of the third question: the agents of :data:`ALGORITHMS` with the MLP actor."""
+WIDE_EXPLORATION = 12.0
+"""The fourth question's multiple of the calibrated σ: it takes the calibration's grid value 0.05 of the box, the σ
+most of PK-PPO's first runs calibrated here, to about PPO's own initial σ, exp(−0.5) of the box."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
 COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
 
 
 def jobs() -> list[Job]:
     """Each on-policy PK agent with the recipe, then as printed, then with the recipe less each of
-    :data:`PARTS_REMOVED`, then the base algorithms of :data:`BASES`, on every development seed."""
+    :data:`PARTS_REMOVED`, then the base algorithms of :data:`BASES`, on every development seed; last PK-PPO
+    exploring at :data:`WIDE_EXPLORATION` times the calibrated σ."""
     recipe, bases = ([Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
                       for algo in algorithms for seed in recipe_selection.SEEDS] for algorithms in (ALGORITHMS, BASES))
     return with_paper_variants(recipe) + [replace(job, config=pk_ablation.VARIANTS[f"recipe-no-{part}"],
                                                   variant=f"no-{part}")
-                                          for part in PARTS_REMOVED for job in recipe] + bases
+                                          for part in PARTS_REMOVED for job in recipe] + bases + [
+        replace(job, config={"exploration_scale": WIDE_EXPLORATION}, variant="wide-exploration")
+        for job in recipe if job.algo == "pk-ppo"]
 
 
 def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
