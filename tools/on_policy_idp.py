@@ -27,9 +27,9 @@ A second question, asked after those runs had kept the prior with the recipe and
 which of the recipe's parts keeps the on-policy agents at the prior? :data:`PARTS_REMOVED` trains each agent with the
 recipe less one part (its removal as :data:`~pkpaper.experiments.pk_ablation.VARIANTS` defines it): the δu penalty
 (``no-residual-penalty``), and the exploration's calibration (``no-calibration``: the algorithm's own initial σ, many
-times the calibrated one here, and δu measured in action units, the unit without a calibration). Reading, per agent and part: kept
-and improved, that part holds the agent at the prior; kept, not improved, it is not what holds it; not kept, it is
-what keeps the prior.
+times the calibrated one here, and δu measured in action units, the unit without a calibration). Reading, per agent
+and part: kept and improved, that part holds the agent at the prior; kept, not improved, it is not what holds it; not
+kept, it is what keeps the prior.
 
 A third question, asked after the second's runs, in which PK-PPO less the calibration lost the prior and then, late in
 its runs, rose above it: does the base algorithm, the same agent with its MLP actor and no prior (:data:`BASES`, PPO and
@@ -49,11 +49,12 @@ calibration rise; if it loses the prior and does not improve, neither alone does
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
-policy once per epoch, so the claims table's 5 000-step test has one update behind it here; the table below gives the
-first evaluation at which each agent passes the improvement test, and the last.
+policy once per epoch, so the claims table's 5 000-step test has one update behind it here; the summary the script
+prints gives the first evaluation at which each agent passes the improvement test, and how many do.
 
-Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]``; the runs go to DIR (default
-``scratch/on_policy_idp``; a rerun skips the finished ones) and every evaluation to ``tools/results/on_policy_idp.csv``.
+Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to DIR
+(default ``scratch/on_policy_idp``; a rerun skips the finished ones) and every evaluation to
+``tools/results/on_policy_idp.csv``.
 """
 
 from __future__ import annotations
