@@ -46,15 +46,24 @@ improvement with the recipe's forces at their calibrated scale; if it keeps the 
 at that scale hold it there, and the weaker penalty of the action unit is part of what let PK-PPO less the
 calibration rise; if it loses the prior and does not improve, neither alone does it.
 
+A fifth question, asked after the fourth's runs: in PK-PPO less the calibration's final actors, which part carries
+the improvement, δu or the ψ it learned? Each of those runs' final actors plays
+:data:`~pkpaper.experiments.idp_final_actors.EPISODES` episodes from its run's evaluation starts whole, with δu removed
+at its learned ψ, and as the prior of step 0 (:func:`~pkpaper.experiments.idp_final_actors.actor_rows`;
+``tools/results/on_policy_idp_parts.csv``). Reading, by the test of :func:`~pkpaper.experiments.idp_final_actors.reading`
+applied to each part against the prior of step 0: if the whole actor improves on its prior and the actor with δu
+removed does not, δu carries the improvement; if that part improves on the prior too, the learned ψ carries it, or a
+share of it.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
 policy once per epoch, so the claims table's 5 000-step test has one update behind it here; the summary the script
 prints gives the first evaluation at which each agent passes the improvement test, and how many do.
 
-Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to DIR
-(default ``scratch/on_policy_idp``; a rerun skips the finished ones) and every evaluation to
-``tools/results/on_policy_idp.csv``.
+Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to
+DIR/runs (default ``scratch/on_policy_idp``; a rerun skips the finished ones), every evaluation to
+``tools/results/on_policy_idp.csv`` and the fifth question's rows to ``tools/results/on_policy_idp_parts.csv``.
 """
 
 from __future__ import annotations
@@ -68,10 +77,10 @@ import torch
 
 from pkpaper.claims import balance_course, interval, markdown, share
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.experiments import pk_ablation, recipe_selection
+from pkpaper.experiments import idp_final_actors, pk_ablation, recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.experiments.recipe_fit_region import improves
-from pkpaper.paths import ROOT
+from pkpaper.paths import ROOT, runs_folder
 from pkpaper.runner import Job, load_log, sweep
 from pkpaper.stats import iqm_interval
 
@@ -89,7 +98,10 @@ BASES = ("ppo", "pg")
 WIDE_EXPLORATION = 12.0
 """The fourth question's multiple of the calibrated σ: it takes the calibration's grid value 0.05 of the box, the σ
 most of PK-PPO's first runs calibrated here, to about PPO's own initial σ, exp(−0.5) of the box."""
+PARTS_OF = "pk-ppo-no-calibration"
+"""The runs whose final actors the fifth question takes apart."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
+PARTS_RESULTS = RESULTS.with_name("on_policy_idp_parts.csv")
 COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
 
 
@@ -108,7 +120,7 @@ def jobs() -> list[Job]:
 
 def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
     """Every evaluation row of the runs of `todo` stored under `out`, with ψ's columns."""
-    frames = [load_log(job, out).query("kind == 'eval'") for job in todo]
+    frames = [load_log(job, runs_folder(out)).query("kind == 'eval'") for job in todo]
     logs = pd.concat(frames, ignore_index=True)
     return logs[COLUMNS + [c for c in logs.columns if c.startswith("psi_")]]
 
@@ -132,6 +144,23 @@ def summary(logs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).T
 
 
+def parts(todo: list[Job], out: Path) -> pd.DataFrame:
+    """The fifth question's rows: each final actor of the :data:`PARTS_OF` runs among `todo`, whole and taken apart."""
+    return pd.DataFrame([row for job in todo if job.name == PARTS_OF for row in idp_final_actors.actor_rows(job, out)])
+
+
+def parts_reading(rows: pd.DataFrame) -> dict[str, str]:
+    """Per part of :func:`parts`' rows other than the prior of step 0, the IQM [95 %] over seeds of its share of
+    balanced episodes and :func:`~pkpaper.experiments.idp_final_actors.reading`'s verdict on it against that prior."""
+    initial = rows[rows["part"] == "initial"]
+    verdicts = {}
+    for part, runs in rows[rows["part"] != "initial"].groupby("part", sort=False):
+        verdict = idp_final_actors.reading(pd.concat([runs.assign(part="final"), initial]))[PARTS_OF]
+        verdicts[part] = "{} [{}, {}]: ".format(*map(share, iqm_interval(runs["completed"]))) + verdict
+    verdicts["initial"] = "{} [{}, {}]".format(*map(share, iqm_interval(initial["completed"])))
+    return verdicts
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "on_policy_idp")
@@ -139,11 +168,14 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     todo = jobs()
-    sweep(todo, args.out, workers=args.workers)
+    sweep(todo, runs_folder(args.out), workers=args.workers)
     logs = evaluations(todo, args.out)
     RESULTS.parent.mkdir(exist_ok=True)
     logs.to_csv(RESULTS, index=False, float_format="%.10g")
     print(markdown(summary(logs)))
+    rows = parts(todo, args.out)
+    rows.to_csv(PARTS_RESULTS, index=False, float_format="%.6g")
+    print(parts_reading(rows))
 
 
 if __name__ == "__main__":
