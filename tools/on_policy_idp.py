@@ -55,6 +55,18 @@ applied to each part against the prior of step 0: if the whole actor improves on
 removed does not, δu carries the improvement; if that part improves on the prior too, the learned ψ carries it, or a
 share of it.
 
+A sixth question, asked after the fifth's evaluation. Less the calibration, PK-PPO's deterministic evaluations fall
+within its first epochs, while δu's rms grows to about the calibrated σ, the band of actions around the prior that
+the calibration found it tolerates; PPO bounds each epoch's step by the KL divergence between the policies before and
+after it (``target_kl``), and with a Gaussian of a fixed σ that bound allows a move of the mean in proportion to σ.
+``no-calibration-small-kl`` trains PK-PPO less the calibration with ``target_kl`` scaled by the square of the
+calibration's grid value 0.05 over PPO's own initial σ (:data:`SMALL_KL`), so that the KL allows the mean the move it
+would allow a policy exploring at the calibrated σ (PPO's early stop comes after at least one step per epoch, so the
+bound is looser than that). Reading: if it keeps the prior and improves on it by the end, the step's size in units of
+the prior's tolerance is what lost the prior, and bounding it keeps the prior while the wide exploration and the
+action-unit penalty find the improvement; if it keeps the prior without improving, the bound keeps it but the
+improvement needs more than the budget at that rate; if it loses the prior, the step's size is not what loses it.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
@@ -69,12 +81,14 @@ DIR/runs (default ``scratch/on_policy_idp``; a rerun skips the finished ones), e
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
 import torch
 
+from pkpaper.agents.ppo import PPOConfig
 from pkpaper.claims import balance_course, interval, markdown, share
 from pkpaper.envs import DOUBLE_PENDULUM
 from pkpaper.experiments import idp_final_actors, pk_ablation, recipe_selection
@@ -98,6 +112,9 @@ BASES = ("ppo", "pg")
 WIDE_EXPLORATION = 12.0
 """The fourth question's multiple of the calibrated σ: it takes the calibration's grid value 0.05 of the box, the σ
 most of PK-PPO's first runs calibrated here, to about PPO's own initial σ, exp(−0.5) of the box."""
+SMALL_KL = PPOConfig.target_kl * (0.05 / math.exp(-0.5)) ** 2
+"""The sixth question's ``target_kl``: PPO's default scaled by (calibrated σ / PPO's initial σ)², the calibration's
+grid value 0.05 of the box over exp(−0.5)."""
 PARTS_OF = "pk-ppo-no-calibration"
 """The runs whose final actors the fifth question takes apart."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
@@ -107,14 +124,17 @@ COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms",
 
 def jobs() -> list[Job]:
     """Each on-policy PK agent with the recipe, then as printed, then with the recipe less each of
-    :data:`PARTS_REMOVED`, then the base algorithms of :data:`BASES`, on every development seed; last PK-PPO
-    exploring at :data:`WIDE_EXPLORATION` times the calibrated σ."""
+    :data:`PARTS_REMOVED`, then the base algorithms of :data:`BASES`, on every development seed; then PK-PPO
+    exploring at :data:`WIDE_EXPLORATION` times the calibrated σ, and PK-PPO less the calibration at :data:`SMALL_KL`."""
     recipe, bases = ([Job(DOUBLE_PENDULUM, algo, seed, STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
                       for algo in algorithms for seed in recipe_selection.SEEDS] for algorithms in (ALGORITHMS, BASES))
     return with_paper_variants(recipe) + [replace(job, config=pk_ablation.VARIANTS[f"recipe-no-{part}"],
                                                   variant=f"no-{part}")
                                           for part in PARTS_REMOVED for job in recipe] + bases + [
         replace(job, config={"exploration_scale": WIDE_EXPLORATION}, variant="wide-exploration")
+        for job in recipe if job.algo == "pk-ppo"] + [
+        replace(job, config={**pk_ablation.VARIANTS["recipe-no-calibration"], "target_kl": SMALL_KL},
+                variant="no-calibration-small-kl")
         for job in recipe if job.algo == "pk-ppo"]
 
 
