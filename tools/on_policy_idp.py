@@ -56,9 +56,9 @@ removed does not, δu carries the improvement; if that part improves on the prio
 share of it.
 
 A sixth question, asked after the fifth's evaluation. Less the calibration, PK-PPO's deterministic evaluations fall
-within its first epochs, while δu's rms grows to about the calibrated σ, the band of actions around the prior that
-the calibration found it tolerates; PPO bounds each epoch's step by the KL divergence between the policies before and
-after it (``target_kl``), and with a Gaussian of a fixed σ that bound allows a move of the mean in proportion to σ.
+within its first epochs, while δu's rms grows to a fraction of the calibrated σ, the band of actions around the prior
+that the calibration found it tolerates; PPO bounds each epoch's step by the KL divergence between the policies before
+and after it (``target_kl``), and with a Gaussian of a fixed σ that bound allows a move of the mean in proportion to σ.
 ``no-calibration-small-kl`` trains PK-PPO less the calibration with ``target_kl`` scaled by the square of the
 calibration's grid value 0.05 over PPO's own initial σ (:data:`SMALL_KL`), so that the KL allows the mean the move it
 would allow a policy exploring at the calibrated σ (PPO's early stop comes after at least one step per epoch, so the
@@ -73,7 +73,7 @@ epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each
 policy once per epoch, so the claims table's 5 000-step test has one update behind it here; the summary the script
 prints gives the first evaluation at which each agent passes the improvement test, and how many do.
 
-Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to
+Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 90 minutes on 2 cores); the runs go to
 DIR/runs (default ``scratch/on_policy_idp``; a rerun skips the finished ones), every evaluation to
 ``tools/results/on_policy_idp.csv`` and the fifth question's rows to ``tools/results/on_policy_idp_parts.csv``.
 """
