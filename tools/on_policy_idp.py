@@ -67,6 +67,15 @@ the prior's tolerance is what lost the prior, and bounding it keeps the prior wh
 action-unit penalty find the improvement; if it keeps the prior without improving, the bound keeps it but the
 improvement needs more than the budget at that rate; if it loses the prior, the step's size is not what loses it.
 
+A seventh question, asked after the sixth's runs; it trains nothing and selects nothing: do PK-PPO less the
+calibration's final actors, which rose far above the prior on the training starts, pass Table I's target, the paper's
+cost table from both poles tilted outside the training starts (above the exact LQR on every row, falling in at most
+half the episodes, :func:`~pkpaper.claims.table_one_test`)? Each final actor plays one episode from each of the cost
+table's starts (:func:`~pkpaper.experiments.idp_cost_table.episodes`; ``tools/results/on_policy_idp_cost_table.csv``),
+beside the exact LQR's stored episodes (``data/idp_cost_table.csv``) and, for reference, PK-PPO with the recipe's.
+Reading: if it passes, the policy learned after losing the prior reaches the Table I claim that no PK agent of the
+artifacts reaches; if not, its gain on the training starts does not carry to Table I's.
+
 Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104, which the paper's
 artifacts do not use), the task's widened starts and charged protocol, Spinning Up's on-policy defaults (4 000-step
 epochs), a deterministic evaluation of :data:`EVAL_EPISODES` episodes after each epoch. On-policy agents step their
@@ -75,7 +84,8 @@ prints gives the first evaluation at which each agent passes the improvement tes
 
 Usage: ``python tools/on_policy_idp.py [--out DIR] [--workers N]`` (about 90 minutes on 2 cores); the runs go to
 DIR/runs (default ``scratch/on_policy_idp``; a rerun skips the finished ones), every evaluation to
-``tools/results/on_policy_idp.csv`` and the fifth question's rows to ``tools/results/on_policy_idp_parts.csv``.
+``tools/results/on_policy_idp.csv``, the fifth question's rows to ``tools/results/on_policy_idp_parts.csv`` and the
+seventh's to ``tools/results/on_policy_idp_cost_table.csv``.
 """
 
 from __future__ import annotations
@@ -89,14 +99,15 @@ import pandas as pd
 import torch
 
 from pkpaper.agents.ppo import PPOConfig
-from pkpaper.claims import balance_course, interval, markdown, share
+from pkpaper.claims import balance_course, cost_statistics, interval, markdown, share, table_one_test
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.experiments import idp_final_actors, pk_ablation, recipe_selection
+from pkpaper.experiments import idp_cost_table, idp_final_actors, pk_ablation, recipe_selection
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.experiments.recipe_fit_region import improves
-from pkpaper.paths import ROOT, runs_folder
-from pkpaper.runner import Job, load_log, sweep
+from pkpaper.paths import DATA, ROOT, runs_folder
+from pkpaper.runner import Job, load_agent, load_log, sweep
 from pkpaper.stats import iqm_interval
+from pkpaper.tasks import TASKS
 
 ALGORITHMS = ("pk-ppo", "pk-pg")
 STEPS = 200_000
@@ -119,6 +130,9 @@ PARTS_OF = "pk-ppo-no-calibration"
 """The runs whose final actors the fifth question takes apart."""
 RESULTS = Path(__file__).resolve().parent / "results" / "on_policy_idp.csv"
 PARTS_RESULTS = RESULTS.with_name("on_policy_idp_parts.csv")
+COST_TABLE_OF = ("pk-ppo-no-calibration", "pk-ppo")
+"""The runs whose final actors the seventh question plays from the cost table's starts."""
+COST_TABLE_RESULTS = RESULTS.with_name("on_policy_idp_cost_table.csv")
 COLUMNS = ["algo", "seed", "step", "return", "length", "completed", "prior_rms", "residual_rms"]
 
 
@@ -181,6 +195,32 @@ def parts_reading(rows: pd.DataFrame) -> dict[str, str]:
     return verdicts
 
 
+def cost_table_rows(todo: list[Job], out: Path) -> pd.DataFrame:
+    """The seventh question's episodes: each final actor of the :data:`COST_TABLE_OF` runs among `todo` from each of
+    the cost table's starts, the columns of ``idp_cost_table.csv``."""
+    rows = []
+    for job in (job for job in todo if job.name in COST_TABLE_OF):
+        agent = load_agent(job, runs_folder(out))
+        rows += idp_cost_table.episodes(lambda obs, agent=agent: agent.act(obs, deterministic=True), job.name,
+                                        job.seed, TASKS[DOUBLE_PENDULUM].env_kwargs)
+    return pd.DataFrame(rows)
+
+
+def cost_table_reading(rows: pd.DataFrame) -> dict[str, str]:
+    """Per run name of `rows`, Table I's target against the exact LQR's stored episodes (``data/idp_cost_table.csv``):
+    the rows above it, and the share of episodes that fell."""
+    stored = pd.read_csv(DATA / "idp_cost_table.csv")
+    lqr = stored[stored["policy"] == idp_cost_table.LQR]
+    statistics = cost_statistics(pd.concat([lqr, rows], ignore_index=True),
+                                 {idp_cost_table.LQR: "LQR", **{name: name for name in rows["policy"].unique()}})
+    verdicts = {}
+    for name in rows["policy"].unique():
+        passes, above, starts, fell = table_one_test(statistics, name)
+        verdicts[name] = f"above the exact LQR on {above}/{starts} rows, fell in {fell:.0%}: " + (
+            "passes" if passes else "does not pass")
+    return verdicts
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "on_policy_idp")
@@ -196,6 +236,9 @@ def main() -> None:
     rows = parts(todo, args.out)
     rows.to_csv(PARTS_RESULTS, index=False, float_format="%.6g")
     print(parts_reading(rows))
+    costs = cost_table_rows(todo, args.out)
+    costs.to_csv(COST_TABLE_RESULTS, index=False, float_format="%.6g")
+    print(cost_table_reading(costs))
 
 
 if __name__ == "__main__":
