@@ -105,9 +105,8 @@ from pkpaper.experiments import idp_cost_table, idp_final_actors, pk_ablation, r
 from pkpaper.experiments.common import with_paper_variants
 from pkpaper.experiments.recipe_fit_region import improves
 from pkpaper.paths import DATA, ROOT, runs_folder
-from pkpaper.runner import Job, load_agent, load_log, sweep
+from pkpaper.runner import Job, load_log, sweep
 from pkpaper.stats import iqm_interval
-from pkpaper.tasks import TASKS
 
 ALGORITHMS = ("pk-ppo", "pk-pg")
 STEPS = 200_000
@@ -159,6 +158,11 @@ def evaluations(todo: list[Job], out: Path) -> pd.DataFrame:
     return logs[COLUMNS + [c for c in logs.columns if c.startswith("psi_")]]
 
 
+def balance_interval(shares: pd.Series) -> str:
+    """The IQM over seeds of balanced shares with its 95 % interval, as percentages."""
+    return "{} [{}, {}]".format(*map(share, iqm_interval(shares)))
+
+
 def summary(logs: pd.DataFrame) -> pd.DataFrame:
     """Per PK agent (run name): :func:`~pkpaper.claims.balance_course` and the evaluations at which the claims table's
     improvement test passes (the first and how many of them), over the seeds' IQM; per agent, PK or base, the final
@@ -166,7 +170,7 @@ def summary(logs: pd.DataFrame) -> pd.DataFrame:
     rows = {}
     for name, runs in logs.groupby("algo", sort=False):
         final = runs[runs["step"] == runs["step"].max()]
-        ends = {"final balance [95 %]": "{} [{}, {}]".format(*map(share, iqm_interval(final["completed"]))),
+        ends = {"final balance [95 %]": balance_interval(final["completed"]),
                 "final return [95 %]": interval(*iqm_interval(final["return"]))}
         if runs["prior_rms"].isna().all():
             rows[name] = ends
@@ -190,20 +194,16 @@ def parts_reading(rows: pd.DataFrame) -> dict[str, str]:
     verdicts = {}
     for part, runs in rows[rows["part"] != "initial"].groupby("part", sort=False):
         verdict = idp_final_actors.reading(pd.concat([runs.assign(part="final"), initial]))[PARTS_OF]
-        verdicts[part] = "{} [{}, {}]: ".format(*map(share, iqm_interval(runs["completed"]))) + verdict
-    verdicts["initial"] = "{} [{}, {}]".format(*map(share, iqm_interval(initial["completed"])))
+        verdicts[part] = f"{balance_interval(runs['completed'])}: {verdict}"
+    verdicts["initial"] = balance_interval(initial["completed"])
     return verdicts
 
 
 def cost_table_rows(todo: list[Job], out: Path) -> pd.DataFrame:
     """The seventh question's episodes: each final actor of the :data:`COST_TABLE_OF` runs among `todo` from each of
     the cost table's starts, the columns of ``idp_cost_table.csv``."""
-    rows = []
-    for job in (job for job in todo if job.name in COST_TABLE_OF):
-        agent = load_agent(job, runs_folder(out))
-        rows += idp_cost_table.episodes(lambda obs, agent=agent: agent.act(obs, deterministic=True), job.name,
-                                        job.seed, TASKS[DOUBLE_PENDULUM].env_kwargs)
-    return pd.DataFrame(rows)
+    final, _ = idp_cost_table.agent_episodes([job for job in todo if job.name in COST_TABLE_OF], out)
+    return pd.DataFrame(final)
 
 
 def cost_table_reading(rows: pd.DataFrame) -> dict[str, str]:
