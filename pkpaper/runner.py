@@ -12,7 +12,8 @@ the algorithm, or ``<algo>-<variant>`` for a named variant such as ``pk-sac-pape
   so its presence means the run finished;
 * ``seed<S>.json`` — the job, the full hyperparameter dataclass, torch threads, package versions,
   git commit and wall time;
-* ``seed<S>.pt`` — the final actor's ``state_dict`` (reload with :func:`load_agent`).
+* ``seed<S>.pt`` — the final actor's ``state_dict`` (under a deployment guard, ``guard_every``, the actor it
+  deployed; reload with :func:`load_agent`).
 
 A sweep skips every job whose CSV exists; a run killed midway loses only its own progress.
 """
@@ -365,7 +366,9 @@ def run(job: Job, out: Path, progress: bool = True) -> Path:
     if getattr(agent, "exploration_calibration", None) is not None:
         record["exploration_calibration"] = agent.exploration_calibration
     stem = job.stem(out)
-    _atomic_write(stem.with_suffix(".pt"), lambda p: torch.save(agent.actor.state_dict(), p))
+    # a deployment guard's run saves the actor it deployed, the one its evaluations played
+    deployed = getattr(agent, "deployed_actor", agent.actor)
+    _atomic_write(stem.with_suffix(".pt"), lambda p: torch.save(deployed.state_dict(), p))
     _atomic_write(stem.with_suffix(".json"), lambda p: p.write_text(json.dumps(record, indent=2, default=list) + "\n"))
     _atomic_write(csv, lambda p: log.to_csv(p, index=False, float_format="%.10g"))
     return csv

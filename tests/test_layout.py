@@ -82,11 +82,13 @@ def test_public_api():
     assert pkpaper.__version__[0].isdigit()
 
 
-def test_every_benchmark_and_tool_script_imports():
+def test_every_benchmark_and_tool_script_imports(monkeypatch):
     """The timing scripts and regression tools are not run by the suite (minutes each), but they
-    must keep up with the package's API: each is imported (its ``main`` is not called)."""
+    must keep up with the package's API: each is imported (its ``main`` is not called), with its own folder first on
+    the path, as ``python tools/<script>.py`` runs it (a tool may import a sibling)."""
     import importlib.util
 
+    monkeypatch.syspath_prepend(str(ROOT / "tools"))
     scripts = sorted((ROOT / "benchmarks").glob("*.py")) + sorted((ROOT / "tools").glob("*.py"))
     assert len(scripts) >= 10
     for path in scripts:

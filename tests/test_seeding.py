@@ -6,11 +6,11 @@ import pytest
 
 from pkpaper.agents.common import RunLog
 from pkpaper.envs import DOUBLE_PENDULUM
-from pkpaper.seeding import CALIBRATION, EVALUATION, MAX_RUN_SEED, PROBES, STRIDE, episode_seeds
+from pkpaper.seeding import CALIBRATION, EVALUATION, GUARD, MAX_RUN_SEED, PROBES, STRIDE, episode_seeds
 
 
 def test_blocks_of_different_runs_and_purposes_never_overlap():
-    blocks = [set(episode_seeds(purpose, seed, STRIDE)) for purpose in (EVALUATION, PROBES, CALIBRATION)
+    blocks = [set(episode_seeds(purpose, seed, STRIDE)) for purpose in (EVALUATION, PROBES, CALIBRATION, GUARD)
               for seed in (0, 1, 2, 104, MAX_RUN_SEED)]
     assert sum(map(len, blocks)) == len(set().union(*blocks))
 

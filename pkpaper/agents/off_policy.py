@@ -18,7 +18,8 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
+from pkpaper.agents.common import COUNT, LAYERS, OPEN_UNIT, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
+from pkpaper.agents.guard import DeploymentGuard
 from pkpaper.agents.replay import ReplayBuffer
 
 
@@ -50,10 +51,20 @@ class OffPolicyConfig:
     bootstrap through the cut, so the values they learn are those of the uncut task), so that a policy that rarely
     fails still starts many episodes, and the replay data hold many initial states; evaluation episodes are never
     cut."""
+    guard_every: int = 0
+    """Steps between the tests of a deployment guard (:class:`~pkpaper.agents.guard.DeploymentGuard`), from
+    ``update_after`` on: the policy the run evaluates and saves is then the last snapshot of the actor that passed a
+    test, at first the actor as built; 0 for no guard, the policy evaluated being the one trained."""
+    guard_episodes: int = 6
+    """Starts per guard test, each policy playing one episode from each: six is the fewest from which the one-sided
+    signed-rank test at level 0.05 passes with one pair against (its p-value then 2/64)."""
+    guard_level: float = 0.05
+    """The guard test's level: the trained actor is deployed when the test's p-value is at most this."""
 
     def __post_init__(self):
         validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
-                 update_after=STEPS, update_every=COUNT, hidden=LAYERS)
+                 update_after=STEPS, update_every=COUNT, hidden=LAYERS, guard_every=STEPS, guard_episodes=COUNT,
+                 guard_level=OPEN_UNIT)
 
     @property
     def episode_cut(self) -> int | None:
@@ -116,6 +127,11 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     ``update_after``, ``update_every`` gradient updates are made. A deterministic evaluation runs
     at step 0 and every `eval_every` steps on `eval_env` (seeded apart from the training env).
 
+    With ``config.guard_every``, a :class:`~pkpaper.agents.guard.DeploymentGuard` tests the actor every
+    ``guard_every`` steps from ``update_after`` on (before that step's evaluation), the evaluations play the policy it
+    deploys, and at the end ``agent.deployed_actor`` is that policy's actor (the one :func:`~pkpaper.runner.run`
+    saves); the training itself is the same as without it.
+
     Returns the tidy log of :class:`~pkpaper.agents.common.RunLog`.
     """
     config = agent.config
@@ -123,7 +139,9 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
     initial_exploration(agent, eval_env, seed)
-    log = RunLog(agent, eval_env, eval_episodes, seed, psi)
+    guard = (DeploymentGuard(agent, env, seed, config.guard_episodes, config.guard_level) if config.guard_every
+             else None)
+    log = RunLog(guard or agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
@@ -142,6 +160,10 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
         if step >= config.update_after and step % config.update_every == 0:
             for _ in range(config.update_every):
                 agent.update(buffer.sample(config.batch_size, rng))
+        if guard is not None and step >= config.update_after and step % config.guard_every == 0:
+            guard.test(step)
         if step % eval_every == 0:
             log.evaluate(step)
+    if guard is not None:
+        agent.deployed_actor = guard.actor
     return log.frame()

@@ -1,0 +1,136 @@
+"""Does a deployment guard let a PK agent keep the double pendulum's prior and improve on it?
+
+On the double pendulum every setting so far either keeps the prior and does not improve on it, or improves on it after
+losing it first (``docs/recipe.md``): PK-TD3 as printed falls to nothing within its first updates and balances more
+often than its prior by the end of its 20 000 steps, and PK-PPO less the calibration does the same over many more
+(``tools/on_policy_idp.py``). Both halves are there, in different policies of one run. A deployment guard
+(:class:`~pkpaper.agents.guard.DeploymentGuard`, ``guard_every``) separates them: the agent trains as it would without
+it, and the policy it deploys, the one its evaluations play and its run saves, changes from the prior only to a
+snapshot of the trained actor that the agent's own test episodes find better (paired starts of the training
+distribution, a one-sided signed-rank test at level 0.05, safe policy improvement after Thomas et al. 2015).
+
+The question, stated before these runs: with a guard testing every :data:`GUARD_EVERY` steps, do PK-SAC and PK-TD3
+keep the double pendulum's prior (the selection's rule 1: the IQM balance rate over seeds never more than
+:data:`~pkpaper.experiments.recipe_selection.BALANCE_SLACK` below the prior's) and improve on it (the claims table's
+test, :func:`~pkpaper.experiments.recipe_fit_region.improves`: IQM balance rate and return above the upper ends of the
+prior's 95 % intervals) by 5 000 steps, and by the end of the artifact's 20 000? Three learners, each under the guard
+(:data:`LEARNERS`): the recipe (the package's defaults), the recipe less its calibration (the algorithm's own
+exploration and δu in units of a_max: the ablation's ``recipe-no-calibration``, whose agents lose the prior on the
+double pendulum and solve CartPole), and the paper's stock settings (:data:`~pkpaper.recipe.PAPER_AS_PRINTED`). And on
+CartPole, the other development task, on the selection's budget: does each reach 475 in every seed, and at which
+median step? The guard's tests are interaction beyond the training steps; the summary gives their steps (median over
+seeds) beside the training's.
+
+Reading, per learner and agent on the double pendulum:
+
+* kept and improved by 5 000 steps: the guard meets the claims table's double-pendulum targets with that learner;
+* kept, improved by 20 000 only: the guard keeps the prior and delivers the learner's improvement, later than the
+  claim's 5 000 steps;
+* kept, not improved: the learner finds, within the budget, no policy the guard's test finds better than the prior;
+* not kept: the test let a worse policy through at its level and number of episodes.
+
+A second question, stated before the runs too; it trains nothing and selects nothing: do the guarded agents' final
+deployed actors pass Table I's target (above the exact LQR on every row, falling in at most half the episodes,
+:func:`~pkpaper.claims.table_one_test`)? Each plays one episode from each of the cost table's starts
+(:func:`~pkpaper.experiments.idp_cost_table.agent_episodes`, ``tools/results/deployment_guard_cost_table.csv``), beside
+the exact LQR's stored episodes.
+
+This tool selects nothing. A learner under the guard that meets the targets here becomes a candidate of the selection
+(its rule stated before its runs, the Mecanum task held out), not the recipe.
+
+Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEEDS` (100–104); the double pendulum's
+widened starts and charged protocol for the artifact's 20 000 steps, CartPole from the task's wrong ψ for the
+selection's 5 000; evaluations of the selection's 5 episodes every 500 steps (CartPole: 250).
+
+Usage: ``python tools/deployment_guard.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to
+DIR/runs (default ``scratch/deployment_guard``; a rerun skips the finished ones), every evaluation to
+``tools/results/deployment_guard.csv`` and the second question's episodes to
+``tools/results/deployment_guard_cost_table.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from on_policy_idp import cost_table_reading, summary
+from pkpaper.claims import cartpole_outcomes, markdown
+from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
+from pkpaper.experiments import idp_cost_table, pk_ablation, recipe_selection
+from pkpaper.experiments.recipe_fit_region import improves
+from pkpaper.paths import ROOT, runs_folder
+from pkpaper.recipe import PAPER_AS_PRINTED
+from pkpaper.runner import Job, load_log, sweep
+
+GUARD_EVERY = 1_000
+"""Steps between the guard's tests: Spinning Up's ``update_after``, so the first test follows the first update phase."""
+LEARNERS = {"paper": PAPER_AS_PRINTED, "no-calibration": pk_ablation.VARIANTS["recipe-no-calibration"], "recipe": {}}
+"""The trained agent's settings under the guard, by name (the run's variant is ``guard-<name>``)."""
+LAST = "recipe"
+"""The learner whose double-pendulum runs go last: the recipe keeps the prior without the guard, so its guarded runs
+answer least of the question."""
+STEPS = {DOUBLE_PENDULUM: 20_000, CARTPOLE: recipe_selection.STEPS[CARTPOLE]}
+EVAL_EVERY = {DOUBLE_PENDULUM: 500, CARTPOLE: recipe_selection.EVAL_EVERY[CARTPOLE]}
+RESULTS = Path(__file__).resolve().parent / "results" / "deployment_guard.csv"
+COST_TABLE_RESULTS = RESULTS.with_name("deployment_guard_cost_table.csv")
+COLUMNS = ["env", "algo", "seed", "kind", "step", "return", "length", "completed", "prior_rms", "residual_rms",
+           "deployed_step", "guard_steps"]
+
+
+def jobs() -> list[Job]:
+    """Every learner of :data:`LEARNERS` under the guard, PK-SAC and PK-TD3, every development seed, in the order the
+    question needs them: the double pendulum's runs but :data:`LAST`'s, CartPole's, then :data:`LAST`'s double-pendulum
+    runs."""
+    every = [Job(env, algo, seed, STEPS[env], config={**config, "guard_every": GUARD_EVERY},
+                 eval_every=EVAL_EVERY[env], eval_episodes=recipe_selection.EVAL_EPISODES, variant=f"guard-{name}")
+             for env in (DOUBLE_PENDULUM, CARTPOLE) for name, config in LEARNERS.items()
+             for algo in recipe_selection.ALGORITHMS for seed in recipe_selection.SEEDS]
+    last = [job for job in every if job.env_id == DOUBLE_PENDULUM and job.variant == f"guard-{LAST}"]
+    return [job for job in every if job not in last] + last
+
+
+def pendulum_summary(logs: pd.DataFrame) -> pd.DataFrame:
+    """The double pendulum's rows of `logs`: per run name, :func:`on_policy_idp.summary`'s columns, whether the claims
+    table's improvement test passes at step 5 000, and the median over seeds of the guard's test steps by the end."""
+    pendulum = logs[logs["env"] == DOUBLE_PENDULUM]
+    table = summary(pendulum)
+    for name, runs in pendulum.groupby("algo", sort=False):
+        table.loc[name, "improves by 5 000"] = "yes" if improves(runs, recipe_selection.IMPROVEMENT_STEP) else "no"
+        table.loc[name, "guard's steps, median"] = runs.groupby("seed")["guard_steps"].max().median()
+    return table
+
+
+def cartpole_summary(logs: pd.DataFrame) -> pd.DataFrame:
+    """CartPole's rows of `logs`: :func:`~pkpaper.claims.cartpole_outcomes` at the selection's threshold, and the
+    median over seeds of the guard's test steps by the end."""
+    cartpole = logs[logs["env"] == CARTPOLE]
+    table = cartpole_outcomes(cartpole, recipe_selection.THRESHOLD)
+    table["guard's steps, median"] = cartpole.groupby(["algo", "seed"])["guard_steps"].max().groupby("algo").median()
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "deployment_guard")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    todo = jobs()
+    sweep(todo, runs_folder(args.out), workers=args.workers)
+    logs = pd.concat([load_log(job, runs_folder(args.out)).query("kind == 'eval'")[COLUMNS] for job in todo],
+                     ignore_index=True)
+    RESULTS.parent.mkdir(exist_ok=True)
+    logs.to_csv(RESULTS, index=False, float_format="%.10g")
+    print(markdown(pendulum_summary(logs)))
+    print(markdown(cartpole_summary(logs)))
+    final, _ = idp_cost_table.agent_episodes([job for job in todo if job.env_id == DOUBLE_PENDULUM], args.out)
+    costs = pd.DataFrame(final)
+    costs.to_csv(COST_TABLE_RESULTS, index=False, float_format="%.6g")
+    print(cost_table_reading(costs))
+
+
+if __name__ == "__main__":
+    main()
