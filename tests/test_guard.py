@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from pkpaper import seeding
-from pkpaper.agents import TD3, TD3Config, evaluate_policy, seed_everything, train_off_policy
+from pkpaper.agents import (PPO, TD3, PPOConfig, TD3Config, evaluate_policy, seed_everything, train_off_policy,
+                            train_on_policy)
 from pkpaper.agents.guard import DeploymentGuard, improvement_p_value
 from pkpaper.envs import CARTPOLE
 from pkpaper.recipe import PAPER_AS_PRINTED
@@ -66,22 +67,30 @@ def test_the_guard_counts_every_step_its_tests_play_from_its_own_seeds():
     assert guard.diagnostics(torch.zeros(1, 4))["guard_steps"] == guard.steps
 
 
-def _td3_run(seed: int, **guard) -> tuple[TD3, object]:
+def _short_run(algo: str, seed: int, **guard):
+    """A short CartPole run of TD3 (600 steps, updates from step 100) or PPO (three 200-step epochs)."""
     seed_everything(seed)
-    config = TD3Config(start_steps=100, update_after=100, update_every=50, batch_size=32, **guard)
-    agent = TD3(4, 1, 1.0, config, seed=seed)
-    log = train_off_policy(agent, gym.make(CARTPOLE), gym.make(CARTPOLE), 600, seed=seed, eval_every=200,
-                           eval_episodes=2, progress=False)
+    env = gym.make(CARTPOLE)
+    if algo == "td3":
+        agent = TD3(4, 1, 1.0, TD3Config(start_steps=100, update_after=100, update_every=50, batch_size=32, **guard),
+                    seed=seed)
+        log = train_off_policy(agent, env, gym.make(CARTPOLE), 600, seed=seed, eval_every=200, eval_episodes=2,
+                               progress=False)
+    else:
+        agent = PPO(4, 1, env.action_space.low, env.action_space.high, PPOConfig(steps_per_epoch=200, **guard))
+        log = train_on_policy(agent, env, gym.make(CARTPOLE), 600, seed=seed, eval_every=200, eval_episodes=2,
+                              progress=False)
     return agent, log
 
 
-def test_the_agent_trains_the_same_with_the_guard_as_without_it():
-    plain, _ = _td3_run(5)
-    guarded, log = _td3_run(5, guard_every=100)
+@pytest.mark.parametrize("algo", ["td3", "ppo"])
+def test_the_agent_trains_the_same_with_the_guard_as_without_it(algo):
+    plain, _ = _short_run(algo, 5)
+    guarded, log = _short_run(algo, 5, guard_every=200)
     for name, value in plain.actor.state_dict().items():
         assert torch.equal(value, guarded.actor.state_dict()[name])
     evaluations = log[log["kind"] == "eval"]
-    assert set(evaluations["deployed_step"]) <= {0, 100, 200, 300, 400, 500, 600}
+    assert set(evaluations["deployed_step"]) <= {0, 200, 400, 600}
     assert evaluations["guard_steps"].is_monotonic_increasing and evaluations["guard_steps"].iloc[-1] > 0
     assert guarded.deployed_actor is not guarded.actor
 
@@ -97,7 +106,8 @@ def test_a_guarded_run_saves_the_actor_its_evaluations_played(tmp_path):
     assert replay["return"] == pytest.approx(last["return"])
 
 
+@pytest.mark.parametrize("config", [TD3Config, PPOConfig])
 @pytest.mark.parametrize("field, value", [("guard_every", -1), ("guard_episodes", 0), ("guard_level", 0.0)])
-def test_a_guard_setting_out_of_range_is_refused_by_name(field, value):
+def test_a_guard_setting_out_of_range_is_refused_by_name(config, field, value):
     with pytest.raises(ValueError, match=field):
-        TD3Config(**{field: value})
+        config(**{field: value})

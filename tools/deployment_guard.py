@@ -35,6 +35,15 @@ deployed actors pass Table I's target (above the exact LQR on every row, falling
 (:func:`~pkpaper.experiments.idp_cost_table.agent_episodes`, ``tools/results/deployment_guard_cost_table.csv``), beside
 the exact LQR's stored episodes.
 
+A third question, asked after the first's runs had shown the guard keeping the prior in every run and deploying a
+snapshot in few, late in their 20 000 steps: the package's on-policy loop runs the same guard, after an epoch's
+update. Does PK-PPO less the calibration, which loses the prior within its first epochs and rises far above it over
+200 000 steps (``tools/on_policy_idp.py``), keep the prior under the guard and improve on it by the end, testing after
+every epoch (:data:`ON_POLICY`, ``guard-no-calibration``; the runs and protocol of ``on_policy_idp``'s, with the guard)?
+Reading: kept and improved by the end: the guard delivers the on-policy learner's improvement with the prior kept
+throughout, at that learner's budget; kept, not improved: its test does not find the learner's final policies better
+than the prior from the training starts; not kept: the test let a worse policy through.
+
 This tool selects nothing. A learner under the guard that meets the targets here becomes a candidate of the selection
 (its rule stated before its runs, the Mecanum task held out), not the recipe.
 
@@ -42,7 +51,7 @@ Setting: the development seeds :data:`~pkpaper.experiments.recipe_selection.SEED
 widened starts and charged protocol for the artifact's 20 000 steps, CartPole from the task's wrong ψ for the
 selection's 5 000; evaluations of the selection's 5 episodes every 500 steps (CartPole: 250).
 
-Usage: ``python tools/deployment_guard.py [--out DIR] [--workers N]`` (about 70 minutes on 2 cores); the runs go to
+Usage: ``python tools/deployment_guard.py [--out DIR] [--workers N]`` (about 80 minutes on 2 cores); the runs go to
 DIR/runs (default ``scratch/deployment_guard``; a rerun skips the finished ones), every evaluation to
 ``tools/results/deployment_guard.csv`` and the second question's episodes to
 ``tools/results/deployment_guard_cost_table.csv``.
@@ -51,11 +60,13 @@ DIR/runs (default ``scratch/deployment_guard``; a rerun skips the finished ones)
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
 import torch
 
+import on_policy_idp
 from on_policy_idp import cost_table_reading, summary
 from pkpaper.claims import cartpole_outcomes, markdown
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
@@ -74,6 +85,8 @@ LAST = "recipe"
 answer least of the question."""
 STEPS = {DOUBLE_PENDULUM: 20_000, CARTPOLE: recipe_selection.STEPS[CARTPOLE]}
 EVAL_EVERY = {DOUBLE_PENDULUM: 500, CARTPOLE: recipe_selection.EVAL_EVERY[CARTPOLE]}
+ON_POLICY = "pk-ppo-no-calibration"
+"""The third question's learner: ``on_policy_idp``'s runs of that name, with the guard after every epoch."""
 RESULTS = Path(__file__).resolve().parent / "results" / "deployment_guard.csv"
 COST_TABLE_RESULTS = RESULTS.with_name("deployment_guard_cost_table.csv")
 COLUMNS = ["env", "algo", "seed", "kind", "step", "return", "length", "completed", "prior_rms", "residual_rms",
@@ -83,13 +96,15 @@ COLUMNS = ["env", "algo", "seed", "kind", "step", "return", "length", "completed
 def jobs() -> list[Job]:
     """Every learner of :data:`LEARNERS` under the guard, PK-SAC and PK-TD3, every development seed, in the order the
     question needs them: the double pendulum's runs but :data:`LAST`'s, CartPole's, then :data:`LAST`'s double-pendulum
-    runs."""
+    runs; then the third question's :data:`ON_POLICY` runs under the guard."""
     every = [Job(env, algo, seed, STEPS[env], config={**config, "guard_every": GUARD_EVERY},
                  eval_every=EVAL_EVERY[env], eval_episodes=recipe_selection.EVAL_EPISODES, variant=f"guard-{name}")
              for env in (DOUBLE_PENDULUM, CARTPOLE) for name, config in LEARNERS.items()
              for algo in recipe_selection.ALGORITHMS for seed in recipe_selection.SEEDS]
     last = [job for job in every if job.env_id == DOUBLE_PENDULUM and job.variant == f"guard-{LAST}"]
-    return [job for job in every if job not in last] + last
+    on_policy = [replace(job, config={**job.config, "guard_every": job.hyperparameters().steps_per_epoch},
+                         variant="guard-no-calibration") for job in on_policy_idp.jobs() if job.name == ON_POLICY]
+    return [job for job in every if job not in last] + last + on_policy
 
 
 def pendulum_summary(logs: pd.DataFrame) -> pd.DataFrame:
@@ -98,7 +113,9 @@ def pendulum_summary(logs: pd.DataFrame) -> pd.DataFrame:
     pendulum = logs[logs["env"] == DOUBLE_PENDULUM]
     table = summary(pendulum)
     for name, runs in pendulum.groupby("algo", sort=False):
-        table.loc[name, "improves by 5 000"] = "yes" if improves(runs, recipe_selection.IMPROVEMENT_STEP) else "no"
+        evaluated = recipe_selection.IMPROVEMENT_STEP in set(runs["step"])
+        table.loc[name, "improves by 5 000"] = ("not evaluated" if not evaluated else
+                                                "yes" if improves(runs, recipe_selection.IMPROVEMENT_STEP) else "no")
         table.loc[name, "guard's steps, median"] = runs.groupby("seed")["guard_steps"].max().median()
     return table
 

@@ -15,13 +15,32 @@ counts their steps (``guard_steps`` in the run's evaluation rows).
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 from scipy import stats
 
 from pkpaper import seeding
-from pkpaper.agents.common import evaluate_in_lockstep
+from pkpaper.agents.common import COUNT, OPEN_UNIT, STEPS, evaluate_in_lockstep, validate
+
+
+@dataclass
+class GuardConfig:
+    """The deployment guard's settings, shared by the off-policy and on-policy loops' configs."""
+
+    guard_every: int = 0
+    """Steps between the guard's tests (:class:`DeploymentGuard`; off-policy agents from ``update_after`` on,
+    on-policy ones after an epoch's update): the policy the run evaluates and saves is then the last snapshot of the
+    actor that passed a test, at first the actor as built; 0 for no guard, the policy evaluated being the one trained."""
+    guard_episodes: int = 6
+    """Starts per guard test, each policy playing one episode from each: six is the fewest from which the one-sided
+    signed-rank test at level 0.05 passes with one pair against (its p-value then 2/64)."""
+    guard_level: float = 0.05
+    """The guard test's level: the trained actor is deployed when the test's p-value is at most this."""
+
+    def __post_init__(self):
+        validate(self, guard_every=STEPS, guard_episodes=COUNT, guard_level=OPEN_UNIT)
 
 
 def improvement_p_value(new: np.ndarray, old: np.ndarray) -> float:
@@ -89,3 +108,10 @@ class DeploymentGuard:
         snapshot = copy.copy(self.agent)
         snapshot.actor = copy.deepcopy(self.agent.actor)
         return snapshot
+
+
+def deployment_guard(agent, env: gym.Env, seed: int) -> DeploymentGuard | None:
+    """The :class:`DeploymentGuard` that `agent`'s config (a :class:`GuardConfig`) asks for, on `env`'s spec and the
+    run's `seed`; ``None`` where ``guard_every`` is 0."""
+    config = agent.config
+    return DeploymentGuard(agent, env, seed, config.guard_episodes, config.guard_level) if config.guard_every else None

@@ -18,14 +18,14 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpaper.agents.common import COUNT, LAYERS, OPEN_UNIT, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
-from pkpaper.agents.guard import DeploymentGuard
+from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, STEPS, UNIT, RunLog, initial_exploration, validate
+from pkpaper.agents.guard import GuardConfig, deployment_guard
 from pkpaper.agents.replay import ReplayBuffer
 
 
 @dataclass
-class OffPolicyConfig:
-    """Hyperparameters common to SAC and TD3 (Spinning Up defaults)."""
+class OffPolicyConfig(GuardConfig):
+    """Hyperparameters common to SAC and TD3 (Spinning Up defaults), and the deployment guard's."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -51,20 +51,11 @@ class OffPolicyConfig:
     bootstrap through the cut, so the values they learn are those of the uncut task), so that a policy that rarely
     fails still starts many episodes, and the replay data hold many initial states; evaluation episodes are never
     cut."""
-    guard_every: int = 0
-    """Steps between the tests of a deployment guard (:class:`~pkpaper.agents.guard.DeploymentGuard`), from
-    ``update_after`` on: the policy the run evaluates and saves is then the last snapshot of the actor that passed a
-    test, at first the actor as built; 0 for no guard, the policy evaluated being the one trained."""
-    guard_episodes: int = 6
-    """Starts per guard test, each policy playing one episode from each: six is the fewest from which the one-sided
-    signed-rank test at level 0.05 passes with one pair against (its p-value then 2/64)."""
-    guard_level: float = 0.05
-    """The guard test's level: the trained actor is deployed when the test's p-value is at most this."""
 
     def __post_init__(self):
+        super().__post_init__()
         validate(self, gamma=UNIT, polyak=UNIT, lr=POSITIVE, batch_size=COUNT, buffer_size=COUNT, start_steps=STEPS,
-                 update_after=STEPS, update_every=COUNT, hidden=LAYERS, guard_every=STEPS, guard_episodes=COUNT,
-                 guard_level=OPEN_UNIT)
+                 update_after=STEPS, update_every=COUNT, hidden=LAYERS)
 
     @property
     def episode_cut(self) -> int | None:
@@ -139,8 +130,7 @@ def train_off_policy(agent, env: gym.Env, eval_env: gym.Env, total_steps: int, s
     env.action_space.seed(seed)
     buffer = ReplayBuffer(env.observation_space.shape[0], env.action_space.shape[0], min(config.buffer_size, total_steps))
     initial_exploration(agent, eval_env, seed)
-    guard = (DeploymentGuard(agent, env, seed, config.guard_episodes, config.guard_level) if config.guard_every
-             else None)
+    guard = deployment_guard(agent, env, seed)
     log = RunLog(guard or agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)

@@ -25,12 +25,13 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from pkpaper.agents.common import COUNT, LAYERS, POSITIVE, UNIT, RunLog, adam, initial_exploration, validate
+from pkpaper.agents.guard import GuardConfig, deployment_guard
 from pkpaper.networks import GaussianActor, VCritic
 
 
 @dataclass
-class OnPolicyConfig:
-    """Hyperparameters common to VPG and PPO (Spinning Up defaults)."""
+class OnPolicyConfig(GuardConfig):
+    """Hyperparameters common to VPG and PPO (Spinning Up defaults), and the deployment guard's."""
 
     gamma: float = 0.99
     """Discount factor."""
@@ -48,6 +49,7 @@ class OnPolicyConfig:
     """Hidden layer sizes (tanh) of the value function and of the default MLP actor."""
 
     def __post_init__(self):
+        super().__post_init__()
         validate(self, gamma=UNIT, lam=UNIT, steps_per_epoch=COUNT, pi_lr=POSITIVE, vf_lr=POSITIVE,
                  train_v_iters=COUNT, hidden=LAYERS)
 
@@ -189,14 +191,17 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
     Each epoch collects ``config.steps_per_epoch`` steps with the current stochastic policy, then
     updates the policy and the value function once. A deterministic evaluation (the mean action)
     runs at step 0 and at every multiple of `eval_every`, as in
-    :func:`~pkpaper.agents.off_policy.train_off_policy`; the log has the same columns.
+    :func:`~pkpaper.agents.off_policy.train_off_policy`; the log has the same columns. A deployment guard
+    (``config.guard_every``) tests the actor after the update of every epoch that ends on a multiple of
+    ``guard_every``, otherwise as in :func:`~pkpaper.agents.off_policy.train_off_policy`.
     """
     config = agent.config
     env.action_space.seed(seed)
     epoch_steps = config.steps_per_epoch
     buffer = RolloutBuffer(env.observation_space.shape[0], env.action_space.shape[0], epoch_steps, config.gamma, config.lam)
     initial_exploration(agent, eval_env, seed)
-    log = RunLog(agent, eval_env, eval_episodes, seed, psi)
+    guard = deployment_guard(agent, env, seed)
+    log = RunLog(guard or agent, eval_env, eval_episodes, seed, psi)
     log.evaluate(0)
     obs, _ = env.reset(seed=seed)
     episode_return, episode_length = 0.0, 0
@@ -218,6 +223,10 @@ def train_on_policy(agent: OnPolicyAgent, env: gym.Env, eval_env: gym.Env, total
                 episode_return, episode_length = 0.0, 0
         if epoch_end:
             agent.update(buffer.get())
+            if guard is not None and step % config.guard_every == 0:
+                guard.test(step)
         if step % eval_every == 0:
             log.evaluate(step)
+    if guard is not None:
+        agent.deployed_actor = guard.actor
     return log.frame()
