@@ -124,7 +124,7 @@ def cartpole_summary(logs: pd.DataFrame) -> pd.DataFrame:
     """CartPole's rows of `logs`: :func:`~pkpaper.claims.cartpole_outcomes` at the selection's threshold, and the
     median over seeds of the guard's test steps by the end."""
     cartpole = logs[logs["env"] == CARTPOLE]
-    table = cartpole_outcomes(cartpole, recipe_selection.THRESHOLD)
+    table = cartpole_outcomes(cartpole.assign(label=cartpole["algo"]), recipe_selection.THRESHOLD)
     table["guard's steps, median"] = cartpole.groupby(["algo", "seed"])["guard_steps"].max().groupby("algo").median()
     return table
 
