@@ -44,6 +44,16 @@ Reading: kept and improved by the end: the guard delivers the on-policy learner'
 throughout, at that learner's budget; kept, not improved: its test does not find the learner's final policies better
 than the prior from the training starts; not kept: the test let a worse policy through.
 
+A fourth question, asked after the third's runs (and after an ad-hoc replay of seeds 100, 103 and 104 that this
+stores), in which the guard deployed PK-PPO's learner in some seeds only,
+where the unguarded runs' final evaluations balanced more often than the prior in more: what did the guard's last test
+see? The unguarded runs' final learners (``on_policy_idp``'s runs, whose training the guard's runs repeat: where a
+guarded run deployed its learner, its evaluation equals the unguarded run's at that step, checked by
+:func:`same_as_unguarded`) and the prior each play the guard's last test's starts (``tools/results/deployment_guard_last_test.csv``),
+their paired returns and lengths beside the test's p-value. Reading, per seed whose learner was not deployed: the
+pairs in which one of the two falls and the other does not, against the pairs that both balance, show whether the
+test lacked discordant pairs (few falls of the prior among its starts) or the learner lost them.
+
 This tool selects nothing. A learner under the guard that meets the targets here becomes a candidate of the selection
 (its rule stated before its runs, the Mecanum task held out), not the recipe.
 
@@ -53,8 +63,9 @@ selection's 5 000; evaluations of the selection's 5 episodes every 500 steps (Ca
 
 Usage: ``python tools/deployment_guard.py [--out DIR] [--workers N]`` (about 80 minutes on 2 cores); the runs go to
 DIR/runs (default ``scratch/deployment_guard``; a rerun skips the finished ones), every evaluation to
-``tools/results/deployment_guard.csv`` and the second question's episodes to
-``tools/results/deployment_guard_cost_table.csv``.
+``tools/results/deployment_guard.csv``, the second question's episodes to
+``tools/results/deployment_guard_cost_table.csv`` and the fourth's to ``tools/results/deployment_guard_last_test.csv``
+(``--on-policy-out``: the folder of ``on_policy_idp``'s runs, default ``scratch/on_policy_idp``).
 """
 
 from __future__ import annotations
@@ -74,7 +85,10 @@ from pkpaper.experiments import idp_cost_table, pk_ablation, recipe_selection
 from pkpaper.experiments.recipe_fit_region import improves
 from pkpaper.paths import ROOT, runs_folder
 from pkpaper.recipe import PAPER_AS_PRINTED
-from pkpaper.runner import Job, load_log, sweep
+from pkpaper import seeding
+from pkpaper.agents.common import evaluate_in_lockstep
+from pkpaper.agents.guard import improvement_p_value
+from pkpaper.runner import Job, load_agent, load_log, start_training, sweep
 
 GUARD_EVERY = 1_000
 """Steps between the guard's tests: Spinning Up's ``update_after``, so the first test follows the first update phase."""
@@ -87,8 +101,11 @@ STEPS = {DOUBLE_PENDULUM: 20_000, CARTPOLE: recipe_selection.STEPS[CARTPOLE]}
 EVAL_EVERY = {DOUBLE_PENDULUM: 500, CARTPOLE: recipe_selection.EVAL_EVERY[CARTPOLE]}
 ON_POLICY = "pk-ppo-no-calibration"
 """The third question's learner: ``on_policy_idp``'s runs of that name, with the guard after every epoch."""
+ON_POLICY_VARIANT = "guard-no-calibration"
+"""The variant of the third question's guarded runs."""
 RESULTS = Path(__file__).resolve().parent / "results" / "deployment_guard.csv"
 COST_TABLE_RESULTS = RESULTS.with_name("deployment_guard_cost_table.csv")
+LAST_TEST_RESULTS = RESULTS.with_name("deployment_guard_last_test.csv")
 COLUMNS = ["env", "algo", "seed", "kind", "step", "return", "length", "completed", "prior_rms", "residual_rms",
            "deployed_step", "guard_steps"]
 
@@ -103,7 +120,7 @@ def jobs() -> list[Job]:
              for algo in recipe_selection.ALGORITHMS for seed in recipe_selection.SEEDS]
     last = [job for job in every if job.env_id == DOUBLE_PENDULUM and job.variant == f"guard-{LAST}"]
     on_policy = [replace(job, config={**job.config, "guard_every": job.hyperparameters().steps_per_epoch},
-                         variant="guard-no-calibration") for job in on_policy_idp.jobs() if job.name == ON_POLICY]
+                         variant=ON_POLICY_VARIANT) for job in on_policy_idp.jobs() if job.name == ON_POLICY]
     return [job for job in every if job not in last] + last + on_policy
 
 
@@ -129,10 +146,46 @@ def cartpole_summary(logs: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def same_as_unguarded(logs: pd.DataFrame) -> tuple[int, int]:
+    """Of the :data:`ON_POLICY` guarded runs' evaluations at which the deployed snapshot is the learner of that step
+    (``deployed_step == step``, step 0 included), how many equal ``on_policy_idp``'s unguarded evaluations
+    (``tools/results/on_policy_idp.csv``) in return and balance exactly, and how many there are."""
+    guarded = logs[(logs["algo"] == f"pk-ppo-{ON_POLICY_VARIANT}") & (logs["deployed_step"] == logs["step"])]
+    unguarded = pd.read_csv(on_policy_idp.RESULTS).query("algo == @ON_POLICY")
+    pairs = guarded.merge(unguarded, on=["seed", "step"], suffixes=("", "_unguarded"))
+    same = (pairs["return"] == pairs["return_unguarded"]) & (pairs["completed"] == pairs["completed_unguarded"])
+    return int(same.sum()), len(guarded)
+
+
+def last_test(on_policy_out: Path) -> pd.DataFrame:
+    """The fourth question's rows: per development seed, the unguarded :data:`ON_POLICY` run's final learner (stored in
+    `on_policy_out`) and the prior (the actor as built) from each start of the guard's last test after 200 000 steps,
+    with the test's p-value on their paired returns."""
+    rows = []
+    for job in on_policy_idp.jobs():
+        if job.name != ON_POLICY:
+            continue
+        learner = load_agent(job, runs_folder(on_policy_out))
+        _, _, prior, _ = start_training(job)  # the guard's first deployed policy: the actor as built
+        episodes = job.hyperparameters().guard_episodes
+        envs = [job.make_env() for _ in range(episodes)]
+        tests = job.steps // job.hyperparameters().steps_per_epoch
+        first = seeding.episode_seeds(seeding.GUARD, job.seed, seeding.STRIDE)[(tests - 1) * episodes]
+        played = {name: evaluate_in_lockstep(lambda obs, _, agent=agent: agent.act(obs, deterministic=True), envs, first)
+                  for name, agent in (("learner", learner), ("prior", prior))}
+        p_value = improvement_p_value(played["learner"]["returns"], played["prior"]["returns"])
+        rows += [{"seed": job.seed, "start": first + i, "p_value": p_value,
+                  **{f"{name}_{what}": played[name][f"{what}s"][i] for name in played for what in ("return", "length")}}
+                 for i in range(episodes)]
+    return pd.DataFrame(rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "scratch" / "deployment_guard")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--on-policy-out", type=Path, default=ROOT / "scratch" / "on_policy_idp",
+                        help="on_policy_idp's --out, whose runs the fourth question replays")
     args = parser.parse_args()
     torch.set_num_threads(1)
     todo = jobs()
@@ -147,6 +200,11 @@ def main() -> None:
     costs = pd.DataFrame(final)
     costs.to_csv(COST_TABLE_RESULTS, index=False, float_format="%.6g")
     print(cost_table_reading(costs))
+    print("deployed evaluations equal to the unguarded run's, of those whose snapshot is the learner of that step: "
+          "{} of {}".format(*same_as_unguarded(logs)))
+    replay = last_test(args.on_policy_out)
+    replay.to_csv(LAST_TEST_RESULTS, index=False, float_format="%.6g")
+    print(markdown(replay))
 
 
 if __name__ == "__main__":
