@@ -79,15 +79,15 @@ import torch
 
 import on_policy_idp
 from on_policy_idp import cost_table_reading, summary
+from pkpaper import seeding
+from pkpaper.agents.common import evaluate_in_lockstep
+from pkpaper.agents.guard import improvement_p_value
 from pkpaper.claims import cartpole_outcomes, markdown
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM
 from pkpaper.experiments import idp_cost_table, pk_ablation, recipe_selection
 from pkpaper.experiments.recipe_fit_region import improves
 from pkpaper.paths import ROOT, runs_folder
 from pkpaper.recipe import PAPER_AS_PRINTED
-from pkpaper import seeding
-from pkpaper.agents.common import evaluate_in_lockstep
-from pkpaper.agents.guard import improvement_p_value
 from pkpaper.runner import Job, load_agent, load_log, start_training, sweep
 
 GUARD_EVERY = 1_000
