@@ -849,23 +849,74 @@ def _rule_cells(row: pd.Series) -> dict:
     return cells
 
 
+def improvement_cells(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> dict[str, dict[str, str]]:
+    """Per candidate of a selection round's rows (``recipe_selection.csv``, ``recipe_refinement.csv``), per agent the
+    claims table's test of improving on the prior at step `by` (:func:`improvement_cell`); "not run" where the agent
+    has no double-pendulum runs."""
+    pendulum = table[table["env"] == DOUBLE_PENDULUM]
+    cells = {}
+    for candidate in table["candidate"].unique():
+        for algo in recipe_selection.ALGORITHMS:
+            runs = pendulum[(pendulum["candidate"] == candidate) & (pendulum["algo"] == algo)]
+            cells.setdefault(candidate, {})[f"{algo.upper()} at {thousands(by)}: balance, return"] = (
+                improvement_cell(runs, by) if len(runs) else "not run")
+    return cells
+
+
+def kept_and_improved(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> list[str]:
+    """The candidates of a selection round's rows under which every agent of the selection keeps the double pendulum's
+    prior (the selection's rule 1, :func:`~pkpaper.experiments.recipe_long_runs.kept`) and passes the claims table's
+    improvement test at step `by` (:func:`~pkpaper.experiments.recipe_fit_region.improves`)."""
+    pendulum = table[table["env"] == DOUBLE_PENDULUM]
+    return [candidate for candidate in pendulum["candidate"].unique()
+            if all(len(runs := pendulum[(pendulum["candidate"] == candidate) & (pendulum["algo"] == algo)])
+                   and recipe_long_runs.kept(pendulum, candidate, algo) and recipe_fit_region.improves(runs, by)
+                   for algo in recipe_selection.ALGORITHMS)]
+
+
 def selection_table(table: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame:
     """The recipe selection's rule per candidate (``recipe_selection.csv``): CartPole's seeds reaching
-    475, the double pendulum's prior, lowest and scored IQM balance rates, failed conditions, score,
-    rule 5's weak-prior gap on Pendulum-v1 (``pendulum_validation.csv``; empty where not run), and which
-    candidate the rule chose."""
+    475, the double pendulum's prior, lowest and scored IQM balance rates, per agent the claims table's improvement
+    test (:func:`improvement_cells`), failed conditions, score, rule 5's weak-prior gap on Pendulum-v1
+    (``pendulum_validation.csv``; empty where not run), and which candidate the rule chose."""
     assessed = recipe_selection.assess(table)
     chosen = recipe_selection.choose(table, pendulum)
     gaps = recipe_selection.weak_prior_gaps(pendulum)
+    tests = improvement_cells(table)
     rows = {}
     for name, row in assessed.iterrows():
-        cells = _rule_cells(row)
+        cells = _rule_cells(row) | tests[name]
         cells["failed conditions"] = int(row["failed"])
         cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
         cells["Pendulum-v1: PK − base (rule 5)"] = f"{gaps[name]:+.0f}" if name in gaps.index else ""
         cells["chosen"] = "**yes**" if name == chosen else ""
         rows[name] = cells
     return pd.DataFrame(rows).T
+
+
+def share_interval(point: float, low: float, high: float) -> str:
+    """A balance rate with its interval: ``point [low, high]`` as percentages."""
+    return f"{share(point)} [{share(low)}, {share(high)}]"
+
+
+def candidate_intervals(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
+    """Per candidate and agent of a selection round (the rows of ``recipe_selection.csv`` or
+    ``recipe_refinement.csv``, candidates in their order there): IQM [95 %] over seeds of CartPole's final return and
+    of the double pendulum's balance rate and return at step 0 (the prior), at step `by` and at its last evaluation;
+    "not run" where a candidate has no runs of a task."""
+    rows = []
+    for (candidate, algo), runs in table.groupby(["candidate", "algo"], sort=False):
+        row = {"candidate": candidate, "agent": algo.upper()}
+        cartpole, pendulum = runs[runs["env"] == CARTPOLE], runs[runs["env"] == DOUBLE_PENDULUM]
+        row["CartPole final return"] = (interval(*iqm_interval(cartpole[cartpole["step"] == cartpole["step"].max()]
+                                                               ["return"])) if len(cartpole) else "not run")
+        for step in dict.fromkeys([0, by, int(pendulum["step"].max()) if len(pendulum) else by]):
+            at = pendulum[pendulum["step"] == step]
+            name = "double pendulum, prior" if step == 0 else f"double pendulum at {thousands(step)}"
+            row[f"{name}: balance"] = share_interval(*iqm_interval(at["completed"])) if len(at) else "not run"
+            row[f"{name}: return"] = interval(*iqm_interval(at["return"])) if len(at) else "not run"
+        rows.append(row)
+    return pd.DataFrame(rows).fillna("not run")
 
 
 def refinement_table(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.DataFrame:
@@ -875,20 +926,10 @@ def refinement_table(table: pd.DataFrame, by: int = IMPROVEMENT_STEP) -> pd.Data
     and which candidate the refinement's rule chose."""
     assessed = recipe_selection.assess(table, recipe_refinement.CANDIDATES)
     chosen = recipe_refinement.choose(table)
-    pendulum = table[table["env"] == DOUBLE_PENDULUM]
-    logs = pendulum.assign(kind="eval", algo=pendulum["candidate"] + " " + pendulum["algo"], label="")
-    tests = idp_improvement(logs, by, names=sorted(set(logs["algo"])))
+    tests = improvement_cells(table, by)
     rows = {}
     for name, row in assessed.iterrows():
-        cells = _rule_cells(row)
-        for algo in recipe_selection.ALGORITHMS:
-            test = tests.loc[f"{name} {algo}"] if f"{name} {algo}" in tests.index else None
-            above = test is not None and (test["at return"] > test["prior return high"]
-                                          and test["at balance"] > test["prior balance high"])
-            cells[f"{algo.upper()} at {thousands(by)}: balance, return"] = (
-                "not run" if test is None else
-                f"{share(test['at balance'])}, {test['at return']:.0f} ({'above' if above else 'not above'} the prior's "
-                f"{share(test['prior balance high'])}, {test['prior return high']:.0f})")
+        cells = _rule_cells(row) | tests[name]
         cells["failed conditions"] = int(row["failed"])
         cells["score"] = f"{row['score']:+.2f}" if pd.notna(row["score"]) else ""
         cells["chosen"] = "**yes**" if name == chosen else ""
@@ -1002,6 +1043,20 @@ def selection_verdict(table: pd.DataFrame) -> str:
             f"`{chosen}`" + ("." if admissible else f", with {table.loc[chosen, 'failed conditions']} failed conditions."))
 
 
+INTERVALS_HEAD = ("Each candidate's runs in return and balance rate, IQM [95 % bootstrap interval] over the seeds "
+                  "(`pkpaper.claims.candidate_intervals`):")
+"""The sentence above each selection round's table of :func:`candidate_intervals`."""
+
+
+def selection_improvement_sentence(candidates, by: int = IMPROVEMENT_STEP) -> str:
+    """One sentence from :func:`kept_and_improved` on the selection's first round, whose runs predate the evaluation
+    starts of :mod:`pkpaper.seeding`."""
+    names = ", ".join(f"`{name}`" for name in candidates) or "none"
+    return (f"In these runs, which predate today's evaluation starts (`pkpaper.seeding`), both agents keep the double "
+            f"pendulum's prior and rise above its 95 % interval by {thousands(by)} steps (the claims table's tests) "
+            f"under: {names}.")
+
+
 def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``recipe_refinement`` from :func:`load_all`'s `tables`; one sentence saying
     the summary is not stored where it is not."""
@@ -1024,6 +1079,7 @@ def refinement_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     return [head, markdown(table), f"The refinement's rule chose `{chosen}`" + verdict
         + f" Rerun on this code and its evaluation starts, the selected recipe (`{selected}`) scores "
         f"{table.loc['selected', 'score']}, where the selection's own runs gave it {tables['selection'].loc[selected, 'score']}.",
+        INTERVALS_HEAD, markdown(tables["refinement_intervals"], index=False),
         "What each candidate's double-pendulum runs trained on, and how far training moved the actor from its prior "
         "(the evaluations' own diagnostics on the states the actor visits):",
         refinement_experience_markdown(tables["refinement_experience"], table),
@@ -1882,10 +1938,14 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
     tables["lqr_baselines"] = lqr_baselines_table(load_table("lqr_baselines.csv", data))
     tables["pendulum_runs"] = load_table("pendulum_validation.csv", data)
     tables["pendulum"] = pendulum_table(tables["pendulum_runs"])
-    tables["selection"] = selection_table(load_table("recipe_selection.csv", data), load_table("pendulum_validation.csv", data))
+    selection_rows = load_table("recipe_selection.csv", data)
+    tables["selection"] = selection_table(selection_rows, load_table("pendulum_validation.csv", data))
+    tables["selection_intervals"] = candidate_intervals(selection_rows)
+    tables["selection_kept_and_improved"] = pd.Series(kept_and_improved(selection_rows), dtype=str)
     if (Path(data) / "recipe_refinement.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["refinement_rows"] = load_table("recipe_refinement.csv", data)
         tables["refinement"] = refinement_table(tables["refinement_rows"])
+        tables["refinement_intervals"] = candidate_intervals(tables["refinement_rows"])
         refined = [job for job in recipe_refinement.jobs(quick=False) if job.env_id == DOUBLE_PENDULUM]
         limits = {job.variant.removeprefix(recipe_refinement.PREFIX):
                   job.hyperparameters().episode_cut or gym.spec(DOUBLE_PENDULUM).max_episode_steps for job in refined}
@@ -2041,7 +2101,9 @@ def render_results(data: Path = DATA) -> str:
         "PK-SAC and PK-TD3 of the IQM final return on Pendulum-v1 minus their base algorithm's. The chosen candidate is "
         "the recipe's defaults.",
         markdown(t["selection"]),
-        selection_verdict(t["selection"]),
+        selection_verdict(t["selection"]) + " " + selection_improvement_sentence(t["selection_kept_and_improved"]),
+        INTERVALS_HEAD,
+        markdown(t["selection_intervals"], index=False),
         *refinement_section(t),
         "## Ablation of the recipe",
         "`notebooks/05_pk_ablation.ipynb`, `figures/pk_ablation.png` (curves) and `figures/pk_ablation_summary.png` "

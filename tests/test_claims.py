@@ -234,6 +234,44 @@ def test_refinement_table_tests_each_candidate_against_its_own_prior_by_hand():
     assert table.loc["selected", "chosen"] == "" and (table["failed conditions"] == 0).all()
 
 
+def test_candidate_intervals_give_each_rounds_iqm_and_interval_by_hand():
+    """Two candidates, five seeds: constant scores give a point interval; varying ones the IQM of the middle three
+    (scipy's trim_mean) inside its interval; a candidate without CartPole runs says "not run"."""
+    seeds, rows = range(5), []
+    for seed in seeds:
+        rows += [{"candidate": "steady", "env": CARTPOLE, "algo": "pk-sac", "seed": seed, "step": step,
+                  "return": 100.0 * (step > 0) + 400.0, "completed": np.nan} for step in (0, 5000)]
+        rows += [{"candidate": "steady", "env": DOUBLE_PENDULUM, "algo": "pk-sac", "seed": seed, "step": step,
+                  "return": -3000.0, "completed": 0.6} for step in (0, 5000, 8000)]
+        rows += [{"candidate": "varied", "env": DOUBLE_PENDULUM, "algo": "pk-sac", "seed": seed, "step": step,
+                  "return": -1000.0 * (seed + 1), "completed": 0.2 * seed} for step in (0, 5000, 8000)]
+    table = claims.candidate_intervals(pd.DataFrame(rows)).set_index("candidate")
+    assert list(table.index) == ["steady", "varied"] and set(table["agent"]) == {"PK-SAC"}
+    assert table.loc["steady", "CartPole final return"] == "500 [500, 500]"
+    assert table.loc["steady", "double pendulum, prior: balance"] == "60 % [60 %, 60 %]"
+    assert table.loc["steady", "double pendulum at 8 000: return"] == "-3000 [-3000, -3000]"
+    assert table.loc["varied", "CartPole final return"] == "not run"
+    point, low, high = (float(v) for v in table.loc["varied", "double pendulum at 5 000: return"]
+                        .replace("[", "").replace(",", "").replace("]", "").split())
+    assert point == trim_mean([-1000.0 * (seed + 1) for seed in seeds], 0.25) and low <= point <= high and low < high
+
+
+def test_kept_and_improved_needs_every_agent_to_keep_the_prior_and_rise_above_it_by_hand():
+    """Each seed's prior balances 0.6 (return -6000 at step 0, a point interval). `both`: every agent holds 0.6 at step
+    500 and balances everything at 5 000; `one`: PK-TD3 stays at the prior; `dip`: both fall to 0 at step 500 first;
+    `sac-only`: no PK-TD3 runs. Only `both` keeps and improves."""
+    from pkpaper.experiments import recipe_selection
+    courses = {"both": {"pk-sac": (0.6, 1.0), "pk-td3": (0.6, 1.0)}, "one": {"pk-sac": (0.6, 1.0), "pk-td3": (0.6, 0.6)},
+               "dip": {"pk-sac": (0.0, 1.0), "pk-td3": (0.0, 1.0)}, "sac-only": {"pk-sac": (0.6, 1.0)}}
+    rows = [{"candidate": candidate, "env": DOUBLE_PENDULUM, "algo": algo, "seed": seed, "step": step,
+             "return": -6000.0 + 5000 * (balance - 0.6) / 0.4, "completed": balance}
+            for candidate, agents in courses.items() for algo, (early, late) in agents.items()
+            for seed in recipe_selection.SEEDS for step, balance in ((0, 0.6), (500, early), (5000, late))]
+    assert claims.kept_and_improved(pd.DataFrame(rows)) == ["both"]
+    assert claims.selection_improvement_sentence(["both"]).endswith("under: `both`.")
+    assert claims.selection_improvement_sentence([]).endswith("under: none.")
+
+
 def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_hand():
     """Four starts: the prior balances 0.75 of them; the exact LQR falls from one, against the rail."""
     priors = pd.DataFrame([{"env": DOUBLE_PENDULUM, "condition": "task", "squashed_balanced": 0.75},
