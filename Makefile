@@ -34,7 +34,7 @@ reproduce: $(STAMP)
 	$(BIN)/python -m pkpaper reproduce
 
 studies: $(STAMP)
-	$(BIN)/python -m pkpaper reproduce recipe_selection recipe_refinement recipe_replication adoption_trial recipe_long_runs recipe_fit_region pk_ablation idp_final_actors calibration_cost model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines mecanum_parts
+	$(BIN)/python -m pkpaper reproduce recipe_selection recipe_refinement recipe_replication adoption_trial recipe_long_runs recipe_fit_region pk_ablation idp_final_actors idp_early_actors calibration_cost model_knowledge lqr_baselines pendulum_validation sb3_comparison sb3_baselines mecanum_parts
 
 # two pytest workers (pytest-xdist), one per core of the project's 2-core machine; --dist loadscope keeps each
 # module, and each notebook's cells, on one worker in order, as nbval requires (nbval README, "Parallel execution")

@@ -295,3 +295,27 @@ def test_the_final_actors_are_read_against_their_step_0_prior_by_hand():
     assert idp_final_actors.reading(table) == {"pk-sac": "improves on its prior", "pk-td3": "keeps its prior",
                                                "pk-sac-paper": "loses its prior"}
     assert idp_final_actors.jobs(quick=False) == []  # it trains nothing
+
+
+def test_the_actors_at_5000_steps_are_read_by_the_claims_tests_against_their_step_0_prior_by_hand():
+    """The prior balances 0.5–0.6 of its starts (return -5000 to -4000). `pk-sac`: above in balance and return;
+    `pk-td3`: above in balance only (the return test fails), so it keeps its prior; `pk-sac-paper`: falls."""
+    from pkpaper.experiments import idp_curves, idp_early_actors
+
+    def rows(policy, final, initial):
+        return [{"policy": policy, "seed": seed, "part": part, "completed": value, "return": -10000 * (1 - value)}
+                for seed in range(5) for part, value in (("final", final[seed]), ("initial", initial[seed]),
+                                                          ("learned-psi", initial[seed]))]
+    prior = [0.5, 0.5, 0.6, 0.6, 0.5]
+    td3 = rows("pk-td3", [0.9] * 5, prior)
+    for row in td3:
+        row["return"] = -5000.0 if row["part"] == "final" else row["return"]
+    table = pd.DataFrame(rows("pk-sac", [0.9, 0.8, 0.9, 0.8, 0.9], prior) + td3 + rows("pk-sac-paper", [0.0] * 5, prior))
+    assert idp_early_actors.reading(table) == {"pk-sac": "improves on its prior", "pk-td3": "keeps its prior",
+                                               "pk-sac-paper": "loses its prior"}
+    jobs = idp_early_actors.jobs(quick=False)
+    curve = [job for job in idp_curves.jobs(quick=False) if job.is_pk]
+    assert len(jobs) == len(curve) and idp_early_actors.jobs(quick=True) == []
+    assert {job.name for job in jobs} == {"pk-sac-early", "pk-td3-early", "pk-sac-paper-early", "pk-td3-paper-early"}
+    assert all(job.steps == idp_early_actors.STEPS and (job.config, job.seed, job.eval_every, job.eval_episodes)
+               == (source.config, source.seed, source.eval_every, source.eval_episodes) for job, source in zip(jobs, curve))

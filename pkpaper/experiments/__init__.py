@@ -35,8 +35,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pkpaper.experiments import (adoption_trial, calibration_cost, cartpole_curves, idp_cost_table, idp_curves, idp_final_actors,
-                                 lqr_baselines, mecanum_parts,
+from pkpaper.experiments import (adoption_trial, calibration_cost, cartpole_curves, idp_cost_table, idp_curves, idp_early_actors,
+                                 idp_final_actors, lqr_baselines, mecanum_parts,
                                  mecanum_tracking, model_knowledge, pendulum_validation, pk_ablation, recipe_fit_region, recipe_long_runs,
                                  recipe_refinement, recipe_replication, recipe_selection, sb3_baselines, sb3_comparison)
 from pkpaper.experiments.common import Experiment
@@ -60,7 +60,8 @@ _MODULES = {"cartpole_curves": cartpole_curves, "idp_curves": idp_curves, "idp_c
             "lqr_baselines": lqr_baselines, "pendulum_validation": pendulum_validation,
             "recipe_selection": recipe_selection, "recipe_refinement": recipe_refinement,
             "recipe_replication": recipe_replication, "adoption_trial": adoption_trial, "recipe_long_runs": recipe_long_runs,
-            "recipe_fit_region": recipe_fit_region, "idp_final_actors": idp_final_actors, "calibration_cost": calibration_cost,
+            "recipe_fit_region": recipe_fit_region, "idp_final_actors": idp_final_actors,
+            "idp_early_actors": idp_early_actors, "calibration_cost": calibration_cost,
             "sb3_comparison": sb3_comparison, "sb3_baselines": sb3_baselines,
             "mecanum_parts": mecanum_parts}
 
@@ -74,11 +75,11 @@ EXPERIMENTS = ("cartpole_curves", "idp_curves", "idp_cost_table", "mecanum_track
 summaries are written."""
 
 STUDIES = ("recipe_selection", "recipe_refinement", "recipe_replication", "adoption_trial", "recipe_long_runs",
-           "recipe_fit_region", "pk_ablation", "idp_final_actors", "calibration_cost", "model_knowledge", "lqr_baselines",
+           "recipe_fit_region", "pk_ablation", "idp_final_actors", "idp_early_actors", "calibration_cost", "model_knowledge", "lqr_baselines",
            "pendulum_validation", "sb3_comparison", "sb3_baselines", "mecanum_parts")
 """Studies beyond the paper's artifacts (``make studies``), also accepted by :func:`reproduce`: the
 selection of the recipe's setting, its second round on the current code, the replication of that round's choice on
-fresh seeds, its trial on the paper's artifacts and its long runs on the development seeds, a trust region around the fitted prior on them, the recipe's ablation, the double pendulum's final actors over many starts, the environment steps of the artifacts' exploration calibrations, the model-knowledge study, four validations (the classical LQR baselines with
+fresh seeds, its trial on the paper's artifacts and its long runs on the development seeds, a trust region around the fitted prior on them, the recipe's ablation, the double pendulum's final actors and its PK actors at 5 000 steps over many starts, the environment steps of the artifacts' exploration calibrations, the model-knowledge study, four validations (the classical LQR baselines with
 the double pendulum's protocols; our SAC and TD3 against a peer on Pendulum-v1; SB3 with the recipe beside our agents; SB3's SAC
 and TD3 beside ours on the double pendulum, with the ablation of the settings that separate them), and the recipe's weak-prior parts
 measured on the held-out Mecanum task."""
