@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
-from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, idp_final_actors,
+from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, idp_early_actors,
+                                 idp_final_actors,
                                  lqr_baselines, mecanum_parts, mecanum_tracking, model_knowledge, pendulum_validation,
                                  pk_ablation, recipe_fit_region, recipe_long_runs, recipe_refinement, recipe_replication,
                                  recipe_selection, sb3_baselines, stored_runs)
@@ -238,8 +239,10 @@ def idp_headroom(priors: pd.DataFrame, lqr: pd.DataFrame) -> str:
 FINAL_PARTS = {"final": "as trained", "learned-psi": "δu removed", "initial": "the prior of step 0"}
 """``idp_final_actors.csv``'s parts as the results page names them."""
 
-IDP_LABELS = idp_cost_table.LABELS | {job.name: job.label for job in idp_curves.jobs(quick=False)}
-"""Display name of each policy of the double pendulum's curves and cost table."""
+IDP_LABELS = (idp_cost_table.LABELS | {job.name: job.label for job in idp_curves.jobs(quick=False)}
+              | {idp_early_actors.early(job).name: job.label for job in idp_early_actors.curve_jobs()})
+"""Display name of each policy of the double pendulum's curves and cost table (and of their PK jobs retrained to
+5 000 steps, :mod:`~pkpaper.experiments.idp_early_actors`, by their curve job's name)."""
 
 
 def final_actors_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -273,6 +276,35 @@ def final_actors_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     return [head + ":", markdown(final_actors_table(table)),
             "Reading, per PK agent against its prior of step 0: "
             + "; ".join(f"{IDP_LABELS[policy]}: {verdict}" for policy, verdict in verdicts.items()) + "."]
+
+
+def early_actors_test(table: pd.DataFrame, policy: str) -> tuple[bool, str]:
+    """The claims table's improvement test on `policy`'s rows of ``idp_early_actors.csv``: whether its actors at
+    5 000 steps lie above its prior's intervals in IQM return and balance rate, and the numbers, as text."""
+    runs = idp_early_actors.test_rows(table, policy)
+    prior, at = runs[runs["step"] == 0], runs[runs["step"] == idp_early_actors.STEPS]
+    return (recipe_fit_region.improves(runs, idp_early_actors.STEPS),
+            f"return {iqm_interval(at['return'])[0]:.0f} vs prior {interval(*iqm_interval(prior['return']))}, "
+            f"balance {share(iqm_interval(at['completed'])[0])} vs prior {share_interval(*iqm_interval(prior['completed']))}")
+
+
+def early_actors_section(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The results page's paragraphs on ``idp_early_actors``; one sentence where its summary is not stored."""
+    steps = thousands(idp_early_actors.STEPS)
+    head = (f"The PK actors at {steps} steps over many starts (`pkpaper/experiments/idp_early_actors.py`, a question "
+            "asked after the curves' runs and stated before these): each PK job of the curves trained again to "
+            f"{steps} steps, its actor then playing {idp_final_actors.EPISODES} episodes from its own evaluation starts, "
+            "also with δu removed and as the prior of step 0; IQM [95 %] over seeds")
+    if "early_actors" not in tables:
+        return [head + ". Its summary `idp_early_actors.csv` is not stored yet (`make studies` writes it)."]
+    table = tables["early_actors"]
+    runs = table.drop_duplicates(["policy", "seed"])
+    verdicts = idp_early_actors.reading(table)
+    return [head + ":", markdown(final_actors_table(table)),
+            f"Retrained, {int(runs['same_as_curve'].sum())} of {len(runs)} runs log their curve run's evaluations up to "
+            f"{steps} steps bit for bit. Reading, per PK agent against its prior of step 0 (the claims table's improvement "
+            "test on these episodes): " + "; ".join(f"{IDP_LABELS[policy]}: {verdict}" for policy, verdict in verdicts.items())
+            + "."]
 
 
 EXACT_START = model_knowledge.PREFIX + "eps-0"
@@ -1748,12 +1780,13 @@ def sb3_baselines_reading(baselines: pd.DataFrame, settings: pd.DataFrame) -> st
 # the paper's claims, checked
 
 def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame, mecanum: pd.DataFrame,
-                 variation: pd.DataFrame, improvement_by: pd.DataFrame, pendulum: pd.DataFrame) -> pd.DataFrame:
+                 variation: pd.DataFrame, improvement_by: pd.DataFrame, pendulum: pd.DataFrame,
+                 early: pd.DataFrame | None = None) -> pd.DataFrame:
     """The paper's claims with ours as printed and with the recipe, and whether each holds.
 
     Arguments: :func:`cartpole_outcomes`, :func:`idp_evaluations`, :func:`cost_statistics`,
-    :func:`mecanum_costs`, :func:`action_variation`, :func:`idp_improvement`, and
-    ``pendulum_validation.csv``."""
+    :func:`mecanum_costs`, :func:`action_variation`, :func:`idp_improvement`, ``pendulum_validation.csv``, and
+    ``idp_early_actors.csv`` (its row is left out where that is ``None``)."""
     rows = []
 
     def add(claim, paper, check: Callable[[str], tuple[bool, str]]):
@@ -1828,6 +1861,18 @@ def claims_table(cartpole: pd.DataFrame, idp: pd.DataFrame, costs: pd.DataFrame,
     add(f"Double pendulum: by {thousands(IMPROVEMENT_STEP)} steps PK agents' IQM return and balance rate lie above the "
         "prior's 95 % interval", "continues to enhance performance within a few hundred steps (§V-B)",
         idp_improves)
+
+    def idp_improves_many(variant):
+        texts, holds = [], True
+        for pk in ("pk-sac", "pk-td3"):
+            ok, text = early_actors_test(early, idp_early_actors.run_name(pk, variant))
+            holds &= ok
+            texts.append(f"{pk.upper()} {text}")
+        return holds, "; ".join(texts)
+    if early is not None:
+        add(f"Double pendulum: the same test over {idp_final_actors.EPISODES} episodes per seed, each PK run retrained to "
+            f"{thousands(idp_early_actors.STEPS)} steps", "(our check with more episodes than the curves' evaluations)",
+            idp_improves_many)
 
     def table_one(variant):
         texts, holds = [], True
@@ -1960,6 +2005,8 @@ def load_all(data: Path = DATA) -> dict[str, pd.DataFrame]:
         tables["long_runs"] = load_table("recipe_long_runs.csv", data)
     if (Path(data) / "idp_final_actors.csv").exists():  # a study whose summary may be still to come: its section says so
         tables["final_actors"] = load_table("idp_final_actors.csv", data)
+    if (Path(data) / "idp_early_actors.csv").exists():  # a study whose runs may be still to come: its section says so
+        tables["early_actors"] = load_table("idp_early_actors.csv", data)
     if (Path(data) / "recipe_fit_region.csv").exists():  # a study whose runs may be still to come: its section says so
         tables["fit_region"] = load_table("recipe_fit_region.csv", data)
         tables["fit_region_psi"] = load_table("recipe_fit_region_psi.csv", data)
@@ -2033,7 +2080,7 @@ def render_results(data: Path = DATA) -> str:
         *filter(None, [incomplete_runs_note(stored_runs(data))]),
         "## The paper's claims",
         markdown(claims_table(t["cartpole"], t["idp"], t["costs"], t["mecanum"], t["variation"], t["idp_improvement"],
-                              t["pendulum_runs"]),
+                              t["pendulum_runs"], t.get("early_actors")),
                  index=False),
         *calibration_cost_section(t),
         "## CartPole from the wrong ψ (Fig. 3a)",
@@ -2063,6 +2110,7 @@ def render_results(data: Path = DATA) -> str:
         t["idp_headroom"],
         t["idp_exact_start"],
         *final_actors_section(t),
+        *early_actors_section(t),
         "## Table I: cost against the LQR",
         "`notebooks/03_idp_cost_table.ipynb`; the starts and their rule in `pkpaper/experiments/idp_cost_table.py` "
         f"(both poles tilted by {idp_cost_table.TILT} rad, the paper's initial velocities). Accumulated reward, higher "

@@ -272,6 +272,22 @@ def test_kept_and_improved_needs_every_agent_to_keep_the_prior_and_rise_above_it
     assert claims.selection_improvement_sentence([]).endswith("under: none.")
 
 
+def test_early_actors_section_reads_the_claims_test_on_many_episodes_by_hand():
+    """Five seeds whose prior balances 0.5 (return -5000) and whose actor at 5 000 steps balances 0.9 (return -1000): a
+    point interval each, the actor above it; every run logs its curve's evaluations but one."""
+    from pkpaper.experiments import idp_early_actors
+    policy = idp_early_actors.run_name("pk-sac")
+    rows = [{"policy": policy, "seed": seed, "part": part, "episodes": 50, "completed": balance,
+             "return": -10000.0 * (1 - balance), "length": 1000.0, "same_as_curve": seed > 0}
+            for seed in range(5) for part, balance in (("final", 0.9), ("learned-psi", 0.9), ("initial", 0.5))]
+    table = pd.DataFrame(rows)
+    assert claims.early_actors_test(table, policy) == (
+        True, "return -1000 vs prior -5000 [-5000, -5000], balance 90 % vs prior 50 % [50 %, 50 %]")
+    section = "\n".join(claims.early_actors_section({"early_actors": table}))
+    assert "4 of 5 runs log their curve run's evaluations" in section and "PK-SAC: improves on its prior" in section
+    assert "not stored yet" in claims.early_actors_section({})[0]
+
+
 def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_hand():
     """Four starts: the prior balances 0.75 of them; the exact LQR falls from one, against the rail."""
     priors = pd.DataFrame([{"env": DOUBLE_PENDULUM, "condition": "task", "squashed_balanced": 0.75},

@@ -317,5 +317,7 @@ def test_the_actors_at_5000_steps_are_read_by_the_claims_tests_against_their_ste
     curve = [job for job in idp_curves.jobs(quick=False) if job.is_pk]
     assert len(jobs) == len(curve) and idp_early_actors.jobs(quick=True) == []
     assert {job.name for job in jobs} == {"pk-sac-early", "pk-td3-early", "pk-sac-paper-early", "pk-td3-paper-early"}
+    assert {job.name for job in jobs} == {idp_early_actors.run_name(job.algo, source.variant)
+                                          for job, source in zip(jobs, curve)}
     assert all(job.steps == idp_early_actors.STEPS and (job.config, job.seed, job.eval_every, job.eval_episodes)
                == (source.config, source.seed, source.eval_every, source.eval_episodes) for job, source in zip(jobs, curve))

@@ -50,8 +50,13 @@ def curve_jobs() -> list[Job]:
 
 
 def early(job: Job) -> Job:
-    """`job` to :data:`STEPS` steps, under its own variant."""
+    """`job` to :data:`STEPS` steps, under its own variant (:func:`run_name`)."""
     return dataclasses.replace(job, steps=STEPS, variant="-".join(filter(None, (job.variant, SUFFIX))))
+
+
+def run_name(algo: str, variant: str = "") -> str:
+    """The run name of the curves' `algo` job of `variant` retrained here (:attr:`~pkpaper.runner.Job.name`)."""
+    return "-".join(filter(None, (algo, variant, SUFFIX)))
 
 
 def jobs(quick: bool) -> list[Job]:
