@@ -288,6 +288,27 @@ def early_actors_test(table: pd.DataFrame, policy: str) -> tuple[bool, str]:
             f"balance {share(iqm_interval(at['completed'])[0])} vs prior {share_interval(*iqm_interval(prior['completed']))}")
 
 
+MANY_START_STAGES = {"prior of step 0": ("early", "initial"), f"at {thousands(idp_early_actors.STEPS)}": ("early", "final"),
+                     f"at {thousands(idp_curves.STEPS['pk-sac'])}": ("final", "final")}
+"""The stages of :func:`many_start_balance`: which table (``idp_early_actors.csv`` or ``idp_final_actors.csv``) and
+part each reads."""
+
+
+def many_start_balance(early: pd.DataFrame, final: pd.DataFrame) -> pd.DataFrame:
+    """Each double-pendulum PK run's share of balanced episodes over the same many starts (its own evaluation starts) at
+    each of :data:`MANY_START_STAGES`: columns label (the curve job's display name), seed, stage, completed, and
+    ``iqm`` (over the label's seeds at that stage)."""
+    tables = {"early": early.assign(policy=early["policy"].str.removesuffix(f"-{idp_early_actors.SUFFIX}")), "final": final}
+    rows = []
+    for stage, (source, part) in MANY_START_STAGES.items():
+        table = tables[source]
+        for policy in early["policy"].str.removesuffix(f"-{idp_early_actors.SUFFIX}").unique():
+            runs = table[(table["policy"] == policy) & (table["part"] == part)]
+            rows += [{"label": IDP_LABELS[policy], "seed": seed, "stage": stage, "completed": value,
+                      "iqm": iqm_interval(runs["completed"])[0]} for seed, value in zip(runs["seed"], runs["completed"])]
+    return pd.DataFrame(rows)
+
+
 def early_actors_section(tables: dict[str, pd.DataFrame]) -> list[str]:
     """The results page's paragraphs on ``idp_early_actors``; one sentence where its summary is not stored."""
     steps = thousands(idp_early_actors.STEPS)

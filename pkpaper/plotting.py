@@ -52,3 +52,17 @@ def plot_interval_curve(ax: plt.Axes, curve, name: str, color: str | None = None
 def reference_line(ax: plt.Axes, value: float, name: str) -> None:
     """A horizontal reference (e.g. the LQR's return), drawn dashed in the LQR colour."""
     ax.axhline(value, color=COLORS["LQR"], ls="--", lw=1.2, label=name)
+
+
+def plot_paired_stages(ax: plt.Axes, frame, name: str, color: str | None = None) -> None:
+    """One policy's per-seed values across stages (`frame`: columns seed, stage, completed, iqm; stages in order of
+    appearance) as thin lines, and the IQM over seeds as a bold line with markers, labelled `name`. The colour is
+    `color`, else the :data:`COLORS` entry of `name`."""
+    color = color or COLORS.get(name)
+    stages = list(dict.fromkeys(frame["stage"]))
+    position = {stage: index for index, stage in enumerate(stages)}
+    for _, seed in frame.groupby("seed"):
+        ax.plot(seed["stage"].map(position), seed["completed"], color=color, lw=0.8, alpha=0.35)
+    iqm = frame.drop_duplicates("stage")
+    ax.plot(iqm["stage"].map(position), iqm["iqm"], color=color, lw=2.2, marker="o", label=name)
+    ax.set_xticks(range(len(stages)), stages)

@@ -288,6 +288,23 @@ def test_early_actors_section_reads_the_claims_test_on_many_episodes_by_hand():
     assert "not stored yet" in claims.early_actors_section({})[0]
 
 
+def test_many_start_balance_puts_each_runs_three_stages_side_by_side_by_hand():
+    """Five seeds of PK-SAC: its prior balances 0.5, its actor at 5 000 steps 0.7 + 0.05·seed, its final actor 0.6; the
+    IQM of the middle three seeds at 5 000 is 0.8 (scipy's trim_mean)."""
+    from pkpaper.experiments import idp_early_actors
+    early = pd.DataFrame([{"policy": idp_early_actors.run_name("pk-sac"), "seed": seed, "part": part, "completed": value}
+                          for seed in range(5) for part, value in (("initial", 0.5), ("final", 0.7 + 0.05 * seed))])
+    final = pd.DataFrame([{"policy": "pk-sac", "seed": seed, "part": part, "completed": value}
+                          for seed in range(5) for part, value in (("initial", 0.5), ("final", 0.6))])
+    stages = claims.many_start_balance(early, final)
+    assert list(dict.fromkeys(stages["stage"])) == ["prior of step 0", "at 5 000", "at 20 000"]
+    assert set(stages["label"]) == {"PK-SAC"} and len(stages) == 15
+    at = stages[stages["stage"] == "at 5 000"]
+    assert list(at["completed"]) == [0.7 + 0.05 * seed for seed in range(5)]
+    assert at["iqm"].iloc[0] == pytest.approx(trim_mean(at["completed"], 0.25))
+    assert set(stages.loc[stages["stage"] == "at 20 000", "completed"]) == {0.6}
+
+
 def test_idp_headroom_reads_the_prior_and_the_exact_lqr_from_the_same_starts_by_hand():
     """Four starts: the prior balances 0.75 of them; the exact LQR falls from one, against the rail."""
     priors = pd.DataFrame([{"env": DOUBLE_PENDULUM, "condition": "task", "squashed_balanced": 0.75},
