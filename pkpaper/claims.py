@@ -20,8 +20,7 @@ import pandas as pd
 
 from pkpaper.envs import CARTPOLE, DOUBLE_PENDULUM, MECANUM
 from pkpaper.experiments import (adoption_trial, cartpole_curves, idp_cost_table, idp_curves, idp_early_actors,
-                                 idp_final_actors,
-                                 lqr_baselines, mecanum_parts, mecanum_tracking, model_knowledge, pendulum_validation,
+                                 idp_final_actors, lqr_baselines, mecanum_parts, mecanum_tracking, model_knowledge, pendulum_validation,
                                  pk_ablation, recipe_fit_region, recipe_long_runs, recipe_refinement, recipe_replication,
                                  recipe_selection, sb3_baselines, stored_runs)
 from pkpaper.experiments.common import PAPER_VARIANT
@@ -298,11 +297,12 @@ def many_start_balance(early: pd.DataFrame, final: pd.DataFrame) -> pd.DataFrame
     """Each double-pendulum PK run's share of balanced episodes over the same many starts (its own evaluation starts) at
     each of :data:`MANY_START_STAGES`: columns label (the curve job's display name), seed, stage, completed, and
     ``iqm`` (over the label's seeds at that stage)."""
-    tables = {"early": early.assign(policy=early["policy"].str.removesuffix(f"-{idp_early_actors.SUFFIX}")), "final": final}
+    early = early.assign(policy=early["policy"].str.removesuffix(f"-{idp_early_actors.SUFFIX}"))
+    tables = {"early": early, "final": final}
     rows = []
     for stage, (source, part) in MANY_START_STAGES.items():
         table = tables[source]
-        for policy in early["policy"].str.removesuffix(f"-{idp_early_actors.SUFFIX}").unique():
+        for policy in early["policy"].unique():
             runs = table[(table["policy"] == policy) & (table["part"] == part)]
             rows += [{"label": IDP_LABELS[policy], "seed": seed, "stage": stage, "completed": value,
                       "iqm": iqm_interval(runs["completed"])[0]} for seed, value in zip(runs["seed"], runs["completed"])]

@@ -2,9 +2,9 @@
 
 A question asked after the curves' runs (:mod:`~pkpaper.experiments.idp_curves`) and stated before these. The claims
 table's improvement test reads the curves' evaluation at :data:`STEPS` (the claim's budget), a few episodes per seed
-(their jobs' ``eval_episodes``), so each seed's balance rate moves in coarse steps. ``tools/selection_rounds.py`` found,
-on the development seeds, the recipe's actors at :data:`STEPS` above their prior's interval over 50 episodes per seed
-where the curves' 5 are not. Does the same hold on the artifact's seeds, which that tool did not see?
+(their jobs' ``eval_episodes``), so each seed's balance rate moves in coarse steps. Asked after the second question
+of ``tools/selection_rounds.py``, which puts the same test to the development seeds over 50 episodes per seed
+(``tools/results/selection_rounds.csv``): what does it give on the artifact's seeds, which that tool did not see?
 
 Each PK job of the curves (PK-SAC and PK-TD3, with the recipe and as printed) is trained again to :data:`STEPS` steps,
 variant ``<its variant>-early`` (its evaluations checked against the curve run's first ones, ``same_as_curve``), and
